@@ -1,0 +1,206 @@
+"""Command line: ``reactionless experiment|robot ...``.
+
+Bad input (a wrong robot or configuration file, an infeasible trajectory, a
+bad flag) prints one line naming the problem and exits with status 2; no
+traceback. A run that ends diverged is not an error of the command: it is
+reported in ``summary.json`` (exit status 0), unless ``--strict`` is given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from .errors import ReactionlessError
+
+EXIT_BAD_INPUT = 2
+EXIT_RUN_FAILED = 3
+
+
+def _experiment(args: argparse.Namespace) -> int:
+    from .experiment import load_experiment_config, run_experiment
+
+    cfg = load_experiment_config(args.config)
+    if args.no_rns:
+        cfg = cfg.with_control(controller="no-rns")
+    if args.robot:
+        cfg = cfg.replace(robot=args.robot)
+    t0 = time.perf_counter()
+    result = run_experiment(cfg)
+    out = result.write(args.out, figures=not args.no_figures)
+    s = result.summary()
+    pk = s["peak_reaction"]
+    print(
+        f"experiment ({'RNS' if s['reactionless'] else 'no RNS'}, axis {cfg.control.axis}): {s['outcome']}"
+        f"{' (' + s['reason'] + ')' if s['reason'] else ''} in {time.perf_counter() - t0:.1f} s wall\n"
+        f"  peak rigid-grip reaction: tangential {pk['tangential']:.3e} N, normal {pk['normal']:.3e} N, "
+        f"moment {pk['moment']:.3e} N m\n"
+        f"  final tip error {1000 * s['final_tip_error_m']:.3f} mm, posture error {s['final_posture_error_deg']:.3f} deg\n"
+        f"  wrote {out}/summary.json, timeseries.csv{'' if args.no_figures else ' and figures'}"
+    )
+    if args.strict and s["outcome"] != "completed":
+        return EXIT_RUN_FAILED
+    return 0
+
+
+def _walk_config(args: argparse.Namespace):
+    from .gait import load_walk_config
+
+    cfg = load_walk_config(args.config)
+    changes = {}
+    if args.axis is not None:
+        changes["axis"] = args.axis
+    if args.controller is not None:
+        changes["controller"] = args.controller
+    if changes:
+        cfg = cfg.with_control(**changes)
+    if args.cycles is not None:
+        if args.cycles < 1:
+            raise ReactionlessError(f"--cycles: must be >= 1, got {args.cycles}")
+        cfg = cfg.replace(cycles=args.cycles)
+    return cfg
+
+
+def _walk(args: argparse.Namespace) -> int:
+    from .gait import walk
+
+    cfg = _walk_config(args)
+    t0 = time.perf_counter()
+    result = walk(cfg, seed=args.seed)
+    out = result.write(args.out, figures=not args.no_figures, animation=not args.no_figures)
+    rec = result.record()
+    print(
+        f"walk (axis {rec['axis']}, seed {args.seed}): {rec['outcome']}"
+        f"{' (' + rec['reason'] + ')' if rec['reason'] else ''}; {rec['steps_completed']} of "
+        f"{rec['steps_planned']} steps in {time.perf_counter() - t0:.1f} s wall\n"
+        f"  min w {rec['min_w']:.3g}; peak spring reaction: tangential {rec['peak_spring_tangential']:.3g} N, "
+        f"normal {rec['peak_spring_normal']:.3g} N\n"
+        f"  wrote {out}/summary.json, timeseries.csv{'' if args.no_figures else ', figures and walk.gif'}"
+    )
+    if args.strict and rec["outcome"] != "completed":
+        return EXIT_RUN_FAILED
+    return 0
+
+
+def _montecarlo(args: argparse.Namespace) -> int:
+    from .study import run_study
+
+    cfg = _walk_config(args)
+    if args.runs < 1:
+        raise ReactionlessError(f"--runs: must be >= 1, got {args.runs}")
+    if args.workers is not None and args.workers < 0:
+        raise ReactionlessError(f"--workers: must be >= 0, got {args.workers}")
+    out = Path(args.out or f"out/montecarlo-{cfg.control.axis}")
+    result = run_study(cfg, runs=args.runs, seed=args.seed, out=out, workers=args.workers,
+                       scheduler=args.scheduler, progress=not args.no_progress)
+    counts = ", ".join(f"{k} {v}" for k, v in result.outcomes().items())
+    print(f"montecarlo (axis {cfg.control.axis}, {args.runs} runs, seed {args.seed}): {counts}; "
+          f"{result.computed} computed, {args.runs - result.computed} resumed, {result.wall_s:.1f} s wall\n"
+          f"  wrote {out}/summary.json and runs.csv")
+    return 0
+
+
+def _add_walk_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--axis", choices=["tangential", "normal", "moment"], help="reactionless axis (default: tangential)")
+    p.add_argument("--controller", metavar="NAME", help="control law: paper (eq. 13) or no-rns")
+    p.add_argument("--seed", type=int, default=0, help="terrain seed (default: %(default)s)")
+    p.add_argument("--cycles", type=int, help="motion cycles, one step of each arm (default: 8)")
+    p.add_argument("--config", metavar="FILE", help="TOML configuration overriding the defaults")
+
+
+def _paper(args: argparse.Namespace) -> int:
+    from .paper import run_paper
+
+    if args.runs < 1:
+        raise ReactionlessError(f"--runs: must be >= 1, got {args.runs}")
+    t0 = time.perf_counter()
+    run_paper(args.out, runs=args.runs, cycles=args.cycles, workers=args.workers, scheduler=args.scheduler,
+              progress=not args.no_progress)
+    print(f"paper: wrote {args.out}/index.md in {time.perf_counter() - t0:.1f} s wall")
+    return 0
+
+
+def _robot(args: argparse.Namespace) -> int:
+    from .robot import preset_names, resolve_robot, robot_to_dict
+
+    if args.list:
+        print("\n".join(preset_names()))
+        return 0
+    if not args.spec:
+        raise ReactionlessError("robot: give a preset name or a TOML file (or --list)")
+    robot = resolve_robot(args.spec)
+    print(json.dumps(robot_to_dict(robot), indent=2))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="reactionless",
+        description="Reactionless gaits for ground-gripping robots: simulate, control, study.",
+    )
+    from . import __version__
+
+    parser.add_argument("--version", action="version", version=f"reactionless {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    p = sub.add_parser("experiment", help="the paper's air-floating single-step experiment (section 4)")
+    p.add_argument("--no-rns", action="store_true", help="run without reactionless control (the baseline)")
+    p.add_argument("--config", metavar="FILE", help="TOML configuration overriding the defaults")
+    p.add_argument("--robot", metavar="NAME|FILE", help="robot preset or TOML file (default: air-floating)")
+    p.add_argument("--out", metavar="DIR", default="out/experiment", help="output folder (default: %(default)s)")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--strict", action="store_true", help="exit 3 unless the run completed")
+    p.set_defaults(func=_experiment)
+
+    p = sub.add_parser("walk", help="walk the 6-DOF robot over one random terrain (section 5)")
+    _add_walk_args(p)
+    p.add_argument("--out", metavar="DIR", default="out/walk", help="output folder (default: %(default)s)")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures and the animation")
+    p.add_argument("--strict", action="store_true", help="exit 3 unless the walk completed")
+    p.set_defaults(func=_walk)
+
+    p = sub.add_parser("montecarlo", help="Monte Carlo study over independent random terrains")
+    _add_walk_args(p)
+    p.add_argument("--runs", type=int, default=50, help="number of terrains (default: %(default)s)")
+    p.add_argument("--workers", type=int, help="worker processes of the local Dask cluster; 0 = serial "
+                                               "(default: one per CPU)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="send the runs to this existing Dask scheduler")
+    p.add_argument("--out", metavar="DIR", help="output folder (default: out/montecarlo-AXIS)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_montecarlo)
+
+    p = sub.add_parser("paper", help="regenerate every result of the paper into one folder with an index")
+    p.add_argument("--out", metavar="DIR", default="out/paper", help="output folder (default: %(default)s)")
+    p.add_argument("--runs", type=int, default=50, help="terrains per study (default: %(default)s)")
+    p.add_argument("--cycles", type=int, default=8, help="motion cycles per walk (default: %(default)s)")
+    p.add_argument("--workers", type=int, help="Dask worker processes (default: one per CPU; 0 = serial)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="existing Dask scheduler")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=_paper)
+
+    p = sub.add_parser("robot", help="validate and print a robot description")
+    p.add_argument("spec", nargs="?", metavar="NAME|FILE")
+    p.add_argument("--list", action="store_true", help="list the shipped presets")
+    p.set_defaults(func=_robot)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except ReactionlessError as exc:
+        print(f"reactionless: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("reactionless: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,217 @@
+"""Configuration records shared by the scenarios, and their TOML reading.
+
+Each section of a configuration file is a frozen dataclass; unknown keys,
+wrong types and out-of-range values raise :class:`ConfigError` naming the
+field (``control.gains: ...``). :func:`to_dict` gives the resolved
+configuration back as plain data for ``summary.json``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+import types
+import typing
+from pathlib import Path
+from typing import Any, Mapping
+
+from .errors import ConfigError
+
+__all__ = [
+    "ControlConfig",
+    "ServoConfig",
+    "GripConfig",
+    "SimulationConfig",
+    "TrajectoryConfig",
+    "from_mapping",
+    "to_dict",
+    "read_toml",
+]
+
+
+def _finite(value: float, where: str, *, positive: bool = False, nonneg: bool = False) -> None:
+    if not math.isfinite(value):
+        raise ConfigError(f"{where}: expected a finite number, got {value!r}")
+    if positive and value <= 0:
+        raise ConfigError(f"{where}: must be > 0, got {value!r}")
+    if nonneg and value < 0:
+        raise ConfigError(f"{where}: must be >= 0, got {value!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class ControlConfig:
+    """Controller: which law, its gains, the reactionless axis.
+
+    ``controller`` is a built-in law's name (``paper``: eq. 13;
+    ``no-rns``: the baseline without reactionless control); ``axis`` a
+    reactionless direction in the surface frame (``tangential``,
+    ``normal``, ``moment``, a list of them, or [t, n, m]); ``gains`` the
+    diagonal of K; ``feedforward`` adds the desired tip rate (off in the paper).
+    """
+
+    controller: str = "paper"
+    axis: Any = "tangential"
+    gains: tuple[float, float, float] = (2.0, 2.0, 2.0)
+    feedforward: bool = False
+
+    def __post_init__(self) -> None:
+        if len(self.gains) != 3:
+            raise ConfigError(f"control.gains: expected 3 numbers (diagonal of K), got {len(self.gains)}")
+        for k, g in enumerate(self.gains):
+            _finite(g, f"control.gains[{k}]", nonneg=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class ServoConfig:
+    """Computed-torque joint servo gains (see :class:`reactionless.control.ComputedTorqueServo`)."""
+
+    kv: float = 50.0
+    km: float = 10.0
+    project: bool = True
+
+    def __post_init__(self) -> None:
+        _finite(self.kv, "servo.kv", nonneg=True)
+        _finite(self.km, "servo.km", nonneg=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class GripConfig:
+    """Supporting-gripper model: ``rigid`` or ``spring`` (eq. 24 with ``kp``, ``kc``)."""
+
+    model: str = "rigid"
+    kp: float = 3000.0
+    kc: float = 3000.0
+
+    def __post_init__(self) -> None:
+        if self.model not in ("rigid", "spring"):
+            raise ConfigError(f"grip.model: expected 'rigid' or 'spring', got {self.model!r}")
+        _finite(self.kp, "grip.kp", nonneg=True)
+        _finite(self.kc, "grip.kc", nonneg=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class SimulationConfig:
+    """Integrator step [s] and divergence limits (see :class:`reactionless.simulation.SimSettings`)."""
+
+    dt: float = 1e-3
+    max_joint_rate: float = 2.0 * math.pi
+    min_w: float = 0.0
+
+    def __post_init__(self) -> None:
+        _finite(self.dt, "simulation.dt", positive=True)
+        if self.dt > 0.1:
+            raise ConfigError(f"simulation.dt: a step of {self.dt} s is too long (at most 0.1 s)")
+        _finite(self.max_joint_rate, "simulation.max_joint_rate", positive=True)
+        _finite(self.min_w, "simulation.min_w", nonneg=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class TrajectoryConfig:
+    """Swing ellipse tolerances: tangent errors ``eps0_deg``, ``epsd_deg`` and clearance [m]."""
+
+    eps0_deg: float = 2.0
+    epsd_deg: float = 2.0
+    clearance: float = 0.002
+
+    def __post_init__(self) -> None:
+        _finite(self.eps0_deg, "trajectory.eps0_deg", nonneg=True)
+        _finite(self.epsd_deg, "trajectory.epsd_deg", nonneg=True)
+        _finite(self.clearance, "trajectory.clearance", nonneg=True)
+
+
+def _convert(value: Any, hint: Any, where: str) -> Any:
+    origin = typing.get_origin(hint)
+    if hint is Any:
+        return value
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: expected true or false, got {value!r}")
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where}: expected a number, got {value!r}")
+        return float(value)
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where}: expected a whole number, got {value!r}")
+        return value
+    if hint is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: expected a string, got {value!r}")
+        return value
+    if origin is tuple:
+        args = typing.get_args(hint)
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{where}: expected a list, got {value!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(v, args[0], f"{where}[{k}]") for k, v in enumerate(value))
+        if len(value) != len(args):
+            raise ConfigError(f"{where}: expected {len(args)} values, got {len(value)}")
+        return tuple(_convert(v, a, f"{where}[{k}]") for k, (v, a) in enumerate(zip(value, args)))
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(hint)
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for a in args:
+            if a is type(None):
+                continue
+            try:
+                return _convert(value, a, where)
+            except ConfigError as exc:
+                errors.append(str(exc))
+        raise ConfigError(errors[0] if errors else f"{where}: invalid value {value!r}")
+    if dataclasses.is_dataclass(hint):
+        return from_mapping(hint, value, where)
+    return value
+
+
+def from_mapping(cls, data: Any, where: str):
+    """Build dataclass ``cls`` from a mapping, checking keys and types.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``where.key`` for an unknown key or a bad value.
+    """
+    if isinstance(data, cls):
+        return data
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{where}: expected a table, got {data!r}")
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls) if f.init]
+    unknown = sorted(set(data) - set(names))
+    if unknown:
+        raise ConfigError(f"{where}: unknown key(s) {', '.join(map(repr, unknown))} (allowed: {', '.join(names)})")
+    kwargs = {k: _convert(v, hints[k], f"{where}.{k}") for k, v in data.items()}
+    try:
+        return cls(**kwargs)
+    except TypeError as exc:  # pragma: no cover - defensive
+        raise ConfigError(f"{where}: {exc}") from None
+
+
+def to_dict(obj: Any) -> Any:
+    """Plain data (dicts, lists, numbers, strings) for JSON."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, (list, tuple)):
+        return [to_dict(v) for v in obj]
+    if isinstance(obj, dict):
+        return {str(k): to_dict(v) for k, v in obj.items()}
+    if hasattr(obj, "tolist"):
+        return obj.tolist()
+    return obj
+
+
+def read_toml(path: str | Path) -> dict:
+    """Read a configuration file; a missing or malformed file is a :class:`ConfigError`."""
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: configuration file not found") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read configuration file ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from None

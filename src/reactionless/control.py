@@ -1,0 +1,367 @@
+"""Reactionless control: the reaction null-space, the task-priority law and the joint servo.
+
+Paper section 3 (SPEC section 3). Symbols follow the paper:
+
+* ``S`` selects the reactionless directions in the surface frame at the
+  grip; ``Hhat_sm = S T H_sm`` (eq. 7), ``T`` rotating world components
+  (fx, fy, mz) into the surface frame (tangential, normal, moment).
+* ``R_rns = I - Hhat_sm^+ Hhat_sm`` (eq. 9), the reaction null-space projector.
+* ``J~_m = J_m R_rns`` (eq. 12) and the law of eq. 13::
+
+      phid_d = R_rns J~_m^+ K (x_d - x_h)
+
+* ``u, v, w`` the manipulability measures of eqs. 14-17.
+
+The joint servo that realises ``phid_d`` (the paper leaves it open) is a
+computed-torque velocity loop on eq. 2, see :class:`ComputedTorqueServo`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol, Sequence
+
+import numpy as np
+
+from .dynamics import DynamicTerms
+from .errors import ConfigError
+
+__all__ = [
+    "AXES",
+    "surface_rotation",
+    "selection_matrix",
+    "reaction_null_space",
+    "manipulability",
+    "tip_error",
+    "ControlInput",
+    "ControlOutput",
+    "Controller",
+    "TaskPriorityRNS",
+    "NoReactionless",
+    "ComputedTorqueServo",
+    "make_controller",
+]
+
+#: Named reactionless directions, as rows in the surface frame (tangential, normal, moment).
+AXES = {
+    "tangential": (1.0, 0.0, 0.0),
+    "normal": (0.0, 1.0, 0.0),
+    "moment": (0.0, 0.0, 1.0),
+}
+
+
+def surface_rotation(tangent_angle: float) -> np.ndarray:
+    """``T`` (3, 3): world (fx, fy, mz) to surface-frame (tangential, normal, moment).
+
+    The surface frame at the grip has its tangent ``t = (cos a, sin a)`` and
+    its outward normal ``n = (-sin a, cos a)`` (pointing away from the rock).
+    """
+    c, s = np.cos(tangent_angle), np.sin(tangent_angle)
+    return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def axis_rows(axis: str | Sequence) -> np.ndarray:
+    """Rows of ``S`` in the surface frame for an axis specification.
+
+    Parameters
+    ----------
+    axis : str, sequence of str, or array_like (k, 3)
+        ``"tangential"``, ``"normal"``, ``"moment"``, a list of these, or
+        ``k`` direction vectors (t, n, m) in the surface frame (each is
+        normalised). An empty list means no reactionless direction.
+
+    Returns
+    -------
+    ndarray, shape (k, 3)
+    """
+    if isinstance(axis, str):
+        axis = [axis]
+    rows = []
+    for item in axis:
+        if isinstance(item, str):
+            if item not in AXES:
+                raise ConfigError(f"axis: unknown reactionless axis {item!r} (use {', '.join(AXES)} or a direction [t, n, m])")
+            rows.append(AXES[item])
+        else:
+            vec = np.asarray(item, dtype=float)
+            if vec.shape != (3,) or not np.all(np.isfinite(vec)) or np.linalg.norm(vec) == 0.0:
+                raise ConfigError(f"axis: a direction must be 3 finite numbers (t, n, m), not all zero; got {item!r}")
+            rows.append(vec / np.linalg.norm(vec))
+    S = np.array(rows, dtype=float).reshape(-1, 3)
+    if S.shape[0] > 3:
+        raise ConfigError(f"axis: at most 3 reactionless directions in the plane, got {S.shape[0]}")
+    if S.shape[0] and np.linalg.matrix_rank(S) < S.shape[0]:
+        raise ConfigError("axis: the reactionless directions are linearly dependent")
+    return S
+
+
+def selection_matrix(axis: str | Sequence, tangent_angle: float) -> np.ndarray:
+    """``S T`` (k, 3): selects the reactionless directions from world components."""
+    return axis_rows(axis) @ surface_rotation(tangent_angle)
+
+
+def reaction_null_space(Hhat_sm: np.ndarray, *, rcond: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
+    """Reaction null-space projector (paper eq. 9).
+
+    Parameters
+    ----------
+    Hhat_sm : (k, n)
+
+    Returns
+    -------
+    R_rns : (n, n)
+        ``I - Hhat_sm^+ Hhat_sm``: symmetric, idempotent, ``Hhat_sm R_rns = 0``.
+    Hhat_pinv : (n, k)
+        ``Hhat_sm^+``.
+    """
+    n = Hhat_sm.shape[1]
+    if Hhat_sm.shape[0] == 0:
+        return np.eye(n), np.zeros((n, 0))
+    pinv = np.linalg.pinv(Hhat_sm, rcond=rcond)
+    return np.eye(n) - pinv @ Hhat_sm, pinv
+
+
+def _sqrt_det_gram(A: np.ndarray) -> float:
+    """``sqrt(det(A A^T))`` for a wide ``A``, as the product of its singular values.
+
+    The same number, computed stably: near a singularity ``det(A A^T)`` is
+    the difference of O(1) products and bottoms out at ~1e-16, its root at
+    ~1e-8, while the singular values keep their precision.
+    """
+    if A.shape[0] == 0:
+        return 1.0
+    return float(np.prod(np.linalg.svd(A, compute_uv=False)))
+
+
+def manipulability(Hhat_sm: np.ndarray, J_m: np.ndarray, R_rns: np.ndarray) -> tuple[float, float, float]:
+    """Manipulability measures (paper eqs. 14-17).
+
+    ``u = sqrt(det(Hhat Hhat^T))`` (dynamic singularity of the constraint),
+    ``v = sqrt(det(J_m J_m^T))`` (of the tip), ``w = sqrt(det(J_q J_q^T))``
+    with ``J_q = J~_m R_rns^+`` (algorithmic singularity). With no
+    reactionless direction ``u`` is 1 by convention (an empty determinant).
+    """
+    J_tilde = J_m @ R_rns
+    # R_rns's singular values are exactly 0 or 1; its computed zeros are rounding
+    # noise (1e-16 to 1e-14) that a default cut-off would invert. 1e-8 keeps the ones.
+    J_q = J_tilde @ np.linalg.pinv(R_rns, rcond=1e-8)
+    return _sqrt_det_gram(Hhat_sm), _sqrt_det_gram(J_m), _sqrt_det_gram(J_q)
+
+
+def _pinv_and_w(J_tilde: np.ndarray, *, rcond: float = 1e-15) -> tuple[np.ndarray, float]:
+    """``J~^+`` and ``w`` from one SVD of ``J~ = J_m R_rns``.
+
+    ``R_rns`` is a symmetric idempotent matrix, so ``R_rns^+ = R_rns`` and
+    ``J_q = J~ R_rns^+ = J_m R_rns R_rns = J~``: ``w`` (eq. 16) is the product
+    of the singular values of ``J~`` (tested against :func:`manipulability`).
+    """
+    U, sv, Vt = np.linalg.svd(J_tilde, full_matrices=False)
+    cutoff = rcond * (sv[0] if sv.size else 0.0)
+    inv = np.where(sv > cutoff, 1.0 / np.where(sv > cutoff, sv, 1.0), 0.0)
+    return (Vt.T * inv) @ U.T, float(np.prod(sv))
+
+
+def tip_error(x_d: np.ndarray, x_h: np.ndarray) -> np.ndarray:
+    """``x_d - x_h`` with the posture difference wrapped to (-pi, pi]."""
+    e = np.asarray(x_d, dtype=float) - np.asarray(x_h, dtype=float)
+    e[2] = -((-e[2] + np.pi) % (2.0 * np.pi) - np.pi)
+    return e
+
+
+@dataclass(frozen=True)
+class ControlInput:
+    """What a controller sees at one sample.
+
+    ``terms``: the dynamics at the current state; ``S``: (k, 3) selection in
+    world components (``S T``); ``x_d``, ``xd_d``: desired tip pose and its
+    rate (3,); ``phid``: current joint rates (n,); ``t``: time [s].
+    """
+
+    terms: DynamicTerms
+    S: np.ndarray
+    x_d: np.ndarray
+    xd_d: np.ndarray
+    phid: np.ndarray
+    t: float = 0.0
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """A controller's result: desired joint rates and the quantities behind them.
+
+    ``R_rns`` and ``Hhat_pinv`` are the projector the servo keeps (identity /
+    empty for a law without reactionless constraint); ``u, v, w`` the
+    manipulability measures.
+    """
+
+    phid_d: np.ndarray
+    Hhat_sm: np.ndarray
+    R_rns: np.ndarray
+    Hhat_pinv: np.ndarray
+    u: float
+    v: float
+    w: float
+    info: dict = field(default_factory=dict)
+
+
+class Controller(Protocol):
+    """A law from :class:`ControlInput` to desired joint rates (:class:`ControlOutput`).
+
+    Attributes ``name`` (str) and ``reactionless`` (bool: the servo keeps the
+    reaction null-space).
+    """
+
+    name: str
+    reactionless: bool
+
+    def __call__(self, inp: ControlInput) -> ControlOutput: ...
+
+
+def _gain(K: Sequence[float] | np.ndarray) -> np.ndarray:
+    K = np.asarray(K, dtype=float)
+    if K.shape == (3,):
+        K = np.diag(K)
+    if K.shape != (3, 3) or not np.all(np.isfinite(K)):
+        raise ConfigError(f"gains: expected 3 numbers (diagonal of K) or a 3x3 matrix, got shape {K.shape}")
+    return K
+
+
+@dataclass(frozen=True)
+class TaskPriorityRNS:
+    """The paper's law (eq. 13): reactionless constraint first, tip second.
+
+    ``phid_d = R_rns J~_m^+ (K (x_d - x_h) [+ xd_d])`` with
+    ``J~_m = J_m R_rns`` (eq. 12), ``R_rns`` of eq. 9. The bracketed
+    feed-forward of the desired tip rate is off for the paper's runs.
+
+    Parameters
+    ----------
+    K : (3,) or (3, 3)
+        Tip gain matrix (diagonal given as 3 numbers).
+    feedforward : bool
+    """
+
+    K: np.ndarray = field(default_factory=lambda: np.diag([2.0, 2.0, 2.0]))
+    feedforward: bool = False
+    name: str = "paper"
+    reactionless: bool = True
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "K", _gain(self.K))
+
+    def task_rate(self, inp: ControlInput) -> np.ndarray:
+        r = self.K @ tip_error(inp.x_d, inp.terms.x_h)
+        return r + inp.xd_d if self.feedforward else r
+
+    def __call__(self, inp: ControlInput) -> ControlOutput:
+        terms = inp.terms
+        Hhat = inp.S @ terms.H_sm
+        R, Hpinv = reaction_null_space(Hhat)
+        J_pinv, w = _pinv_and_w(terms.J_m @ R)
+        phid_d = R @ (J_pinv @ self.task_rate(inp))
+        u, v = _sqrt_det_gram(Hhat), _sqrt_det_gram(terms.J_m)
+        return ControlOutput(phid_d=phid_d, Hhat_sm=Hhat, R_rns=R, Hhat_pinv=Hpinv, u=u, v=v, w=w)
+
+
+@dataclass(frozen=True)
+class NoReactionless:
+    """The baseline without reactionless control: ``phid_d = J_m^+ K (x_d - x_h)``.
+
+    ``u, v, w`` are still computed for the chosen axis so runs compare.
+    """
+
+    K: np.ndarray = field(default_factory=lambda: np.diag([2.0, 2.0, 2.0]))
+    feedforward: bool = False
+    name: str = "no-rns"
+    reactionless: bool = False
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "K", _gain(self.K))
+
+    def __call__(self, inp: ControlInput) -> ControlOutput:
+        terms = inp.terms
+        r = self.K @ tip_error(inp.x_d, terms.x_h)
+        if self.feedforward:
+            r = r + inp.xd_d
+        phid_d = np.linalg.pinv(terms.J_m) @ r
+        Hhat = inp.S @ terms.H_sm
+        R, _ = reaction_null_space(Hhat)
+        _, w = _pinv_and_w(terms.J_m @ R)
+        u, v = _sqrt_det_gram(Hhat), _sqrt_det_gram(terms.J_m)
+        n = terms.J_m.shape[1]
+        return ControlOutput(phid_d=phid_d, Hhat_sm=Hhat, R_rns=np.eye(n), Hhat_pinv=np.zeros((n, 0)), u=u, v=v, w=w)
+
+
+def make_controller(name: str, *, K, feedforward: bool = False) -> Controller:
+    """A built-in controller by name: ``"paper"`` (eq. 13) or ``"no-rns"``."""
+    if name == "paper":
+        return TaskPriorityRNS(K=K, feedforward=feedforward)
+    if name == "no-rns":
+        return NoReactionless(K=K, feedforward=feedforward)
+    raise ConfigError(f"controller: unknown controller {name!r} (available: paper, no-rns)")
+
+
+@dataclass(frozen=True)
+class ComputedTorqueServo:
+    """Joint servo that realises ``phid_d``: a computed-torque velocity loop on eq. 2.
+
+    Commanded acceleration (velocity loop, gain ``kv`` [1/s])::
+
+        phidd_c = kv (phid_d - phid)
+
+    With a reactionless controller the command is then kept in the reaction
+    null-space at the acceleration level, so that the selected reaction
+    ``S F_s = S (H_sm phidd + c_s)`` is zero, and any drift of the
+    selected momentum ``Hhat_sm phid`` is pulled back to zero with gain
+    ``km`` [1/s]::
+
+        phidd = R_rns phidd_c - Hhat_sm^+ (S c_s + km Hhat_sm phid)
+
+    The torque is eq. 2::
+
+        tau = H* phidd + c* + H_sm^T H_s^-1 F_s
+
+    which for a rigidly held gripper (``H_s^-1 -> 0``) is
+    ``tau = H_m phidd + c_m``. On the exact model the joints then accelerate
+    at ``phidd`` (to within the zero-order hold of one step).
+
+    Parameters
+    ----------
+    kv : float
+        Velocity-loop gain [1/s] (default 50: a 20 ms time constant, far
+        faster than the tip loop, K = 2-12 1/s).
+    km : float
+        Momentum-drift gain [1/s] (default 10).
+    project : bool
+        Keep the command in the reaction null-space (default True; has no
+        effect for a controller without reactionless constraint).
+    """
+
+    kv: float = 50.0
+    km: float = 10.0
+    project: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("kv", "km"):
+            val = getattr(self, name)
+            if isinstance(val, bool) or not isinstance(val, (int, float)) or not np.isfinite(val) or val < 0:
+                raise ConfigError(f"servo.{name}: expected a number >= 0, got {val!r}")
+
+    def acceleration(self, inp: ControlInput, out: ControlOutput, *, reactionless: bool) -> np.ndarray:
+        """Commanded joint acceleration ``phidd`` (n,)."""
+        phidd = self.kv * (out.phid_d - inp.phid)
+        if reactionless and self.project and out.Hhat_sm.shape[0]:
+            drift = inp.S @ inp.terms.c_s + self.km * (out.Hhat_sm @ inp.phid)
+            phidd = out.R_rns @ phidd - out.Hhat_pinv @ drift
+        return phidd
+
+    @staticmethod
+    def torque(terms: DynamicTerms, phidd: np.ndarray, F_s: np.ndarray | None) -> np.ndarray:
+        """Eq. 2: ``tau`` for the acceleration ``phidd``; ``F_s=None`` for a rigid grip."""
+        if F_s is None:
+            return terms.H_m @ phidd + terms.c_m
+        X = np.linalg.solve(terms.H_s, np.column_stack([terms.H_sm, terms.c_s, F_s]))
+        n = terms.H_m.shape[0]
+        H_star = terms.H_m - terms.H_sm.T @ X[:, :n]
+        c_star = terms.c_m - terms.H_sm.T @ X[:, n]
+        return H_star @ phidd + c_star + terms.H_sm.T @ X[:, n + 1]

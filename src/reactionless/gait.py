@@ -1,0 +1,421 @@
+"""Continuous locomotion over rough terrain (paper section 5): the gait.
+
+A walk alternates the arms. Each step:
+
+1. **Plan the target.** The idling tip's target is the terrain point a
+   stride further along +X from where the tip grips now,
+   ``x_target = x_tip + stride``, ``y_target = h(x_target)``, moved off
+   the terrain's steep 1 mm connecting segments onto the nearest line
+   (:func:`grip_x`); the gripper arrives along the inward surface normal
+   there (posture = inward normal's angle).
+2. **Plan the swing.** The ellipse of eqs. 18-23 from the tip's grip point
+   (leaving along the outward normal) to the target (arriving along the
+   inward normal), above this terrain with the configured clearance.
+3. **Swing** (phase 3) with the spring-damper gripper of eq. 24 under the
+   configured controller, for the step time; the step ends when the tip is
+   within ``pos_tol`` and ``ang_tol_deg`` of the target after the swing
+   time, or, failing that ``settle_time`` later, as *target not reached*.
+4. **Grip and release** (phases 1-2, instantaneous): the chain is re-rooted
+   at the new grip, whose spring is anchored at the tip's pose at that
+   moment; the released gripper takes its real inertia. Phases 1-2 take
+   no time (as in the paper) and end with the robot at rest: the residual
+   joint rates at the end of the swing (a fraction of a mrad/s) are zeroed,
+   so every swing starts with zero momentum along the reactionless axis,
+   as eq. 5 assumes.
+
+Initial placement (our rule, the paper gives none): arm ``a``'s gripper grips
+the terrain at ``start_x`` along its outward normal; the joints start at the
+robot's initial posture (paper: [-15, -105, 30, 30, -105, -15] deg), adjusted
+by least squares (scipy) so that arm ``b``'s gripper also grips the terrain
+along its inward normal at the X where the unadjusted posture puts it on a
+flat floor. Arm ``b`` swings first.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from . import dynamics as dyn
+from ._threads import single_threaded
+from .config import (
+    ControlConfig,
+    GripConfig,
+    ServoConfig,
+    SimulationConfig,
+    TrajectoryConfig,
+    from_mapping,
+    read_toml,
+    to_dict,
+)
+from .control import ComputedTorqueServo, make_controller, tip_error
+from .errors import ConfigError, ReactionlessError, SimulationError, TrajectoryError
+from .reaction import make_grip
+from .robot import Robot, resolve_robot
+from .simulation import Outcome, SimSettings, TimeSeries, simulate_phase
+from .surface import PolylineSurface, TerrainParams, generate_terrain
+from .trajectory import plan_swing
+
+__all__ = ["WalkConfig", "StepRecord", "WalkResult", "walk", "place_robot", "terrain_rng", "load_walk_config"]
+
+
+@dataclass(frozen=True)
+class WalkConfig:
+    """Settings of a walk over rough terrain (paper section 5; TOML sections in brackets).
+
+    ``stride`` [m], ``step_time`` [s] (the swing duration), ``cycles``
+    (one step of each arm), ``settle_time`` [s] allowed after the swing to
+    reach the target within ``pos_tol`` [m] and ``ang_tol_deg``.
+    ``start_x`` is where arm a grips first. ``terrain`` holds the
+    generator's parameters (SPEC section 5).
+    """
+
+    robot: str = "planar-6dof"
+    joints_deg: tuple[float, ...] | None = None
+    stride: float = 0.04
+    step_time: float = 8.0
+    cycles: int = 8
+    settle_time: float = 2.0
+    pos_tol: float = 1e-3
+    ang_tol_deg: float = 1.0
+    start_x: float = 0.0
+    control: ControlConfig = field(default_factory=lambda: ControlConfig(gains=(12.0, 12.0, 12.0)))
+    servo: ServoConfig = field(default_factory=ServoConfig)
+    grip: GripConfig = field(default_factory=lambda: GripConfig(model="spring"))
+    simulation: SimulationConfig = field(default_factory=SimulationConfig)
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+    terrain: TerrainParams = field(default_factory=TerrainParams)
+
+    def __post_init__(self) -> None:
+        for name in ("stride", "step_time", "pos_tol", "ang_tol_deg"):
+            val = getattr(self, name)
+            if not (math.isfinite(val) and val > 0):
+                raise ConfigError(f"{name}: must be a number > 0, got {val!r}")
+        if not (math.isfinite(self.settle_time) and self.settle_time >= 0):
+            raise ConfigError(f"settle_time: must be >= 0, got {self.settle_time!r}")
+        if not (isinstance(self.cycles, int) and self.cycles >= 1):
+            raise ConfigError(f"cycles: must be a whole number >= 1, got {self.cycles!r}")
+
+    def replace(self, **changes) -> "WalkConfig":
+        return dataclasses.replace(self, **changes)
+
+    def with_control(self, **changes) -> "WalkConfig":
+        return self.replace(control=dataclasses.replace(self.control, **changes))
+
+
+def load_walk_config(path: str | Path | None = None) -> WalkConfig:
+    """The default walk configuration, updated from a TOML file."""
+    data: dict[str, Any] = read_toml(path) if path is not None else {}
+    return from_mapping(WalkConfig, data, "config" if path is None else str(path))
+
+
+def terrain_rng(seed: int, run: int | None = None) -> np.random.Generator:
+    """The generator of terrain ``run`` of a study with ``seed`` (or of a single walk).
+
+    ``numpy.random.default_rng([seed, run])``: run ``i``'s terrain depends only on
+    ``(seed, i)``, not on how many runs there are or in which order they finish.
+    """
+    return np.random.default_rng([int(seed)] if run is None else [int(seed), int(run)])
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """One step of a walk."""
+
+    index: int
+    arm: str  # the swinging arm
+    outcome: str
+    reason: str
+    t_start: float
+    t_end: float
+    start: tuple[float, float, float]
+    target: tuple[float, float, float]
+    final_tip_error_m: float
+    final_posture_error_rad: float
+    base_dx: float  # base centre displacement along X over the step [m]
+    base_backward_m: float  # largest backward excursion of the base centre during the step [m]
+
+
+@dataclass
+class WalkResult:
+    """A finished walk: outcome, steps, time series, terrain."""
+
+    config: WalkConfig
+    seed: int
+    run: int | None
+    outcome: Outcome
+    reason: str
+    steps: list[StepRecord]
+    series: TimeSeries
+    terrain: PolylineSurface
+    chains: dict = field(repr=False, default_factory=dict)
+
+    @property
+    def steps_completed(self) -> int:
+        return sum(1 for s in self.steps if s.outcome == Outcome.COMPLETED.value)
+
+    def record(self) -> dict[str, Any]:
+        """The walk's one-row summary (the Monte Carlo table's row)."""
+        s = self.series
+        last = self.steps[-1] if self.steps else None
+        peak_rigid = np.max(np.abs(s.reaction_rigid), axis=0) if len(s) else np.zeros(3)
+        peak_spring = np.max(np.abs(s.reaction_spring), axis=0) if len(s) else np.zeros(3)
+        back = [st.base_backward_m for st in self.steps]
+        dx = [st.base_dx for st in self.steps]
+        return {
+            "run": self.run, "seed": self.seed, "axis": _axis_name(self.config.control.axis),
+            "controller": self.config.control.controller,
+            "outcome": self.outcome.value, "reason": self.reason,
+            "steps_completed": self.steps_completed, "steps_planned": 2 * self.config.cycles,
+            "end_step": last.index if last else -1, "t_end_s": float(s.t[-1]) if len(s) else 0.0,
+            "min_u": float(np.min(s.u)) if len(s) else float("nan"),
+            "min_v": float(np.min(s.v_m)) if len(s) else float("nan"),
+            "min_w": float(np.min(s.w)) if len(s) else float("nan"),
+            "peak_spring_tangential": float(peak_spring[0]), "peak_spring_normal": float(peak_spring[1]),
+            "peak_spring_moment": float(peak_spring[2]),
+            "peak_rigid_tangential": float(peak_rigid[0]), "peak_rigid_normal": float(peak_rigid[1]),
+            "peak_rigid_moment": float(peak_rigid[2]),
+            "peak_axis_reaction": float(np.max(s.reaction_axis)) if len(s) else 0.0,
+            "max_base_backward_m": float(max(back)) if back else 0.0,
+            "mean_base_dx_m": float(np.mean(dx)) if dx else 0.0,
+            "max_final_tip_error_m": float(max((st.final_tip_error_m for st in self.steps
+                                                if st.outcome == Outcome.COMPLETED.value), default=0.0)),
+        }
+
+    def summary(self) -> dict[str, Any]:
+        out = self.record()
+        out["steps"] = [dataclasses.asdict(st) for st in self.steps]
+        out["config"] = to_dict(self.config)
+        return out
+
+    def write(self, out_dir: str | Path, *, figures: bool = True, animation: bool = True) -> Path:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        self.series.write_csv(out / "timeseries.csv")
+        (out / "summary.json").write_text(json.dumps(self.summary(), indent=2) + "\n", encoding="utf-8")
+        if figures or animation:
+            from . import plotting
+
+            if figures:
+                plotting.walk_figures(self, out)
+            if animation:
+                plotting.walk_animation(self, out / "walk.gif")
+        return out
+
+
+def _axis_name(axis) -> str:
+    return axis if isinstance(axis, str) else json.dumps(axis)
+
+
+def _wrap_near(angle: float, ref: float) -> float:
+    """``angle`` shifted by a multiple of 2 pi to lie within pi of ``ref``."""
+    return ref + ((angle - ref + math.pi) % (2.0 * math.pi) - math.pi)
+
+
+def grip_x(terrain: PolylineSurface, x: float, *, min_length: float = 0.002, margin: float = 0.001) -> float:
+    """Where a gripper aiming at ``x`` grips: on a segment at least ``min_length`` long in X.
+
+    The terrain's 1 mm connecting segments are steps up to ~80 deg steep; a
+    gripper does not grip those (our rule). ``x`` on such a segment (or
+    within ``margin`` of a line's end) moves to the nearest point of a
+    line at least ``margin`` from its ends.
+    """
+    xs = np.asarray(terrain.xs)
+    lengths = np.diff(xs)
+    ok = np.flatnonzero(lengths >= min_length)
+    if ok.size == 0:
+        return float(x)
+    lo = xs[ok] + margin
+    hi = xs[ok + 1] - margin
+    cand = np.clip(x, lo, hi)
+    return float(cand[np.argmin(np.abs(cand - x))])
+
+
+def place_robot(robot: Robot, terrain: PolylineSurface, *, start_x: float, phi0: np.ndarray) -> np.ndarray:
+    """Initial configuration ``q`` (chain rooted at arm a), both grippers on the terrain.
+
+    Arm a grips at ``start_x`` along the outward normal. The joints are
+    ``phi0`` corrected by least squares so that arm b's tip sits on the
+    terrain, along the inward normal, at the X that ``phi0`` gives it on a
+    flat floor. Both X are moved off the steep connecting segments
+    (:func:`grip_x`).
+
+    Raises
+    ------
+    SimulationError
+        If no posture puts arm b's gripper on the terrain (residual > 0.1 mm).
+    """
+    chain = dyn.build_chain(robot, root="a")
+    data = chain.create_data()
+    flat_tip = dyn.tip_pose(chain, data, np.concatenate([[0.0, 0.0, math.pi / 2], phi0]))
+    start_x = grip_x(terrain, start_x)
+    x_b = grip_x(terrain, start_x + flat_tip[0])
+    y_a = float(terrain.height(start_x))
+    root = np.array([start_x, y_a, float(terrain.normal_angle(start_x))])
+    target = np.array([x_b, float(terrain.height(x_b)), float(terrain.normal_angle(x_b)) - math.pi])
+    target[2] = _wrap_near(target[2], flat_tip[2] + root[2] - math.pi / 2)
+
+    def residual(phi):
+        x_h = dyn.tip_pose(chain, data, np.concatenate([root, phi]))
+        e = tip_error(target, x_h)
+        return np.concatenate([e * np.array([1.0, 1.0, 0.05]) * 1e3, 1e-3 * (phi - phi0)])
+
+    sol = least_squares(residual, phi0, xtol=1e-14, ftol=1e-14, gtol=1e-14)
+    q = np.concatenate([root, sol.x])
+    err = tip_error(target, dyn.tip_pose(chain, data, q))
+    if np.hypot(err[0], err[1]) > 1e-4 or abs(err[2]) > math.radians(0.1):
+        raise SimulationError(
+            f"initial placement: cannot put arm b's gripper on the terrain at x = {x_b:.3f} m "
+            f"(residual {1000 * np.hypot(err[0], err[1]):.2f} mm, {math.degrees(err[2]):.2f} deg)")
+    # Snap the posture exactly onto the target angle: keep the least-squares joints.
+    return q
+
+
+@single_threaded
+def walk(config: WalkConfig | None = None, *, seed: int = 0, run: int | None = None,
+         terrain: PolylineSurface | None = None) -> WalkResult:
+    """Walk the robot over one random terrain.
+
+    Parameters
+    ----------
+    config : WalkConfig, optional
+    seed, run : int
+        The terrain is ``generate_terrain(config.terrain, terrain_rng(seed, run))``.
+    terrain : PolylineSurface, optional
+        Use this terrain instead.
+
+    Returns
+    -------
+    WalkResult
+        Never raises for a run that goes wrong: a swing with no feasible
+        ellipse ends the walk as ``target_not_reached`` with the reason.
+    """
+    cfg = config or WalkConfig()
+    robot = resolve_robot(cfg.robot)
+    if terrain is None:
+        terrain = generate_terrain(cfg.terrain, terrain_rng(seed, run))
+    if cfg.joints_deg is not None:
+        if len(cfg.joints_deg) != robot.n_joints:
+            raise ConfigError(f"joints_deg: expected {robot.n_joints} angles, got {len(cfg.joints_deg)}")
+        phi0 = np.radians(cfg.joints_deg)
+    elif robot.initial_joints is not None:
+        phi0 = np.array(robot.initial_joints)
+    else:
+        raise ConfigError(f"joints_deg: robot {robot.name!r} has no initial posture; give joints_deg")
+    c = cfg.control
+    controller = make_controller(c.controller, K=c.gains, feedforward=c.feedforward)
+    servo = ComputedTorqueServo(kv=cfg.servo.kv, km=cfg.servo.km, project=cfg.servo.project)
+    grip = make_grip(cfg.grip.model, kp=cfg.grip.kp, kc=cfg.grip.kc)
+    settings = SimSettings(dt=cfg.simulation.dt, max_joint_rate=cfg.simulation.max_joint_rate,
+                           min_w=cfg.simulation.min_w)
+    chains = {"a": dyn.build_chain(robot, root="a"), "b": dyn.build_chain(robot, root="b")}
+    chain = chains["a"]
+    data = chain.create_data()
+    q = place_robot(robot, terrain, start_x=cfg.start_x, phi0=phi0)
+    v = np.zeros(chain.nv)
+    t = 0.0
+    steps: list[StepRecord] = []
+    parts: list[TimeSeries] = []
+    outcome, reason = Outcome.COMPLETED, ""
+    ang_tol = math.radians(cfg.ang_tol_deg)
+    for k in range(2 * cfg.cycles):
+        start = dyn.tip_pose(chain, data, q)
+        try:
+            traj, target = _plan_step(cfg, terrain, start, t)
+        except TrajectoryError as exc:
+            target = np.array([start[0] + cfg.stride, float(terrain.height(start[0] + cfg.stride)), start[2]])
+            outcome, reason = Outcome.TARGET_NOT_REACHED, f"step {k}: no swing trajectory: {exc}"
+            steps.append(_step_record(k, chain, Outcome.TARGET_NOT_REACHED, reason, t, t, start, target, start, None))
+            break
+        t_swing_end = t + cfg.step_time
+
+        def reached(time, x_h, target=target, t_swing_end=t_swing_end):
+            if time < t_swing_end - 1e-12:
+                return False
+            e = tip_error(target, x_h)
+            return bool(np.hypot(e[0], e[1]) <= cfg.pos_tol and abs(e[2]) <= ang_tol)
+
+        tangent = float(terrain.slope_angle(q[0]))
+        phase = simulate_phase(
+            chain, q0=q, v0=v, trajectory=traj, controller=controller, servo=servo, grip=grip, axis=c.axis,
+            tangent_angle=tangent, duration=cfg.step_time + cfg.settle_time, settings=settings, t0=t,
+            stop=reached, step_index=k,
+        )
+        parts.append(phase.series)
+        x_end = phase.series.x_h[-1] if len(phase.series) else start
+        if phase.outcome != Outcome.COMPLETED:
+            outcome, reason = phase.outcome, f"step {k}: {phase.reason}"
+        elif not phase.reached:
+            e = tip_error(target, x_end)
+            outcome = Outcome.TARGET_NOT_REACHED
+            reason = (f"step {k}: tip {1000 * np.hypot(e[0], e[1]):.2f} mm / {math.degrees(abs(e[2])):.2f} deg "
+                      f"from the target {cfg.settle_time:g} s after the swing")
+        steps.append(_step_record(k, chain, outcome if outcome != Outcome.COMPLETED else Outcome.COMPLETED,
+                                  reason if outcome != Outcome.COMPLETED else "", t, phase.t_end, start, target,
+                                  x_end, phase.series))
+        if outcome != Outcome.COMPLETED:
+            break
+        # grip with the idling gripper, release the supporting one: re-root.
+        q = dyn.reroot_configuration(chain, data, phase.q)
+        v = np.zeros(chain.nv)  # phases 1-2 end at rest
+        chain = chains[chain.idle]
+        data = chain.create_data()
+        t = phase.t_end + settings.dt
+    series = TimeSeries.concatenate(parts) if parts else TimeSeries.empty(0, robot.n_joints)
+    return WalkResult(config=cfg, seed=seed, run=run, outcome=outcome, reason=reason, steps=steps,
+                      series=series, terrain=terrain, chains=chains)
+
+
+#: Offsets [m] from the nominal target X tried in turn when no ellipse reaches it.
+TARGET_SEARCH = (0.0, -0.002, 0.002, -0.004, 0.004, -0.006, 0.006, -0.008, 0.008)
+
+
+def _plan_step(cfg: WalkConfig, terrain: PolylineSurface, start: np.ndarray, t: float):
+    """Target and swing of one step: the nominal target, or the nearest one an ellipse reaches.
+
+    Our rule: when no ellipse reaches the nominal target (a step next to it
+    can block the arrival along its normal), the gripper aims at the nearest
+    grippable point up to 8 mm before or after it (:data:`TARGET_SEARCH`).
+    """
+    tcfg = cfg.trajectory
+    first_error = None
+    tried = set()
+    for offset in TARGET_SEARCH:
+        x_t = grip_x(terrain, start[0] + cfg.stride + offset)
+        if round(x_t, 9) in tried:
+            continue
+        tried.add(round(x_t, 9))
+        target = np.array([x_t, float(terrain.height(x_t)), 0.0])
+        target[2] = _wrap_near(float(terrain.normal_angle(x_t)) - math.pi, start[2])
+        try:
+            traj = plan_swing(
+                start_pose=start, target_pose=target, depart_angle=start[2] + math.pi, arrive_angle=target[2],
+                duration=cfg.step_time, surface=terrain, t0=t, eps0=math.radians(tcfg.eps0_deg),
+                epsd=math.radians(tcfg.epsd_deg), clearance=tcfg.clearance,
+            )
+            return traj, target
+        except TrajectoryError as exc:
+            first_error = first_error or exc
+    raise TrajectoryError(f"{first_error} (also at every target within 8 mm)")
+
+
+def _step_record(k, chain, outcome, reason, t0, t1, start, target, x_end, series) -> StepRecord:
+    e = tip_error(target, x_end)
+    if series is not None and len(series):
+        bx = series.p_base[:, 0]
+        base_dx, backward = float(bx[-1] - bx[0]), float(max(0.0, bx[0] - np.min(bx)))
+    else:
+        base_dx, backward = 0.0, 0.0
+    return StepRecord(
+        index=k, arm=chain.idle, outcome=outcome.value, reason=reason, t_start=float(t0), t_end=float(t1),
+        start=tuple(float(x) for x in start), target=tuple(float(x) for x in target),
+        final_tip_error_m=float(np.hypot(e[0], e[1])), final_posture_error_rad=float(abs(e[2])),
+        base_dx=base_dx, base_backward_m=backward,
+    )

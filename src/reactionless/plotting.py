@@ -1,0 +1,305 @@
+"""Figures (matplotlib). Compute modules never import this one.
+
+Every ``plot_*`` function takes ``ax=`` (a new figure when None) and returns
+the axes it drew on. ``experiment_figures`` writes the experiment's PNGs.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from . import dynamics as dyn
+
+__all__ = [
+    "plot_robot",
+    "plot_motion_sequence",
+    "plot_reactions",
+    "plot_tip_path",
+    "plot_posture",
+    "plot_manipulability",
+    "plot_surface",
+    "experiment_figures",
+]
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _axes(ax, **kw):
+    if ax is None:
+        plt = _plt()
+        _, ax = plt.subplots(**kw)
+    return ax
+
+
+def plot_robot(chain: dyn.ChainModel, q: np.ndarray, *, ax=None, color="C0", alpha=1.0, lw=2.0, data=None):
+    """Draw the chain at configuration ``q`` as a stick figure (grip point marked)."""
+    ax = _axes(ax)
+    data = data or chain.create_data()
+    pts = dyn.body_positions(chain, data, q)
+    ax.plot(pts[:, 0], pts[:, 1], "-", color=color, alpha=alpha, lw=lw)
+    ax.plot(pts[1:-1, 0], pts[1:-1, 1], "o", color=color, alpha=alpha, ms=3)
+    ax.plot(pts[0, 0], pts[0, 1], "s", color="k", alpha=alpha, ms=5)
+    ax.plot(pts[-1, 0], pts[-1, 1], "^", color=color, alpha=alpha, ms=5)
+    return ax
+
+
+def plot_surface(surface, *, x_range=None, ax=None, color="0.4", label="surface"):
+    """Draw a :class:`reactionless.surface.PolylineSurface` (filled below)."""
+    ax = _axes(ax)
+    xs, ys = np.asarray(surface.xs), np.asarray(surface.ys)
+    if x_range is not None:
+        lo, hi = x_range
+        grid = np.concatenate([[lo], xs[(xs > lo) & (xs < hi)], [hi]])
+        xs, ys = grid, surface.height(grid)
+    ax.plot(xs, ys, "-", color=color, lw=1.0, label=label)
+    ax.fill_between(xs, ys, np.min(ys) - 0.02, color=color, alpha=0.15, lw=0)
+    return ax
+
+
+def plot_motion_sequence(chain, series, *, frames: int = 7, ax=None, trajectory=None, surface=None, title=None):
+    """Robot drawn at ``frames`` evenly spaced samples, early faint to late dark (paper Figs. 5, 8, 11)."""
+    ax = _axes(ax, figsize=(6, 6))
+    data = chain.create_data()
+    idx = np.linspace(0, len(series) - 1, frames).round().astype(int)
+    for k, i in enumerate(idx):
+        plot_robot(chain, series.q[i], ax=ax, color=_plt().cm.viridis(k / max(frames - 1, 1)),
+                   alpha=0.35 + 0.65 * k / max(frames - 1, 1), data=data)
+    if trajectory is not None:
+        pts = trajectory.ellipse.sample(200)
+        ax.plot(pts[:, 0], pts[:, 1], "--", color="C3", lw=1.0, label="desired ellipse")
+    if surface is not None:
+        xmin, xmax = ax.get_xlim()
+        plot_surface(surface, ax=ax, x_range=(xmin, xmax))
+    ax.plot(series.x_h[:, 0], series.x_h[:, 1], "-", color="C1", lw=1.0, label="tip path")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("I_x [m]")
+    ax.set_ylabel("I_y [m]")
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(title or f"Motion sequence ({frames} frames, t = {series.t[0]:.0f} to {series.t[-1]:.0f} s)")
+    return ax
+
+
+def plot_reactions(series, *, ax=None, which: str = "rigid", title=None, label_prefix=""):
+    """Reactions on the supporting gripper in the surface frame against time (paper Figs. 6, 9, 12)."""
+    ax = _axes(ax, figsize=(7, 4))
+    arr = series.reaction_rigid if which == "rigid" else series.reaction_spring
+    names = ("tangential F_t [N]", "normal F_n [N]", "moment M [N m]")
+    for i, name in enumerate(names):
+        ax.plot(series.t, arr[:, i], lw=1.0, label=label_prefix + name)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("reaction")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    kind = "rigid-grip reaction (inverse dynamics)" if which == "rigid" else "spring-damper force (eq. 24)"
+    ax.set_title(title or f"Reaction on the supporting gripper: {kind}")
+    return ax
+
+
+def plot_tip_path(series, trajectory, *, ax=None, title=None):
+    """Tip path over the desired ellipse (paper Fig. 7a)."""
+    ax = _axes(ax, figsize=(5, 5))
+    pts = trajectory.ellipse.sample(300)
+    ax.plot(pts[:, 0], pts[:, 1], "--", color="C3", lw=1.5, label="desired ellipse arc")
+    ax.plot(series.x_d[:, 0], series.x_d[:, 1], ":", color="C2", lw=1.0, label="desired x_d(t)")
+    ax.plot(series.x_h[:, 0], series.x_h[:, 1], "-", color="C0", lw=1.2, label="tip x_h(t)")
+    ax.plot(*series.x_h[0, :2], "o", color="k", label="start")
+    ax.plot(*pts[-1], "x", color="C3", ms=8, label="target")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("I_x [m]")
+    ax.set_ylabel("I_y [m]")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(title or "Tip position")
+    return ax
+
+
+def plot_posture(series, *, ax=None, title=None):
+    """Tip posture angle gamma and its desired value against time (paper Fig. 7b)."""
+    ax = _axes(ax, figsize=(7, 3.5))
+    ax.plot(series.t, np.degrees(series.x_d[:, 2]), "--", color="C3", label="desired")
+    ax.plot(series.t, np.degrees(series.x_h[:, 2]), "-", color="C0", label="tip")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("tip posture gamma [deg]")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(title or "Tip posture")
+    return ax
+
+
+def plot_manipulability(series, *, ax=None, title=None):
+    """Manipulability measures u, v, w against time (paper Figs. 10, 13), log scale."""
+    ax = _axes(ax, figsize=(7, 3.5))
+    for arr, name in ((series.u, "u (constraint)"), (series.v_m, "v (tip)"), (series.w, "w (algorithmic)")):
+        ax.semilogy(series.t, np.maximum(arr, 1e-12), lw=1.0, label=name)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("manipulability")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(title or "Manipulability measures")
+    return ax
+
+
+def _save(ax, path: Path) -> Path:
+    fig = ax.figure
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    _plt().close(fig)
+    return path
+
+
+def experiment_figures(result, out_dir) -> list[Path]:
+    """Write the experiment's figures (paper Figs. 5-7, plus u, v, w) into ``out_dir``."""
+    out = Path(out_dir)
+    tag = "RNS" if result.reactionless else "no RNS"
+    s = result.series
+    paths = [
+        _save(plot_motion_sequence(result.chain, s, trajectory=result.trajectory, surface=result.surface,
+                                   title=f"Motion sequence, {tag}"), out / "motion_sequence.png"),
+        _save(plot_reactions(s, title=f"Rigid-grip reaction on the supporting gripper, {tag}"), out / "reactions.png"),
+        _save(plot_tip_path(s, result.trajectory, title=f"Tip position, {tag}"), out / "tip_path.png"),
+        _save(plot_posture(s, title=f"Tip posture, {tag}"), out / "posture.png"),
+        _save(plot_manipulability(s, title=f"Manipulability, {tag}"), out / "manipulability.png"),
+    ]
+    if result.config.grip.model == "spring":
+        paths.append(_save(plot_reactions(s, which="spring", title=f"Spring-damper force, {tag}"),
+                           out / "reactions_spring.png"))
+    return paths
+
+
+def _walk_chain_and_q(result, i):
+    root = "a" if result.series.root[i] == 0 else "b"
+    return result.chains[root], result.series.q[i]
+
+
+def plot_walk_sequence(result, *, frames_per_step: int = 1, ax=None, title=None):
+    """The robot at the start of every step and at the end, over the terrain (paper Figs. 8, 11)."""
+    ax = _axes(ax, figsize=(10, 4))
+    s = result.series
+    starts = [int(np.flatnonzero(s.step == k)[0]) for k in np.unique(s.step)] + [len(s) - 1]
+    datas = {}
+    for j, i in enumerate(starts):
+        chain, q = _walk_chain_and_q(result, i)
+        data = datas.setdefault(chain.root, chain.create_data())
+        plot_robot(chain, q, ax=ax, color=_plt().cm.viridis(j / max(len(starts) - 1, 1)), data=data, lw=1.5)
+    for j, k in enumerate(np.unique(s.step)):
+        m = s.step == k
+        ax.plot(s.x_h[m, 0], s.x_h[m, 1], "-", color="C1", lw=0.8, label="idling tip path" if j == 0 else None)
+    ax.plot(s.p_base[:, 0], s.p_base[:, 1], "-", color="C3", lw=0.8, label="base centre")
+    xmin, xmax = ax.get_xlim()
+    plot_surface(result.terrain, ax=ax, x_range=(xmin, xmax))
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("X [m]")
+    ax.set_ylabel("Y [m]")
+    ax.legend(loc="upper right", fontsize=8)
+    rec = result.record()
+    ax.set_title(title or f"Walk, axis {rec['axis']}, seed {result.seed}: {rec['outcome']} "
+                          f"after {rec['steps_completed']} of {rec['steps_planned']} steps")
+    return ax
+
+
+def walk_figures(result, out_dir) -> list[Path]:
+    """Write a walk's figures (paper Figs. 8-13 for one terrain)."""
+    out = Path(out_dir)
+    s = result.series
+    axis = result.record()["axis"]
+    paths = [_save(plot_walk_sequence(result), out / "motion_sequence.png")]
+    if len(s):
+        paths.append(_save(plot_reactions(s, which="spring", title=f"Spring-damper reaction (eq. 24), axis {axis}"),
+                           out / "reactions.png"))
+        paths.append(_save(plot_reactions(s, which="rigid", title=f"Rigid-grip reaction, axis {axis}"),
+                           out / "reactions_rigid.png"))
+        paths.append(_save(plot_manipulability(s, title=f"Manipulability, axis {axis}"), out / "manipulability.png"))
+    from .surface import PolylineSurface  # noqa: F401  (terrain plot)
+
+    ax = plot_surface(result.terrain, x_range=(float(result.terrain.xs[0]), float(result.terrain.xs[-1])))
+    ax.set_title(f"Terrain, seed {result.seed}")
+    ax.set_xlabel("X [m]")
+    ax.set_ylabel("Y [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    paths.append(_save(ax, out / "terrain.png"))
+    return paths
+
+
+def walk_animation(result, path, *, fps: int = 15, speed: float = 8.0) -> Path | None:
+    """An animated GIF of the walk (Pillow writer), ``speed`` times real time."""
+    plt = _plt()
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    s = result.series
+    if len(s) < 2:
+        return None
+    dt_frame = speed / fps
+    times = np.arange(s.t[0], s.t[-1], dt_frame)
+    idx = np.searchsorted(s.t, times).clip(0, len(s) - 1)
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    pad = 0.08
+    x_lo, x_hi = np.min(s.p_base[:, 0]) - 0.25, np.max(s.x_h[:, 0]) + pad
+    plot_surface(result.terrain, ax=ax, x_range=(x_lo, x_hi))
+    ax.set_xlim(x_lo, x_hi)
+    ylo = float(np.min(result.terrain.height(np.linspace(x_lo, x_hi, 50)))) - 0.03
+    ax.set_ylim(ylo, ylo + 0.28)
+    ax.set_aspect("equal")
+    (line,) = ax.plot([], [], "-o", color="C0", lw=2, ms=3)
+    title = ax.set_title("")
+    datas = {r: result.chains[r].create_data() for r in result.chains}
+
+    def draw(j):
+        i = idx[j]
+        chain, q = _walk_chain_and_q(result, i)
+        pts = dyn.body_positions(chain, datas[chain.root], q)
+        line.set_data(pts[:, 0], pts[:, 1])
+        title.set_text(f"t = {s.t[i]:5.1f} s, step {s.step[i]}, w = {s.w[i]:.2e}")
+        return line, title
+
+    anim = FuncAnimation(fig, draw, frames=len(idx), blit=False)
+    anim.save(str(path), writer=PillowWriter(fps=fps))
+    plt.close(fig)
+    return Path(path)
+
+
+def experiment_comparison(without, with_rns, path) -> Path:
+    """Paper Fig. 6: reactions without (a) and with (b) reactionless control, same scale."""
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4), sharey=True)
+    plot_reactions(without.series, ax=axes[0], title="(a) without reactionless control")
+    plot_reactions(with_rns.series, ax=axes[1], title="(b) with reactionless control")
+    fig.suptitle("Rigid-grip reaction on the supporting gripper (surface frame; tangential = reactionless axis)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def study_outcomes(counts: dict, paper: dict, path) -> Path:
+    """Bar chart of a study's outcome counts per axis, with the paper's divergence counts."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    axes_names = list(counts)
+    cats = ("completed", "diverged", "target_not_reached")
+    width = 0.2
+    x = np.arange(len(axes_names))
+    for j, cat in enumerate(cats):
+        vals = [counts[a].get(cat, 0) for a in axes_names]
+        bars = ax.bar(x + (j - 1) * width, vals, width, label=f"ours: {cat.replace('_', ' ')}")
+        ax.bar_label(bars, fontsize=8)
+    pv = [paper.get(a, {}).get("diverged", np.nan) for a in axes_names]
+    bars = ax.bar(x + 2 * width, pv, width, color="0.6", hatch="//", label="paper: diverged")
+    ax.bar_label(bars, fontsize=8)
+    ax.set_xticks(x + 0.5 * width, [f"axis {a}" for a in axes_names])
+    ax.set_ylabel("terrains")
+    ax.legend(fontsize=8)
+    ax.set_title("Outcomes of the rough-terrain study")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)

@@ -1,0 +1,389 @@
+"""Time integration of one swing phase: controller, servo, plant, RK4, outcome checks.
+
+The loop, at every sample ``t_k = t0 + k dt``:
+
+1. the dynamics at the current state (:func:`reactionless.dynamics.compute_terms`);
+2. the desired tip pose ``x_d(t_k)`` from the swing trajectory;
+3. the controller's desired joint rates (eq. 13 or another law);
+4. the servo's torque (eq. 2), held constant over the step (zero-order hold);
+5. the sample is logged (state, torque, reactions, tip, u, v, w);
+6. outcome checks: a non-finite state, a joint rate (measured or commanded)
+   beyond the limit, ``w`` below a floor, a joint limit, ends the phase as
+   *diverged* with its reason; nothing non-finite is ever logged;
+7. one fixed-step classical Runge-Kutta (RK4) step of the plant.
+
+Two plants, by grip model: a rigidly held gripper (state ``phi, phid``,
+Pinocchio's ABA on the fixed-root model) or the spring-damper of eq. 24
+(state ``x_s, phi, xd_s, phid``, ABA with the spring's wrench on the root).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from . import dynamics as dyn
+from ._threads import single_threaded
+from .control import ComputedTorqueServo, ControlInput, Controller, selection_matrix, surface_rotation
+from .dynamics import NX, ChainModel
+from .errors import ConfigError, SimulationError
+from .reaction import RigidGrip, SpringDamperGrip
+
+__all__ = ["Outcome", "SimSettings", "TimeSeries", "PhaseResult", "simulate_phase", "rk4_step"]
+
+
+class Outcome(str, enum.Enum):
+    """How a run ended."""
+
+    COMPLETED = "completed"
+    DIVERGED = "diverged"
+    TARGET_NOT_REACHED = "target_not_reached"
+
+
+@dataclass(frozen=True)
+class SimSettings:
+    """Integrator and outcome-check settings.
+
+    Parameters
+    ----------
+    dt : float
+        Fixed RK4 step and control period [s] (default 1 ms).
+    max_joint_rate : float
+        A measured or commanded joint rate above this [rad/s] ends the run as
+        diverged (default 2 pi rad/s: one turn a second, ~100 times the
+        rates of a normal swing).
+    min_w : float
+        A ``w`` below this ends the run as diverged (default 0: no floor).
+    check_joint_limits : bool
+        End the run when a joint leaves the robot's limits (if it has any).
+    """
+
+    dt: float = 1e-3
+    max_joint_rate: float = 2.0 * math.pi
+    min_w: float = 0.0
+    check_joint_limits: bool = True
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.dt, (int, float)) and math.isfinite(self.dt) and 0 < self.dt <= 0.1):
+            raise ConfigError(f"simulation.dt: expected a step in (0, 0.1] s, got {self.dt!r}")
+        if not (isinstance(self.max_joint_rate, (int, float)) and self.max_joint_rate > 0):
+            raise ConfigError(f"simulation.max_joint_rate: expected a number > 0, got {self.max_joint_rate!r}")
+        if not (isinstance(self.min_w, (int, float)) and self.min_w >= 0):
+            raise ConfigError(f"simulation.min_w: expected a number >= 0, got {self.min_w!r}")
+
+
+@dataclass
+class TimeSeries:
+    """Sampled signals of one phase (or of a whole walk, concatenated).
+
+    All arrays have the sample count ``N`` as first dimension. World
+    quantities are in world components; reactions in the surface frame
+    (tangential, normal, moment). ``F_spring`` is all zeros with a rigid grip.
+    """
+
+    t: np.ndarray
+    q: np.ndarray  # (N, 3 + n): x_s (x, y, theta) then phi
+    v: np.ndarray  # (N, 3 + n)
+    tau: np.ndarray  # (N, n)
+    phid_d: np.ndarray  # (N, n)
+    reaction_rigid: np.ndarray  # (N, 3) rigid-grip reaction, surface frame
+    reaction_spring: np.ndarray  # (N, 3) spring-damper force, surface frame
+    reaction_axis: np.ndarray  # (N,) rigid-grip reaction along the reactionless direction(s) (norm)
+    x_h: np.ndarray  # (N, 3)
+    x_d: np.ndarray  # (N, 3)
+    p_base: np.ndarray  # (N, 2) centre of the base
+    u: np.ndarray
+    v_m: np.ndarray
+    w: np.ndarray
+    root: np.ndarray  # (N,) 0 while arm a supports, 1 while arm b supports
+    step: np.ndarray  # (N,) step index
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    @classmethod
+    def empty(cls, N: int, n: int) -> "TimeSeries":
+        z = lambda *shape: np.zeros(shape)  # noqa: E731
+        return cls(
+            t=z(N), q=z(N, NX + n), v=z(N, NX + n), tau=z(N, n), phid_d=z(N, n), reaction_rigid=z(N, 3),
+            reaction_spring=z(N, 3), reaction_axis=z(N), x_h=z(N, 3), x_d=z(N, 3), p_base=z(N, 2), u=z(N), v_m=z(N), w=z(N),
+            root=np.zeros(N, dtype=int), step=np.zeros(N, dtype=int),
+        )
+
+    def truncated(self, N: int) -> "TimeSeries":
+        return TimeSeries(**{k: getattr(self, k)[:N].copy() for k in self.__dataclass_fields__})
+
+    @classmethod
+    def concatenate(cls, parts: list["TimeSeries"]) -> "TimeSeries":
+        return cls(**{k: np.concatenate([getattr(p, k) for p in parts]) for k in cls.__dataclass_fields__})
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """Flat named columns, in the order of ``timeseries.csv``."""
+        n = self.tau.shape[1]
+        cols: dict[str, np.ndarray] = {"t": self.t, "step": self.step, "support": self.root}
+        for i, name in enumerate(("xs_x", "xs_y", "xs_theta")):
+            cols[name] = self.q[:, i]
+        for j in range(n):
+            cols[f"phi_{j + 1}"] = self.q[:, NX + j]
+        for j in range(n):
+            cols[f"phid_{j + 1}"] = self.v[:, NX + j]
+        for j in range(n):
+            cols[f"phid_d_{j + 1}"] = self.phid_d[:, j]
+        for j in range(n):
+            cols[f"tau_{j + 1}"] = self.tau[:, j]
+        for i, name in enumerate(("tangential", "normal", "moment")):
+            cols[f"reaction_{name}"] = self.reaction_rigid[:, i]
+        for i, name in enumerate(("tangential", "normal", "moment")):
+            cols[f"spring_{name}"] = self.reaction_spring[:, i]
+        cols["reaction_axis"] = self.reaction_axis
+        for i, name in enumerate(("x", "y", "gamma")):
+            cols[f"tip_{name}"] = self.x_h[:, i]
+        for i, name in enumerate(("x", "y", "gamma")):
+            cols[f"des_{name}"] = self.x_d[:, i]
+        cols["base_x"], cols["base_y"] = self.p_base[:, 0], self.p_base[:, 1]
+        cols["u"], cols["v"], cols["w"] = self.u, self.v_m, self.w
+        return cols
+
+    def write_csv(self, path) -> None:
+        """Write one row per sample, with a header (see :meth:`columns`)."""
+        cols = self.columns()
+        data = np.column_stack([np.asarray(c, dtype=float) for c in cols.values()]) if len(self) else np.zeros((0, len(cols)))
+        np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.10g")
+
+
+@dataclass
+class PhaseResult:
+    """Result of :func:`simulate_phase`.
+
+    ``outcome`` and ``reason`` say how it ended; ``q``, ``v`` the final state
+    (full coordinates of ``chain``, also for a rigid grip); ``series`` the log.
+    """
+
+    outcome: Outcome
+    reason: str
+    series: TimeSeries
+    q: np.ndarray
+    v: np.ndarray
+    t_end: float
+    reached: bool = False
+    info: dict = field(default_factory=dict)
+
+
+def rk4_step(f: Callable[[np.ndarray], np.ndarray], y: np.ndarray, dt: float) -> np.ndarray:
+    """One classical fourth-order Runge-Kutta step of ``y' = f(y)``."""
+    k1 = f(y)
+    k2 = f(y + 0.5 * dt * k1)
+    k3 = f(y + 0.5 * dt * k2)
+    k4 = f(y + dt * k3)
+    return y + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+class _RigidPlant:
+    """Joints only; the supporting gripper held at ``root_pose``."""
+
+    def __init__(self, chain: ChainModel, root_pose: np.ndarray):
+        self.chain = chain
+        self.fixed = dyn.fix_root(chain, root_pose)
+        self.fdata = self.fixed.create_data()
+        self.root_pose = np.array(root_pose, dtype=float)
+        self.n = chain.n
+
+    def state(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return np.concatenate([q[NX:], v[NX:]])
+
+    def full(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n = self.n
+        return np.concatenate([self.root_pose, y[:n]]), np.concatenate([np.zeros(NX), y[n:]])
+
+    def spring_force(self, q, v) -> None:
+        return None
+
+    def accel(self, q, v, tau, F_s) -> np.ndarray:
+        return dyn.forward_dynamics_fixed(self.fixed, self.fdata, q[NX:], v[NX:], tau)
+
+    def derivative(self, tau: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+        n, fixed, fdata = self.n, self.fixed, self.fdata
+
+        def f(y: np.ndarray) -> np.ndarray:
+            return np.concatenate([y[n:], dyn.forward_dynamics_fixed(fixed, fdata, y[:n], y[n:], tau)])
+
+        return f
+
+
+class _SpringPlant:
+    """The whole chain, the supporting gripper on the spring-damper of eq. 24."""
+
+    def __init__(self, chain: ChainModel, grip: SpringDamperGrip, anchor: np.ndarray):
+        self.chain = chain
+        self.data = chain.create_data()
+        self.grip = grip
+        self.anchor = np.array(anchor, dtype=float)
+        self.nv = chain.nv
+        self.fext = dyn.external_forces(chain)
+
+    def state(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return np.concatenate([q, v])
+
+    def full(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return y[: self.nv], y[self.nv:]
+
+    def spring_force(self, q, v) -> np.ndarray:
+        return self.grip.force(q[:NX], v[:NX], self.anchor)
+
+    def accel(self, q, v, tau, F_s) -> np.ndarray:
+        return dyn.forward_dynamics(self.chain, self.data, q, v, tau, F_s, fext=self.fext)[NX:]
+
+    def derivative(self, tau: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+        nv, chain, data, grip, anchor, fext = self.nv, self.chain, self.data, self.grip, self.anchor, self.fext
+
+        def f(y: np.ndarray) -> np.ndarray:
+            q, v = y[:nv], y[nv:]
+            F_s = grip.force(q[:NX], v[:NX], anchor)
+            return np.concatenate([v, dyn.forward_dynamics(chain, data, q, v, tau, F_s, fext=fext)])
+
+        return f
+
+
+@single_threaded
+def simulate_phase(
+    chain: ChainModel,
+    *,
+    q0: np.ndarray,
+    v0: np.ndarray,
+    trajectory,
+    controller: Controller,
+    servo: ComputedTorqueServo,
+    grip: RigidGrip | SpringDamperGrip,
+    axis,
+    tangent_angle: float,
+    duration: float,
+    settings: SimSettings = SimSettings(),
+    t0: float = 0.0,
+    anchor: np.ndarray | None = None,
+    stop: Callable[[float, np.ndarray], bool] | None = None,
+    step_index: int = 0,
+) -> PhaseResult:
+    """Simulate one swing of the idling arm.
+
+    Parameters
+    ----------
+    chain : ChainModel
+        The robot rooted at the supporting gripper.
+    q0, v0 : (3 + n,)
+        Initial state (with a rigid grip the root pose is held at ``q0[:3]``
+        and ``v0[:3]`` must be zero).
+    trajectory
+        Object with ``desired(t) -> (3,)`` and ``desired_velocity(t) -> (3,)``
+        (e.g. :class:`reactionless.trajectory.SwingTrajectory`).
+    controller : Controller
+    servo : ComputedTorqueServo
+    grip : RigidGrip or SpringDamperGrip
+    axis
+        Reactionless direction(s), see :func:`reactionless.control.axis_rows`.
+    tangent_angle : float
+        Angle of the gripped surface's tangent [rad] (fixes the surface frame).
+    duration : float
+        Longest simulated time of the phase [s].
+    anchor : (3,), optional
+        Grip point pose for the spring (default ``q0[:3]``).
+    stop : callable, optional
+        ``stop(t, x_h) -> bool``, checked at every sample; True ends the
+        phase as completed with ``reached=True``.
+
+    Returns
+    -------
+    PhaseResult
+    """
+    q0 = np.array(q0, dtype=float)
+    v0 = np.array(v0, dtype=float)
+    if q0.shape != (chain.nv,) or v0.shape != (chain.nv,):
+        raise SimulationError(f"initial state: expected q0 and v0 of size {chain.nv}")
+    if not (np.all(np.isfinite(q0)) and np.all(np.isfinite(v0))):
+        raise SimulationError("initial state: not finite")
+    if isinstance(grip, RigidGrip):
+        if np.any(v0[:NX] != 0.0):
+            raise SimulationError("initial state: a rigidly held gripper cannot move (v0[:3] must be 0)")
+        plant = _RigidPlant(chain, q0[:NX])
+    else:
+        plant = _SpringPlant(chain, grip, q0[:NX] if anchor is None else anchor)
+    data = chain.create_data()
+    dt = settings.dt
+    N = int(round(duration / dt))
+    S = selection_matrix(axis, tangent_angle)
+    T = surface_rotation(tangent_angle)
+    limits = chain.joint_limits() if settings.check_joint_limits else None
+    log = TimeSeries.empty(N + 1, chain.n)
+    root_flag = 0 if chain.root == "a" else 1
+    y = plant.state(q0, v0)
+    outcome, reason, reached = Outcome.COMPLETED, "", False
+    k_logged = 0
+    for k in range(N + 1):
+        t = t0 + k * dt
+        q, v = plant.full(y)
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+            outcome, reason = Outcome.DIVERGED, f"non-finite state at t = {t:.3f} s"
+            break
+        terms = dyn.compute_terms(chain, data, q, v)
+        x_d = np.asarray(trajectory.desired(t), dtype=float)
+        xd_d = np.asarray(trajectory.desired_velocity(t), dtype=float)
+        inp = ControlInput(terms=terms, S=S, x_d=x_d, xd_d=xd_d, phid=v[NX:], t=t)
+        out = controller(inp)
+        F_s = plant.spring_force(q, v)
+        phidd_c = servo.acceleration(inp, out, reactionless=controller.reactionless)
+        tau = servo.torque(terms, phidd_c, F_s)
+        if not (np.all(np.isfinite(tau)) and np.all(np.isfinite(out.phid_d))):
+            outcome, reason = Outcome.DIVERGED, f"non-finite control at t = {t:.3f} s (w = {out.w:.3g})"
+            break
+        phidd = plant.accel(q, v, tau, F_s)
+        F_rigid = terms.H_sm @ phidd + terms.c_s
+        # log the sample
+        log.t[k] = t
+        log.q[k], log.v[k], log.tau[k], log.phid_d[k] = q, v, tau, out.phid_d
+        log.reaction_rigid[k] = T @ F_rigid
+        if F_s is not None:
+            log.reaction_spring[k] = T @ F_s
+        log.reaction_axis[k] = np.linalg.norm(S @ F_rigid) if S.shape[0] else 0.0
+        log.x_h[k], log.x_d[k], log.p_base[k] = terms.x_h, x_d, terms.p_base
+        log.u[k], log.v_m[k], log.w[k] = out.u, out.v, out.w
+        log.root[k], log.step[k] = root_flag, step_index
+        k_logged = k + 1
+        # outcome checks
+        rate = float(np.max(np.abs(v[NX:])))
+        cmd = float(np.max(np.abs(out.phid_d)))
+        if rate > settings.max_joint_rate:
+            outcome, reason = Outcome.DIVERGED, (
+                f"joint rate {rate:.3g} rad/s beyond the limit {settings.max_joint_rate:.3g} at t = {t:.3f} s (w = {out.w:.3g})")
+            break
+        if cmd > settings.max_joint_rate:
+            outcome, reason = Outcome.DIVERGED, (
+                f"commanded joint rate {cmd:.3g} rad/s beyond the limit {settings.max_joint_rate:.3g} "
+                f"at t = {t:.3f} s (w = {out.w:.3g})")
+            break
+        if out.w < settings.min_w:
+            outcome, reason = Outcome.DIVERGED, f"w = {out.w:.3g} below the floor {settings.min_w:.3g} at t = {t:.3f} s"
+            break
+        if limits is not None:
+            phi = q[NX:]
+            bad = np.flatnonzero((phi < limits[:, 0]) | (phi > limits[:, 1]))
+            if bad.size:
+                j = int(bad[0])
+                outcome, reason = Outcome.DIVERGED, (
+                    f"joint {j + 1} at {math.degrees(phi[j]):.1f} deg outside its limits at t = {t:.3f} s")
+                break
+        if stop is not None and stop(t, terms.x_h):
+            reached = True
+            break
+        if k == N:
+            break
+        y = rk4_step(plant.derivative(tau), y, dt)
+    series = log.truncated(k_logged)
+    if k_logged:
+        q_end, v_end = series.q[-1].copy(), series.v[-1].copy()
+        t_end = float(series.t[-1])
+    else:
+        q_end, v_end, t_end = q0, v0, t0
+    return PhaseResult(outcome=outcome, reason=reason, series=series, q=q_end, v=v_end, t_end=t_end, reached=reached)

@@ -1,0 +1,229 @@
+"""Monte Carlo studies: many walks over independent seeded terrains.
+
+Run ``i`` of a study with ``seed`` walks the terrain
+``terrain_rng(seed, i)``: it does not depend on how many runs there are or
+on the order in which they finish. Runs go to a ``dask.distributed``
+cluster (an in-process ``LocalCluster`` of worker processes by default, or
+an existing scheduler by address), or run serially in this process.
+
+Each finished run is written at once to ``DIR/runs/run_NNNN.json``; a study
+started again with the same settings and folder loads those and runs only
+the missing ones. A folder holding a study with other settings is refused.
+At the end ``DIR/summary.json`` (counts by outcome, the settings) and
+``DIR/runs.csv`` (one row per run) are written.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import os
+import sys
+import time
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Iterable
+
+from .config import to_dict
+from .errors import ConfigError
+from .gait import WalkConfig, walk
+
+__all__ = ["StudyResult", "run_study", "run_one", "study_key"]
+
+
+def run_one(config: WalkConfig, seed: int, run: int) -> dict[str, Any]:
+    """Walk terrain ``run`` of the study ``seed`` and return its table row."""
+    return walk(config, seed=seed, run=run).record()
+
+
+def study_key(config: WalkConfig, seed: int) -> str:
+    """A digest of everything that determines a study's runs (config and seed)."""
+    blob = json.dumps({"config": to_dict(config), "seed": seed}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+@dataclass
+class StudyResult:
+    """A finished study: its rows (sorted by run), settings and wall time."""
+
+    config: WalkConfig
+    seed: int
+    rows: list[dict[str, Any]]
+    wall_s: float
+    computed: int  # runs computed in this call (the rest were loaded)
+
+    def outcomes(self) -> dict[str, int]:
+        counts = Counter(r["outcome"] for r in self.rows)
+        return {k: counts.get(k, 0) for k in ("completed", "diverged", "target_not_reached")} | {
+            k: v for k, v in counts.items() if k not in ("completed", "diverged", "target_not_reached")}
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "runs": len(self.rows),
+            "outcomes": self.outcomes(),
+            "seed": self.seed,
+            "axis": self.rows[0]["axis"] if self.rows else None,
+            "wall_s": self.wall_s,
+            "computed_this_call": self.computed,
+            "study_key": study_key(self.config, self.seed),
+            "settings": to_dict(self.config),
+        }
+
+
+def _run_path(out: Path, i: int) -> Path:
+    return out / "runs" / f"run_{i:04d}.json"
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def _prepare(out: Path, key: str, config: WalkConfig, seed: int) -> None:
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    meta = out / "study.json"
+    if meta.exists():
+        try:
+            old = json.loads(meta.read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError):
+            raise ConfigError(f"{meta}: unreadable study record; remove the folder or choose another --out") from None
+        if old.get("study_key") != key:
+            raise ConfigError(
+                f"{out}: holds a study with other settings (key {old.get('study_key')} != {key}); "
+                "choose another --out or remove it")
+    else:
+        _write_atomic(meta, json.dumps({"study_key": key, "seed": seed, "settings": to_dict(config)}, indent=2))
+
+
+def _load_done(out: Path, runs: Iterable[int], key: str) -> dict[int, dict]:
+    done = {}
+    for i in runs:
+        p = _run_path(out, i)
+        if p.exists():
+            try:
+                rec = json.loads(p.read_text(encoding="utf-8"))
+            except (OSError, json.JSONDecodeError):
+                continue  # a torn file: run it again
+            if rec.get("study_key") == key:
+                done[i] = rec["row"]
+    return done
+
+
+def _progress(total: int, initial: int, enabled: bool):
+    if not enabled:
+        return None
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover
+        return None
+    return tqdm(total=total, initial=initial, unit="run", desc="study", file=sys.stderr, dynamic_ncols=True)
+
+
+def run_study(
+    config: WalkConfig,
+    *,
+    runs: int,
+    seed: int = 0,
+    out: str | Path | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: bool = True,
+    on_result: Callable[[int, dict], None] | None = None,
+) -> StudyResult:
+    """Run (or resume) a Monte Carlo study of ``runs`` walks.
+
+    Parameters
+    ----------
+    config : WalkConfig
+    runs : int
+        Number of terrains; run ``i`` uses ``terrain_rng(seed, i)``.
+    out : path, optional
+        Folder for per-run files, ``runs.csv`` and ``summary.json``; without
+        it nothing is written and nothing resumes.
+    workers : int, optional
+        ``0``: serial, in this process. ``N >= 1``: an in-process Dask
+        ``LocalCluster`` with N single-threaded worker processes (default:
+        the number of CPUs).
+    scheduler : str, optional
+        Address of an existing Dask scheduler (overrides ``workers``).
+    on_result : callable, optional
+        Called as ``on_result(i, row)`` for each run computed here.
+    """
+    if not isinstance(runs, int) or runs < 1:
+        raise ConfigError(f"runs: must be a whole number >= 1, got {runs!r}")
+    if workers is not None and (not isinstance(workers, int) or workers < 0):
+        raise ConfigError(f"workers: must be a whole number >= 0, got {workers!r}")
+    key = study_key(config, seed)
+    t0 = time.perf_counter()
+    out_path = Path(out) if out is not None else None
+    if out_path is not None:
+        _prepare(out_path, key, config, seed)
+        done = _load_done(out_path, range(runs), key)
+    else:
+        done = {}
+    todo = [i for i in range(runs) if i not in done]
+    bar = _progress(runs, len(done), progress)
+
+    def finish(i: int, row: dict) -> None:
+        done[i] = row
+        if out_path is not None:
+            _write_atomic(_run_path(out_path, i), json.dumps({"study_key": key, "run": i, "row": row}))
+        if on_result is not None:
+            on_result(i, row)
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix_str(row["outcome"])
+
+    try:
+        if todo:
+            if scheduler is None and workers == 0:
+                for i in todo:
+                    finish(i, run_one(config, seed, i))
+            else:
+                _run_dask(config, seed, todo, finish, workers=workers, scheduler=scheduler)
+    finally:
+        if bar is not None:
+            bar.close()
+    rows = [done[i] for i in range(runs)]
+    result = StudyResult(config=config, seed=seed, rows=rows, wall_s=time.perf_counter() - t0, computed=len(todo))
+    if out_path is not None:
+        write_table(rows, out_path / "runs.csv")
+        _write_atomic(out_path / "summary.json", json.dumps(result.summary(), indent=2) + "\n")
+    return result
+
+
+def _run_dask(config, seed, todo, finish, *, workers, scheduler) -> None:
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    if scheduler is not None:
+        client = Client(scheduler)
+        cluster = None
+    else:
+        n = workers or os.cpu_count() or 1
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                               silence_logs=40)
+        client = Client(cluster)
+    try:
+        futures = {client.submit(run_one, config, seed, i, key=f"walk-{study_key(config, seed)}-{i}", pure=False): i
+                   for i in todo}
+        for fut in as_completed(futures):
+            finish(futures[fut], fut.result())
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def write_table(rows: list[dict], path: Path) -> None:
+    """Write the per-run table as CSV (one row per run, columns of the first row)."""
+    if not rows:
+        return
+    tmp = path.with_suffix(".csv.tmp")
+    with tmp.open("w", newline="", encoding="utf-8") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    os.replace(tmp, path)

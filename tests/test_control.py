@@ -1,0 +1,327 @@
+"""Tests of the reactionless control law and the joint servo (:mod:`reactionless.control`).
+
+What is checked, on random configurations of both presets, both roots, every
+kind of reactionless axis (``tangential``, ``normal``, ``moment``, the pair
+``[tangential, normal]``, a direction vector ``[1, 1, 0]``) and random surface
+tangent angles:
+
+* the selection ``S T`` has orthonormal rows (a rotation of unit rows);
+* the reaction null-space projector ``R_rns`` (eq. 9) is symmetric, idempotent,
+  of rank ``n - k`` and annihilates ``Hhat_sm``;
+* the task-priority law (eq. 13) gives joint rates with ``Hhat_sm phid_d = 0``
+  and, where the tip task is feasible (``w`` well away from zero), reproduces
+  the tip task ``J_m phid_d = K e``; where it is not, ``J~_m phid_d`` is the
+  least-squares fit of ``K e``;
+* the baseline without reactionless control gives ``J_m phid_d = K e``;
+* ``u, v, w`` (eqs. 14-17) agree with products of singular values computed
+  here, and with no reactionless axis the RNS law equals the baseline;
+* the computed-torque servo (eq. 2): its torque makes the rigidly held plant and
+  the spring-held plant accelerate at the commanded ``phidd``; its projected
+  acceleration zeroes the selected rigid-grip reaction up to the momentum
+  feedback, ``S (H_sm phidd + c_s) = -km S H_sm phid``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from reactionless import dynamics as dyn
+from reactionless.control import (
+    ComputedTorqueServo,
+    ControlInput,
+    NoReactionless,
+    TaskPriorityRNS,
+    axis_rows,
+    manipulability,
+    reaction_null_space,
+    selection_matrix,
+    surface_rotation,
+    tip_error,
+)
+from reactionless.errors import ConfigError
+from reactionless.reaction import SpringDamperGrip
+from reactionless.robot import preset
+
+NX = 3
+AXES = {
+    "tangential": "tangential",
+    "normal": "normal",
+    "moment": "moment",
+    "tangential+normal": ["tangential", "normal"],
+    "direction[1,1,0]": [[1.0, 1.0, 0.0]],
+}
+PRESETS = ("air-floating", "planar-6dof")
+
+_CHAINS: dict = {}
+
+
+def chain_for(name: str, root: str = "a", gripping: bool = True):
+    key = (name, root, gripping)
+    if key not in _CHAINS:
+        chain = dyn.build_chain(preset(name), root=root, gripping=gripping)
+        _CHAINS[key] = (chain, chain.create_data())
+    return _CHAINS[key]
+
+
+def random_inputs(rng, name, root, axis, count=15, *, root_velocity=False):
+    """``count`` random ControlInputs: configuration, joint rates, tangent angle, target near the tip."""
+    chain, data = chain_for(name, root)
+    for _ in range(count):
+        q = np.concatenate([rng.uniform(-0.1, 0.1, 2), rng.uniform(-np.pi, np.pi, 1 + chain.n)])
+        v = np.concatenate([rng.uniform(-1e-3, 1e-3, NX) if root_velocity else np.zeros(NX),
+                            rng.uniform(-0.5, 0.5, chain.n)])
+        terms = dyn.compute_terms(chain, data, q, v)
+        tangent = rng.uniform(-np.pi, np.pi)
+        S = selection_matrix(axis, tangent)
+        x_d = terms.x_h + np.concatenate([rng.uniform(-0.03, 0.03, 2), rng.uniform(-0.3, 0.3, 1)])
+        yield chain, q, v, ControlInput(terms=terms, S=S, x_d=x_d, xd_d=np.zeros(3), phid=v[NX:], t=0.0)
+
+
+def rel(a, scale) -> float:
+    return float(np.linalg.norm(a) / max(scale, 1e-300))
+
+
+cases = pytest.mark.parametrize(
+    ("name", "root", "axis"),
+    [(n, r, a) for n in PRESETS for r in ("a", "b") for a in AXES],
+    ids=[f"{n}-{r}-{a}" for n in PRESETS for r in ("a", "b") for a in AXES],
+)
+
+
+# ---------------------------------------------------------------------------- selection
+
+
+def test_surface_rotation_and_selection_rows():
+    a = 0.7
+    T = surface_rotation(a)
+    np.testing.assert_allclose(T @ T.T, np.eye(3), atol=1e-15)
+    # world tangent (cos a, sin a) maps to the first surface component, the normal to the second
+    np.testing.assert_allclose(T @ [np.cos(a), np.sin(a), 0.0], [1, 0, 0], atol=1e-15)
+    np.testing.assert_allclose(T @ [-np.sin(a), np.cos(a), 0.0], [0, 1, 0], atol=1e-15)
+    for axis in AXES.values():
+        S = selection_matrix(axis, a)
+        np.testing.assert_allclose(S @ S.T, np.eye(S.shape[0]), atol=1e-15)
+    np.testing.assert_allclose(axis_rows([[1.0, 1.0, 0.0]]), [[2**-0.5, 2**-0.5, 0.0]], atol=1e-15)
+    assert selection_matrix([], a).shape == (0, 3)
+    for bad in ("sideways", [[0.0, 0.0, 0.0]], ["normal", "normal"], [[1.0, 2.0]]):
+        with pytest.raises(ConfigError, match="axis"):
+            axis_rows(bad)
+
+
+# ---------------------------------------------------------------------------- reaction null space
+
+
+@cases
+def test_rns_projector_properties(name, root, axis, rng):
+    for chain, q, v, inp in random_inputs(rng, name, root, AXES[axis]):
+        Hhat = inp.S @ inp.terms.H_sm
+        R, Hpinv = reaction_null_space(Hhat)
+        n, k = chain.n, Hhat.shape[0]
+        np.testing.assert_allclose(R, R.T, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(R @ R, R, rtol=0, atol=1e-12)
+        assert rel(Hhat @ R, np.linalg.norm(Hhat)) < 1e-12
+        assert np.linalg.matrix_rank(R, tol=1e-8) == n - k
+        np.testing.assert_allclose(Hpinv, np.linalg.pinv(Hhat), rtol=1e-10, atol=1e-12 * np.linalg.norm(Hpinv))
+
+
+def feasible(J_tilde: np.ndarray, floor: float = 1e-2) -> bool:
+    """The tip task is feasible with margin: J~_m has full row rank, its smallest singular value above ``floor``."""
+    return np.linalg.svd(J_tilde, compute_uv=False)[-1] > floor
+
+
+@cases
+def test_task_priority_law_is_reactionless_and_tracks_the_tip(name, root, axis, rng):
+    law = TaskPriorityRNS(K=[12.0, 10.0, 8.0])
+    checked_feasible = 0
+    for chain, q, v, inp in random_inputs(rng, name, root, AXES[axis], count=30):
+        out = law(inp)
+        terms = inp.terms
+        Hhat = inp.S @ terms.H_sm
+        np.testing.assert_allclose(out.Hhat_sm, Hhat, rtol=0, atol=1e-15)
+        phid_d = out.phid_d
+        assert phid_d.shape == (chain.n,)
+        # the reactionless constraint holds exactly (first priority)
+        assert rel(Hhat @ phid_d, np.linalg.norm(Hhat) * np.linalg.norm(phid_d)) < 1e-10
+        Ke = law.K @ tip_error(inp.x_d, terms.x_h)
+        J_tilde = terms.J_m @ out.R_rns
+        if feasible(J_tilde):
+            # the tip task is met too (second priority)
+            assert rel(terms.J_m @ phid_d - Ke, np.linalg.norm(Ke)) < 1e-9
+            checked_feasible += 1
+        else:
+            # otherwise the least-squares fit: residual orthogonal to the range of J~_m
+            resid = J_tilde @ phid_d - Ke
+            assert rel(J_tilde.T @ resid, np.linalg.norm(J_tilde) * np.linalg.norm(Ke)) < 1e-9
+    n_constraints = len(axis_rows(AXES[axis]))
+    if chain.n - n_constraints >= 3:
+        assert checked_feasible >= 10  # the feasible branch was really exercised
+
+
+def test_six_dof_one_constraint_reproduces_tip_task_at_the_paper_posture():
+    """The paper's rough-terrain robot and posture, axis normal or tangential: exact tip task."""
+    chain, data = chain_for("planar-6dof", "a")
+    q = np.concatenate([[0.0, 0.0, np.pi / 2], np.radians([-15, -105, 30, 30, -105, -15])])
+    v = np.zeros(chain.nv)
+    terms = dyn.compute_terms(chain, data, q, v)
+    law = TaskPriorityRNS(K=[12, 12, 12])
+    for axis in ("normal", "tangential"):
+        x_d = terms.x_h + np.array([0.02, 0.01, -0.1])
+        inp = ControlInput(terms=terms, S=selection_matrix(axis, 0.0), x_d=x_d, xd_d=np.zeros(3), phid=v[NX:])
+        out = law(inp)
+        assert out.w > 1e-3
+        Ke = 12.0 * (x_d - terms.x_h)
+        assert rel(terms.J_m @ out.phid_d - Ke, np.linalg.norm(Ke)) < 1e-9
+        assert abs(inp.S @ terms.H_sm @ out.phid_d).max() < 1e-10 * np.linalg.norm(terms.H_sm) * np.linalg.norm(out.phid_d)
+
+
+def test_feedforward_adds_the_desired_tip_rate(rng):
+    for chain, q, v, inp in random_inputs(rng, "planar-6dof", "a", "normal", count=5):
+        xd_d = np.array([0.01, -0.02, 0.05])
+        inp = ControlInput(terms=inp.terms, S=inp.S, x_d=inp.x_d, xd_d=xd_d, phid=inp.phid)
+        law = TaskPriorityRNS(K=[2, 2, 2], feedforward=True)
+        out = law(inp)
+        target = 2.0 * tip_error(inp.x_d, inp.terms.x_h) + xd_d
+        assert feasible(inp.terms.J_m @ out.R_rns)
+        assert rel(inp.terms.J_m @ out.phid_d - target, np.linalg.norm(target)) < 1e-9
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_no_reactionless_law_tracks_the_tip(name, rng):
+    law = NoReactionless(K=[12.0, 12.0, 12.0])
+    for chain, q, v, inp in random_inputs(rng, name, "a", "normal", count=30):
+        out = law(inp)
+        J_m = inp.terms.J_m
+        if np.linalg.svd(J_m, compute_uv=False)[-1] < 1e-2:
+            continue  # near a kinematic singularity of the tip
+        Ke = law.K @ tip_error(inp.x_d, inp.terms.x_h)
+        assert rel(J_m @ out.phid_d - Ke, np.linalg.norm(Ke)) < 1e-9
+        # minimum norm: phid_d lies in the row space of J_m
+        assert rel(out.phid_d - np.linalg.pinv(J_m) @ (J_m @ out.phid_d), np.linalg.norm(out.phid_d)) < 1e-9
+        np.testing.assert_array_equal(out.R_rns, np.eye(chain.n))
+        assert out.Hhat_pinv.shape == (chain.n, 0)
+        assert not law.reactionless
+
+
+@cases
+def test_manipulability_measures(name, root, axis, rng):
+    for chain, q, v, inp in random_inputs(rng, name, root, AXES[axis]):
+        out = TaskPriorityRNS()(inp)
+        Hhat, J_m, R = out.Hhat_sm, inp.terms.J_m, out.R_rns
+        u, v_m, w = out.u, out.v, out.w
+        # independently: products of singular values (= sqrt det of the Gram matrix);
+        # R_rns is an orthogonal projector, so R_rns^+ = R_rns and J_q = J_m R_rns.
+        u_ref = np.prod(np.linalg.svd(Hhat, compute_uv=False))
+        v_ref = np.prod(np.linalg.svd(J_m, compute_uv=False))
+        w_ref = np.prod(np.linalg.svd(J_m @ R, compute_uv=False))
+        assert u == pytest.approx(u_ref, rel=1e-8)
+        assert v_m == pytest.approx(v_ref, rel=1e-8)
+        assert w == pytest.approx(w_ref, rel=1e-6, abs=1e-12)
+        assert 0.0 <= w <= v_m * (1 + 1e-12)  # projecting can only lose manipulability
+        # the function gives the same numbers as the law logs
+        assert manipulability(Hhat, J_m, R) == pytest.approx((u, v_m, w), rel=1e-9, abs=1e-12)
+
+
+def test_w_vanishes_when_the_constraints_leave_too_few_joints(rng):
+    """4 joints, 2 reactionless directions: rank(J_m R_rns) <= 2 < 3, an algorithmic singularity.
+
+    ``w`` must then be zero (to rounding), whatever the configuration, both as
+    the law logs it and from :func:`manipulability`.
+    """
+    for chain, q, v, inp in random_inputs(rng, "air-floating", "a", ["tangential", "normal"], count=200):
+        out = TaskPriorityRNS()(inp)
+        assert np.linalg.matrix_rank(inp.terms.J_m @ out.R_rns, tol=1e-10) <= 2
+        assert out.w < 1e-12, f"w = {out.w:.3g} for a rank-deficient J_m R_rns"
+        w = manipulability(out.Hhat_sm, inp.terms.J_m, out.R_rns)[2]
+        assert w < 1e-12, f"manipulability() gives w = {w:.3g} for a rank-deficient J_m R_rns"
+
+
+def test_no_axis_rns_law_equals_baseline(rng):
+    for name in PRESETS:
+        for chain, q, v, inp in random_inputs(rng, name, "a", [], count=10):
+            assert inp.S.shape == (0, 3)
+            rns = TaskPriorityRNS(K=[5, 6, 7])(inp)
+            base = NoReactionless(K=[5, 6, 7])(inp)
+            np.testing.assert_allclose(rns.phid_d, base.phid_d, rtol=1e-12, atol=1e-14)
+            np.testing.assert_array_equal(rns.R_rns, np.eye(chain.n))
+            assert rns.u == 1.0
+            assert rns.w == pytest.approx(rns.v, rel=1e-12)
+
+
+def test_tip_error_wraps_the_posture():
+    e = tip_error([0.0, 0.0, np.pi - 0.1], [0.0, 0.0, -np.pi + 0.1])
+    assert e[2] == pytest.approx(-0.2, abs=1e-14)
+    e = tip_error([1.0, 2.0, 0.0], [0.5, 0.0, 4 * np.pi + 0.3])
+    np.testing.assert_allclose(e, [0.5, 2.0, -0.3], atol=1e-13)
+
+
+# ---------------------------------------------------------------------------- servo
+
+
+@pytest.mark.parametrize(("name", "root"), [(n, r) for n in PRESETS for r in ("a", "b")])
+def test_servo_torque_rigid_grip_realises_phidd(name, root, rng):
+    chain, data = chain_for(name, root)
+    for _ in range(10):
+        q = np.concatenate([rng.uniform(-0.1, 0.1, 2), rng.uniform(-np.pi, np.pi, 1 + chain.n)])
+        v = np.concatenate([np.zeros(NX), rng.uniform(-1, 1, chain.n)])
+        phidd = rng.uniform(-5, 5, chain.n)
+        terms = dyn.compute_terms(chain, data, q, v)
+        tau = ComputedTorqueServo.torque(terms, phidd, None)
+        fixed = dyn.fix_root(chain, q[:NX])
+        back = dyn.forward_dynamics_fixed(fixed, fixed.create_data(), q[NX:], v[NX:], tau)
+        assert rel(back - phidd, np.linalg.norm(phidd)) < 1e-9
+
+
+@pytest.mark.parametrize(("name", "root"), [(n, r) for n in PRESETS for r in ("a", "b")])
+def test_servo_torque_with_spring_wrench_realises_phidd(name, root, rng):
+    """Eq. 2 with F_s: the floating (spring-held) plant's joints accelerate at phidd."""
+    chain, data = chain_for(name, root)
+    spring = SpringDamperGrip(kp=3000.0, kc=3000.0)
+    for _ in range(10):
+        q = np.concatenate([rng.uniform(-0.1, 0.1, 2), rng.uniform(-np.pi, np.pi, 1 + chain.n)])
+        v = np.concatenate([rng.uniform(-1e-3, 1e-3, NX), rng.uniform(-1, 1, chain.n)])
+        anchor = q[:NX] + rng.uniform(-1e-3, 1e-3, NX)
+        F_s = spring.force(q[:NX], v[:NX], anchor)
+        phidd = rng.uniform(-5, 5, chain.n)
+        terms = dyn.compute_terms(chain, data, q, v)
+        tau = ComputedTorqueServo.torque(terms, phidd, F_s)
+        a = dyn.forward_dynamics(chain, data, q, v, tau, F_s)
+        assert rel(a[NX:] - phidd, np.linalg.norm(phidd)) < 1e-8
+        # eq. 2 is eq. 1 with xdd_s eliminated: the same torque from the full system
+        xdd_s = a[:NX]
+        tau_full = terms.H_sm.T @ xdd_s + terms.H_m @ phidd + terms.c_m
+        assert rel(tau - tau_full, np.linalg.norm(tau)) < 1e-8
+
+
+@cases
+def test_servo_projection_zeroes_the_selected_reaction(name, root, axis, rng):
+    servo = ComputedTorqueServo(kv=50.0, km=10.0)
+    law = TaskPriorityRNS(K=[12, 12, 12])
+    for chain, q, v, inp in random_inputs(rng, name, root, AXES[axis]):
+        out = law(inp)
+        terms, S = inp.terms, inp.S
+        phidd = servo.acceleration(inp, out, reactionless=True)
+        reaction = S @ (terms.H_sm @ phidd + terms.c_s)
+        momentum = S @ terms.H_sm @ inp.phid
+        scale = np.linalg.norm(S @ terms.c_s) + servo.km * np.linalg.norm(momentum) + np.linalg.norm(S @ terms.H_sm @ phidd)
+        assert rel(reaction + servo.km * momentum, scale) < 1e-10
+        # with joint rates in the reaction null space the selected reaction vanishes
+        inp0 = ControlInput(terms=dyn.compute_terms(chain, chain_for(name, root)[1], q,
+                                                    np.concatenate([v[:NX], out.R_rns @ v[NX:]])),
+                            S=S, x_d=inp.x_d, xd_d=inp.xd_d, phid=out.R_rns @ v[NX:])
+        out0 = law(inp0)
+        phidd0 = servo.acceleration(inp0, out0, reactionless=True)
+        reaction0 = S @ (inp0.terms.H_sm @ phidd0 + inp0.terms.c_s)
+        scale0 = np.linalg.norm(S @ inp0.terms.c_s) + np.linalg.norm(inp0.terms.H_sm) * np.linalg.norm(phidd0)
+        assert rel(reaction0, scale0) < 1e-10
+        # without the reactionless flag it is the plain velocity loop
+        plain = servo.acceleration(inp, out, reactionless=False)
+        np.testing.assert_allclose(plain, servo.kv * (out.phid_d - inp.phid), rtol=1e-15, atol=0)
+
+
+def test_servo_rejects_bad_gains():
+    for bad in (-1.0, float("nan"), True, "50"):
+        with pytest.raises(ConfigError, match="servo"):
+            ComputedTorqueServo(kv=bad)
+        with pytest.raises(ConfigError, match="servo"):
+            ComputedTorqueServo(km=bad)

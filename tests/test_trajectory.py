@@ -1,0 +1,354 @@
+"""Tests of reactionless.trajectory: the swing ellipse and the desired tip motion."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.integrate import quad
+from scipy.optimize import OptimizeResult
+
+from reactionless.errors import ConfigError, TrajectoryError
+from reactionless.surface import PolylineSurface, terrain_from_seed
+from reactionless.trajectory import (
+    Ellipse,
+    EllipseProblem,
+    EllipseResult,
+    SwingTrajectory,
+    ellipse_point,
+    ellipse_tangent,
+    plan_swing,
+    solve_ellipse,
+)
+
+FAST = settings(max_examples=25, deadline=None)
+EPS = math.radians(2.0)
+
+AIR_START = np.array([0.0, 0.0])
+AIR_TARGET = np.array([0.08, 0.04])
+
+
+def air_floating_problem(**kwargs) -> EllipseProblem:
+    surface = PolylineSurface.from_tip_poses(AIR_START, math.pi / 2, AIR_TARGET, math.radians(120.0))
+    return EllipseProblem(
+        start=AIR_START,
+        target=AIR_TARGET,
+        depart_angle=math.pi / 2,
+        arrive_angle=math.radians(-60.0),
+        surface=surface,
+        **kwargs,
+    )
+
+
+def terrain_problem(seed: int, stride: float = 0.04) -> EllipseProblem:
+    s = terrain_from_seed(seed)
+    start = np.array([0.0, s.height(0.0)])
+    target = np.array([stride, s.height(stride)])
+    return EllipseProblem(
+        start=start,
+        target=target,
+        depart_angle=s.normal_angle(0.0),
+        arrive_angle=s.normal_angle(stride) - math.pi,  # inward normal
+        surface=s,
+    )
+
+
+def _angle_between(u: np.ndarray, v: np.ndarray) -> float:
+    return abs(math.atan2(u[0] * v[1] - u[1] * v[0], u @ v))
+
+
+def check_solution_independently(problem: EllipseProblem, ell: Ellipse) -> None:
+    """Endpoint, direction and clearance conditions, checked without the solver's helpers."""
+    assert ell.a >= ell.b >= problem.min_b * (1 - 1e-9)
+    assert ell.a <= problem.max_axis * (1 + 1e-9)
+    span = ell.theta2 - ell.theta1
+    assert 0.0 < abs(span) < 2 * math.pi
+    assert np.linalg.norm(ell.point(ell.theta1) - problem.start) < 1e-9
+    assert np.linalg.norm(ell.point(ell.theta2) - problem.target) < 1e-9
+    # direction of motion from a small step along the arc (not from the tangent formula)
+    h = 1e-6 * span  # central differences across the ends
+    d_start = ell.point(ell.theta1 + h) - ell.point(ell.theta1 - h)
+    d_end = ell.point(ell.theta2 + h) - ell.point(ell.theta2 - h)
+    want0 = np.array([math.cos(problem.depart_angle), math.sin(problem.depart_angle)])
+    want1 = np.array([math.cos(problem.arrive_angle), math.sin(problem.arrive_angle)])
+    assert _angle_between(d_start, want0) <= problem.eps0 + 1e-6
+    assert _angle_between(d_end, want1) <= problem.epsd + 1e-6
+    if problem.surface is not None:
+        s = np.linspace(0.0, 1.0, 20001)[1:-1]
+        pts = ell.point(ell.theta1 + s * span)
+        gap = problem.surface.height_above(pts) - problem.clearance * 4 * s * (1 - s)
+        assert gap.min() >= -2e-6
+
+
+# ------------------------------------------------------------------ Ellipse
+ELLIPSES = st.builds(
+    lambda b, ratio, psi, rx, ry, t1, dt: Ellipse(b * ratio, b, psi, rx, ry, t1, t1 + dt),
+    st.floats(0.001, 0.5),
+    st.floats(1.0, 5.0),
+    st.floats(-math.pi, math.pi),
+    st.floats(-1.0, 1.0),
+    st.floats(-1.0, 1.0),
+    st.floats(-math.pi, math.pi),
+    st.one_of(st.floats(0.05, 6.0), st.floats(-6.0, -0.05)),
+)
+
+
+def test_ellipse_point_matches_paper_equations():
+    e = Ellipse(a=0.3, b=0.1, psi=0.4, rx=0.05, ry=-0.02, theta1=0.2, theta2=2.0)
+    th = 0.7
+    x = 0.3 * math.cos(th) * math.cos(0.4) - 0.1 * math.sin(th) * math.sin(0.4) + 0.05
+    y = 0.3 * math.cos(th) * math.sin(0.4) + 0.1 * math.sin(th) * math.cos(0.4) - 0.02
+    np.testing.assert_allclose(ellipse_point(e, th), [x, y])
+    np.testing.assert_allclose(e.point(th), [x, y])
+    assert e.point(np.linspace(0, 1, 5)).shape == (5, 2)
+    assert ellipse_tangent(e, np.linspace(0, 1, 5)).shape == (5, 2)
+
+
+@FAST
+@given(ell=ELLIPSES, th=st.floats(-10.0, 10.0))
+def test_ellipse_tangent_matches_finite_differences(ell, th):
+    h = 1e-6
+    fd = (ellipse_point(ell, th + h) - ellipse_point(ell, th - h)) / (2 * h)
+    np.testing.assert_allclose(ellipse_tangent(ell, th), fd, atol=1e-8 * max(ell.a, 1.0))
+
+
+@FAST
+@given(ell=ELLIPSES, th=st.floats(-10.0, 10.0))
+def test_velocity_direction_is_unit_and_along_motion(ell, th):
+    v = ell.velocity_direction(th)
+    assert np.linalg.norm(v) == pytest.approx(1.0)
+    step = ell.point(th + 1e-6 * ell.direction) - ell.point(th)
+    assert v @ step > 0.0
+
+
+def test_arc_length():
+    circle = Ellipse(0.2, 0.2, 0.3, 0.0, 0.0, 0.5, 0.5 - 2.5)
+    assert circle.arc_length() == pytest.approx(0.2 * 2.5, rel=1e-12)
+    e = Ellipse(0.3, 0.01, 0.7, 1.0, 2.0, -0.4, 2.9)
+    ref, _ = quad(lambda t: np.linalg.norm(e.tangent(t)), -0.4, 2.9, limit=200, epsabs=1e-13)
+    assert e.arc_length() == pytest.approx(ref, rel=1e-9)
+    pts = e.sample(20001)
+    assert e.arc_length() == pytest.approx(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)), rel=1e-6)
+
+
+def test_sample():
+    e = Ellipse(0.3, 0.1, 0.0, 0.0, 0.0, 0.0, math.pi)
+    pts = e.sample(3)
+    np.testing.assert_allclose(pts, [[0.3, 0.0], [0.0, 0.1], [-0.3, 0.0]], atol=1e-15)
+    with pytest.raises(ConfigError, match="n"):
+        e.sample(1)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"a": 0.1, "b": 0.2}, "a"),
+        ({"b": 0.0}, "b"),
+        ({"b": -1.0}, "b"),
+        ({"psi": float("nan")}, "psi"),
+        ({"theta2": 0.0}, "theta2"),
+    ],
+)
+def test_ellipse_validation(kwargs, field):
+    args = {"a": 0.3, "b": 0.1, "psi": 0.0, "rx": 0.0, "ry": 0.0, "theta1": 0.0, "theta2": 1.0}
+    args.update(kwargs)
+    with pytest.raises(ConfigError, match=field):
+        Ellipse(**args)
+
+
+# ------------------------------------------------------------ EllipseProblem
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"start": [0.0, 0.0, 0.0]}, "start"),
+        ({"target": [0.0, 0.0]}, "target"),
+        ({"eps0": -0.1}, "eps0"),
+        ({"epsd": math.pi}, "epsd"),
+        ({"clearance": -0.001}, "clearance"),
+        ({"min_b": 0.0}, "min_b"),
+        ({"max_axis": 1e-4}, "max_axis"),
+        ({"depart_angle": float("inf")}, "depart_angle"),
+        ({"surface": "flat"}, "surface"),
+        ({"n_samples": 0}, "n_samples"),
+    ],
+)
+def test_problem_validation_names_the_field(kwargs, field):
+    args = {"start": [0.0, 0.0], "target": [0.04, 0.0], "depart_angle": 1.5, "arrive_angle": -1.5}
+    args.update(kwargs)
+    with pytest.raises(ConfigError, match=field):
+        EllipseProblem(**args)
+
+
+# ----------------------------------------------------------------- solving
+def test_air_floating_case():
+    problem = air_floating_problem()
+    result = solve_ellipse(problem)
+    assert isinstance(result, EllipseResult)
+    assert isinstance(result, OptimizeResult)
+    assert result.success
+    assert result.message == "ok"
+    check_solution_independently(problem, result.ellipse)
+    # the reported metrics agree with the ellipse
+    assert result.endpoint_error < 1e-9
+    assert result.depart_error <= EPS + 1e-9
+    assert result.arrive_error <= EPS + 1e-9
+    assert result.min_clearance >= 0.0
+    assert result.arc_length == pytest.approx(result.ellipse.arc_length())
+    # the shortest arc is longer than the chord but not by much
+    chord = float(np.linalg.norm(AIR_TARGET - AIR_START))
+    assert chord < result.arc_length < 1.5 * chord
+
+
+def test_solve_is_deterministic():
+    a = solve_ellipse(air_floating_problem())
+    b = solve_ellipse(air_floating_problem())
+    assert a.ellipse == b.ellipse
+
+
+def test_more_clearance_gives_a_longer_arc():
+    low = solve_ellipse(air_floating_problem(clearance=0.001))
+    high = solve_ellipse(air_floating_problem(clearance=0.02))
+    check_solution_independently(air_floating_problem(clearance=0.02), high.ellipse)
+    assert high.arc_length > low.arc_length
+
+
+def test_flat_floor_half_ellipse_without_surface():
+    problem = EllipseProblem(start=[0.0, 0.0], target=[0.04, 0.0], depart_angle=math.pi / 2, arrive_angle=-math.pi / 2)
+    result = solve_ellipse(problem)
+    check_solution_independently(problem, result.ellipse)
+    assert result.min_clearance == math.inf
+    # the shortest arc sits on the smallest allowed minor axis
+    assert result.ellipse.b == pytest.approx(problem.min_b, rel=1e-6)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_terrain_cases_are_solved(seed):
+    problem = terrain_problem(seed)
+    result = solve_ellipse(problem)
+    assert result.success
+    check_solution_independently(problem, result.ellipse)
+
+
+def test_infeasible_directions_raise_naming_the_condition():
+    problem = EllipseProblem(
+        start=[0.0, 0.0],
+        target=[0.04, 0.0],
+        depart_angle=-3 * math.pi / 4,  # away from the target, into the ground
+        arrive_angle=-math.pi / 2,
+        eps0=0.0,
+        epsd=0.0,
+        surface=PolylineSurface.flat(0.0),
+        clearance=0.5,
+    )
+    with pytest.raises(TrajectoryError, match="departure direction off by .* deg > eps0 = 0 deg"):
+        solve_ellipse(problem)
+    result = solve_ellipse(problem, raise_on_failure=False)
+    assert not result.success
+    assert "departure direction" in result.message
+    assert isinstance(result.ellipse, Ellipse)
+
+
+def test_blocking_wall_reports_the_surface():
+    # a 10 cm wall between start and target, ellipses limited to 5 cm semi-axes
+    surface = PolylineSurface(np.array([-1.0, 0.019, 0.02, 0.021, 1.0]), np.array([0.0, 0.0, 0.1, 0.0, 0.0]))
+    problem = EllipseProblem(
+        start=[0.0, 0.0],
+        target=[0.04, 0.0],
+        depart_angle=math.pi / 2,
+        arrive_angle=-math.pi / 2,
+        surface=surface,
+        max_axis=0.05,
+    )
+    with pytest.raises(TrajectoryError, match=r"below the surface at x = |clearance .* < required"):
+        solve_ellipse(problem)
+
+
+def test_start_sunk_slightly_into_the_ground_is_tolerated():
+    surface = PolylineSurface.flat(0.0)
+    problem = EllipseProblem(
+        start=[0.0, -3e-4], target=[0.04, 0.0], depart_angle=math.pi / 2, arrive_angle=-math.pi / 2, surface=surface
+    )
+    np.testing.assert_allclose(problem.required_clearance([0.0, 0.5, 1.0]), [-3e-4, 0.002 - 1.5e-4, 0.0])
+    result = solve_ellipse(problem)
+    s = np.linspace(0.0, 1.0, 2001)[1:-1]
+    e = result.ellipse
+    gap = surface.height_above(e.point(e.theta1 + s * (e.theta2 - e.theta1))) - problem.required_clearance(s)
+    assert gap.min() >= -2e-6
+
+
+# ----------------------------------------------------------- SwingTrajectory
+@pytest.fixture(scope="module")
+def swing() -> SwingTrajectory:
+    ell = solve_ellipse(air_floating_problem()).ellipse
+    return SwingTrajectory(ell, gamma0=-math.pi / 2, gamma_f=math.radians(-60.0), duration=16.0, t0=2.0)
+
+
+def test_swing_hits_start_and_target(swing):
+    np.testing.assert_allclose(swing.desired(2.0), [0.0, 0.0, -math.pi / 2], atol=1e-12)
+    np.testing.assert_allclose(swing.desired(18.0), [0.08, 0.04, math.radians(-60.0)], atol=1e-12)
+    np.testing.assert_allclose(swing.desired(-5.0), swing.desired(2.0))  # held before t0
+    np.testing.assert_allclose(swing.desired(100.0), swing.desired(18.0))  # held after t0 + T
+
+
+def test_swing_gamma_and_theta_are_linear_in_time(swing):
+    t = np.linspace(2.0, 18.0, 9)
+    q = swing.desired(t)
+    assert q.shape == (9, 3)
+    np.testing.assert_allclose(q[:, 2], np.linspace(-math.pi / 2, math.radians(-60.0), 9), atol=1e-12)
+    e = swing.ellipse
+    np.testing.assert_allclose(q[:, :2], e.point(np.linspace(e.theta1, e.theta2, 9)), atol=1e-12)
+
+
+def test_swing_velocity_matches_finite_differences(swing):
+    h = 1e-5
+    for t in (2.5, 6.0, 10.0, 17.5):
+        fd = (swing.desired(t + h) - swing.desired(t - h)) / (2 * h)
+        np.testing.assert_allclose(swing.desired_velocity(t), fd, rtol=1e-6, atol=1e-10)
+    np.testing.assert_array_equal(swing.desired_velocity(1.0), np.zeros(3))
+    np.testing.assert_array_equal(swing.desired_velocity(19.0), np.zeros(3))
+    assert swing.desired_velocity(np.array([1.0, 5.0, 30.0])).shape == (3, 3)
+
+
+@pytest.mark.parametrize(("kwargs", "field"), [({"duration": 0.0}, "duration"), ({"t0": float("nan")}, "t0")])
+def test_swing_validation(swing, kwargs, field):
+    args = {"ellipse": swing.ellipse, "gamma0": 0.0, "gamma_f": 1.0, "duration": 1.0}
+    args.update(kwargs)
+    with pytest.raises(ConfigError, match=field):
+        SwingTrajectory(**args)
+    with pytest.raises(ConfigError, match="ellipse"):
+        SwingTrajectory((1, 2, 3), 0.0, 1.0, 1.0)
+
+
+def test_plan_swing():
+    s = terrain_from_seed(1)
+    start = (0.0, s.height(0.0), 0.3)
+    target = (0.04, s.height(0.04), -0.2)
+    traj = plan_swing(
+        start_pose=start,
+        target_pose=target,
+        depart_angle=s.normal_angle(0.0),
+        arrive_angle=s.normal_angle(0.04) - math.pi,
+        duration=8.0,
+        surface=s,
+        t0=1.0,
+    )
+    assert isinstance(traj, SwingTrajectory)
+    np.testing.assert_allclose(traj.desired(1.0), start, atol=1e-9)
+    np.testing.assert_allclose(traj.desired(9.0), target, atol=1e-9)
+    with pytest.raises(ConfigError, match="start_pose"):
+        plan_swing(start_pose=(0.0, 0.0), target_pose=target, depart_angle=1.0, arrive_angle=-1.0, duration=1.0)
+    with pytest.raises(TrajectoryError):
+        plan_swing(
+            start_pose=(0.0, 0.0, 0.0),
+            target_pose=(0.04, 0.0, 0.0),
+            depart_angle=-3 * math.pi / 4,
+            arrive_angle=-math.pi / 2,
+            duration=1.0,
+            eps0=0.0,
+            epsd=0.0,
+            surface=PolylineSurface.flat(),
+            clearance=0.5,
+        )
