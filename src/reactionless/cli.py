@@ -14,6 +14,7 @@ import sys
 import time
 from pathlib import Path
 
+from .control import CONTROLLERS
 from .errors import ReactionlessError
 
 EXIT_BAD_INPUT = 2
@@ -24,8 +25,12 @@ def _experiment(args: argparse.Namespace) -> int:
     from .experiment import load_experiment_config, run_experiment
 
     cfg = load_experiment_config(args.config)
+    if args.no_rns and args.controller not in (None, "no-rns"):
+        raise ReactionlessError(f"--no-rns contradicts --controller {args.controller}")
     if args.no_rns:
         cfg = cfg.with_control(controller="no-rns")
+    elif args.controller:
+        cfg = cfg.with_control(controller=args.controller)
     if args.robot:
         cfg = cfg.replace(robot=args.robot)
     t0 = time.perf_counter()
@@ -105,7 +110,7 @@ def _montecarlo(args: argparse.Namespace) -> int:
 
 def _add_walk_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--axis", choices=["tangential", "normal", "moment"], help="reactionless axis (default: tangential)")
-    p.add_argument("--controller", metavar="NAME", help="control law: paper (eq. 13) or no-rns")
+    p.add_argument("--controller", choices=CONTROLLERS, help="control law (default: paper, eq. 13)")
     p.add_argument("--seed", type=int, default=0, help="terrain seed (default: %(default)s)")
     p.add_argument("--cycles", type=int, help="motion cycles, one step of each arm (default: 8)")
     p.add_argument("--config", metavar="FILE", help="TOML configuration overriding the defaults")
@@ -149,6 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("experiment", help="the paper's air-floating single-step experiment (section 4)")
     p.add_argument("--no-rns", action="store_true", help="run without reactionless control (the baseline)")
+    p.add_argument("--controller", choices=CONTROLLERS, help="control law (default: paper, eq. 13)")
     p.add_argument("--config", metavar="FILE", help="TOML configuration overriding the defaults")
     p.add_argument("--robot", metavar="NAME|FILE", help="robot preset or TOML file (default: air-floating)")
     p.add_argument("--out", metavar="DIR", default="out/experiment", help="output folder (default: %(default)s)")

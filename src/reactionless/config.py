@@ -44,7 +44,9 @@ class ControlConfig:
     """Controller: which law, its gains, the reactionless axis.
 
     ``controller`` is a built-in law's name (``paper``: eq. 13;
-    ``no-rns``: the baseline without reactionless control); ``axis`` a
+    ``no-rns``: the baseline without reactionless control; ``dls``,
+    ``sr-tp``, ``w-gradient``: the singularity-robust laws of
+    :mod:`reactionless.singular`, with ``sigma0``, ``lambda_max``, ``k_w``); ``axis`` a
     reactionless direction in the surface frame (``tangential``,
     ``normal``, ``moment``, a list of them, or [t, n, m]); ``gains`` the
     diagonal of K; ``feedforward`` adds the desired tip rate (off in the paper).
@@ -54,8 +56,23 @@ class ControlConfig:
     axis: Any = "tangential"
     gains: tuple[float, float, float] = (2.0, 2.0, 2.0)
     feedforward: bool = False
+    sigma0: float | None = None
+    lambda_max: float | None = None
+    k_w: float | None = None
+
+    def params(self) -> dict:
+        """The law's own settings (None: the law's default)."""
+        return {"sigma0": self.sigma0, "lambda_max": self.lambda_max, "k_w": self.k_w}
 
     def __post_init__(self) -> None:
+        from .control import CONTROLLERS
+
+        if self.controller not in CONTROLLERS:
+            raise ConfigError(f"control.controller: unknown {self.controller!r} (available: {', '.join(CONTROLLERS)})")
+        for name in ("sigma0", "lambda_max", "k_w"):
+            val = getattr(self, name)
+            if val is not None:
+                _finite(val, f"control.{name}", nonneg=True)
         if len(self.gains) != 3:
             raise ConfigError(f"control.gains: expected 3 numbers (diagonal of K), got {len(self.gains)}")
         for k, g in enumerate(self.gains):
@@ -77,13 +94,36 @@ class ServoConfig:
 
 @dataclasses.dataclass(frozen=True)
 class GripConfig:
-    """Supporting-gripper model: ``rigid`` or ``spring`` (eq. 24 with ``kp``, ``kc``)."""
+    """Supporting-gripper model: ``rigid`` or ``spring`` (eq. 24 with ``kp``, ``kc``).
+
+    ``tangential_limit`` [N], ``pull_out_limit`` [N], ``moment_limit`` [N m]:
+    the grip's holding limits (none by default); a run whose grip force
+    exceeds one ends ``detached``.
+    """
 
     model: str = "rigid"
     kp: float = 3000.0
     kc: float = 3000.0
+    tangential_limit: float | None = None
+    pull_out_limit: float | None = None
+    moment_limit: float | None = None
+
+    def limits(self):
+        """The :class:`reactionless.reaction.GripLimits` (None: no limit)."""
+        from .reaction import GripLimits
+
+        inf = float("inf")
+        return GripLimits(
+            tangential=inf if self.tangential_limit is None else self.tangential_limit,
+            pull_out=inf if self.pull_out_limit is None else self.pull_out_limit,
+            moment=inf if self.moment_limit is None else self.moment_limit,
+        )
 
     def __post_init__(self) -> None:
+        for name in ("tangential_limit", "pull_out_limit", "moment_limit"):
+            val = getattr(self, name)
+            if val is not None:
+                _finite(val, f"grip.{name}", positive=True)
         if self.model not in ("rigid", "spring"):
             raise ConfigError(f"grip.model: expected 'rigid' or 'spring', got {self.model!r}")
         _finite(self.kp, "grip.kp", nonneg=True)
@@ -108,13 +148,26 @@ class SimulationConfig:
 
 @dataclasses.dataclass(frozen=True)
 class TrajectoryConfig:
-    """Swing ellipse tolerances: tangent errors ``eps0_deg``, ``epsd_deg`` and clearance [m]."""
+    """Swing ellipse tolerances.
+
+    ``eps0_deg``, ``epsd_deg``: tangent errors allowed at the ends; ``clearance``
+    [m] at mid-arc. On a walk, a step whose target no ellipse reaches tries
+    targets up to ``target_search`` [m] before or after it, then again with
+    the tangent tolerances relaxed to each of ``relax_deg`` in turn (the
+    paper's eps exist "to address cases in which a perfect elliptical
+    trajectory cannot be generated").
+    """
 
     eps0_deg: float = 2.0
     epsd_deg: float = 2.0
     clearance: float = 0.002
+    relax_deg: tuple[float, ...] = (5.0, 10.0, 20.0)
+    target_search: float = 0.008
 
     def __post_init__(self) -> None:
+        for k, val in enumerate(self.relax_deg):
+            _finite(val, f"trajectory.relax_deg[{k}]", positive=True)
+        _finite(self.target_search, "trajectory.target_search", nonneg=True)
         _finite(self.eps0_deg, "trajectory.eps0_deg", nonneg=True)
         _finite(self.epsd_deg, "trajectory.epsd_deg", nonneg=True)
         _finite(self.clearance, "trajectory.clearance", nonneg=True)

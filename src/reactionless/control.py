@@ -19,7 +19,7 @@ computed-torque velocity loop on eq. 2, see :class:`ComputedTorqueServo`.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol, Sequence
+from typing import Callable, Protocol, Sequence
 
 import numpy as np
 
@@ -174,7 +174,9 @@ class ControlInput:
 
     ``terms``: the dynamics at the current state; ``S``: (k, 3) selection in
     world components (``S T``); ``x_d``, ``xd_d``: desired tip pose and its
-    rate (3,); ``phid``: current joint rates (n,); ``t``: time [s].
+    rate (3,); ``phid``: current joint rates (n,); ``t``: time [s];
+    ``evaluate``: optional ``evaluate(dphi) -> (H_sm, J_m)`` at the joints
+    displaced by ``dphi`` (for laws that need gradients).
     """
 
     terms: DynamicTerms
@@ -183,6 +185,7 @@ class ControlInput:
     xd_d: np.ndarray
     phid: np.ndarray
     t: float = 0.0
+    evaluate: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
 
 
 @dataclass(frozen=True)
@@ -292,13 +295,31 @@ class NoReactionless:
         return ControlOutput(phid_d=phid_d, Hhat_sm=Hhat, R_rns=np.eye(n), Hhat_pinv=np.zeros((n, 0)), u=u, v=v, w=w)
 
 
-def make_controller(name: str, *, K, feedforward: bool = False) -> Controller:
-    """A built-in controller by name: ``"paper"`` (eq. 13) or ``"no-rns"``."""
+#: Built-in controllers by name (the CLI's ``--controller``).
+CONTROLLERS = ("paper", "no-rns", "dls", "sr-tp", "w-gradient")
+
+
+def make_controller(name: str, *, K, feedforward: bool = False, **params) -> Controller:
+    """A built-in controller by name (see :data:`CONTROLLERS`).
+
+    ``params`` are the law's own settings (``sigma0``, ``lambda_max``,
+    ``k_w``); those a law does not use are ignored.
+    """
+    from . import singular
+
     if name == "paper":
         return TaskPriorityRNS(K=K, feedforward=feedforward)
     if name == "no-rns":
         return NoReactionless(K=K, feedforward=feedforward)
-    raise ConfigError(f"controller: unknown controller {name!r} (available: paper, no-rns)")
+    damping = {k: params[k] for k in ("sigma0", "lambda_max") if params.get(k) is not None}
+    if name == "dls":
+        return singular.DampedRNS(K=K, feedforward=feedforward, **damping)
+    if name == "sr-tp":
+        return singular.SingularityRobustTP(K=K, feedforward=feedforward, **damping)
+    if name == "w-gradient":
+        extra = {"k_w": params["k_w"]} if params.get("k_w") is not None else {}
+        return singular.GradientRNS(K=K, feedforward=feedforward, **damping, **extra)
+    raise ConfigError(f"controller: unknown controller {name!r} (available: {', '.join(CONTROLLERS)})")
 
 
 @dataclass(frozen=True)

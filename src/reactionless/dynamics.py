@@ -39,6 +39,7 @@ __all__ = [
     "compute_terms",
     "tip_pose",
     "tip_jacobian",
+    "coupling_and_jacobian",
     "forward_dynamics",
     "forward_dynamics_fixed",
     "grip_reaction",
@@ -210,6 +211,13 @@ def compute_terms(chain: ChainModel, data: pin.Data, q: np.ndarray, v: np.ndarra
         c_s=c[:NX].copy(), c_m=c[NX:].copy(), J_m=J[_ROWS, NX:].copy(), x_h=x_h,
         p_base=_base_centre(chain, data),
     )
+
+
+def coupling_and_jacobian(chain: ChainModel, data: pin.Data, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``H_sm`` (3, n) and ``J_m`` (3, n) at ``q`` only (CRBA and the tip Jacobian; no velocity terms)."""
+    M = pin.crba(chain.model, data, q)
+    J = pin.computeFrameJacobian(chain.model, data, q, chain.tip_frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+    return M[:NX, NX:].copy(), J[_ROWS, NX:].copy()
 
 
 def _base_centre(chain: ChainModel, data: pin.Data) -> np.ndarray:

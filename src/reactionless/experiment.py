@@ -257,11 +257,11 @@ def run_experiment(config: ExperimentConfig | None = None, **overrides) -> Exper
         epsd=math.radians(tcfg.epsd_deg), clearance=tcfg.clearance,
     )
     c = cfg.control
-    controller = make_controller(c.controller, K=c.gains, feedforward=c.feedforward)
+    controller = make_controller(c.controller, K=c.gains, feedforward=c.feedforward, **c.params())
     servo = ComputedTorqueServo(kv=cfg.servo.kv, km=cfg.servo.km, project=cfg.servo.project)
     grip = make_grip(cfg.grip.model, kp=cfg.grip.kp, kc=cfg.grip.kc)
     settings = SimSettings(dt=cfg.simulation.dt, max_joint_rate=cfg.simulation.max_joint_rate,
-                           min_w=cfg.simulation.min_w)
+                           min_w=cfg.simulation.min_w, grip_limits=cfg.grip.limits())
     phase = simulate_phase(
         chain, q0=q0, v0=np.zeros(chain.nv), trajectory=trajectory, controller=controller, servo=servo,
         grip=grip, axis=c.axis, tangent_angle=math.radians(cfg.support_tangent_deg),

@@ -310,11 +310,11 @@ def walk(config: WalkConfig | None = None, *, seed: int = 0, run: int | None = N
     else:
         raise ConfigError(f"joints_deg: robot {robot.name!r} has no initial posture; give joints_deg")
     c = cfg.control
-    controller = make_controller(c.controller, K=c.gains, feedforward=c.feedforward)
+    controller = make_controller(c.controller, K=c.gains, feedforward=c.feedforward, **c.params())
     servo = ComputedTorqueServo(kv=cfg.servo.kv, km=cfg.servo.km, project=cfg.servo.project)
     grip = make_grip(cfg.grip.model, kp=cfg.grip.kp, kc=cfg.grip.kc)
     settings = SimSettings(dt=cfg.simulation.dt, max_joint_rate=cfg.simulation.max_joint_rate,
-                           min_w=cfg.simulation.min_w)
+                           min_w=cfg.simulation.min_w, grip_limits=cfg.grip.limits())
     chains = {"a": dyn.build_chain(robot, root="a"), "b": dyn.build_chain(robot, root="b")}
     chain = chains["a"]
     data = chain.create_data()
@@ -373,37 +373,50 @@ def walk(config: WalkConfig | None = None, *, seed: int = 0, run: int | None = N
                       series=series, terrain=terrain, chains=chains)
 
 
-#: Offsets [m] from the nominal target X tried in turn when no ellipse reaches it.
-TARGET_SEARCH = (0.0, -0.002, 0.002, -0.004, 0.004, -0.006, 0.006, -0.008, 0.008)
+def _target_offsets(search: float, step: float = 0.002) -> list[float]:
+    """0, -step, +step, -2 step, ... up to ``search`` [m]: nearest first."""
+    out = [0.0]
+    k = 1
+    while k * step <= search + 1e-12:
+        out += [-k * step, k * step]
+        k += 1
+    return out
 
 
 def _plan_step(cfg: WalkConfig, terrain: PolylineSurface, start: np.ndarray, t: float):
     """Target and swing of one step: the nominal target, or the nearest one an ellipse reaches.
 
-    Our rule: when no ellipse reaches the nominal target (a step next to it
-    can block the arrival along its normal), the gripper aims at the nearest
-    grippable point up to 8 mm before or after it (:data:`TARGET_SEARCH`).
+    Our rule: when no ellipse reaches the nominal target within the tangent
+    tolerances (a step next to it can block the arrival along its normal),
+    the gripper aims at the nearest grippable point up to
+    ``trajectory.target_search`` before or after it; failing that, the same
+    with the tolerances relaxed to each of ``trajectory.relax_deg``.
     """
     tcfg = cfg.trajectory
     first_error = None
-    tried = set()
-    for offset in TARGET_SEARCH:
-        x_t = grip_x(terrain, start[0] + cfg.stride + offset)
-        if round(x_t, 9) in tried:
-            continue
-        tried.add(round(x_t, 9))
-        target = np.array([x_t, float(terrain.height(x_t)), 0.0])
-        target[2] = _wrap_near(float(terrain.normal_angle(x_t)) - math.pi, start[2])
-        try:
-            traj = plan_swing(
-                start_pose=start, target_pose=target, depart_angle=start[2] + math.pi, arrive_angle=target[2],
-                duration=cfg.step_time, surface=terrain, t0=t, eps0=math.radians(tcfg.eps0_deg),
-                epsd=math.radians(tcfg.epsd_deg), clearance=tcfg.clearance,
-            )
-            return traj, target
-        except TrajectoryError as exc:
-            first_error = first_error or exc
-    raise TrajectoryError(f"{first_error} (also at every target within 8 mm)")
+    ladder = [(tcfg.eps0_deg, tcfg.epsd_deg)] + [(max(e, tcfg.eps0_deg), max(e, tcfg.epsd_deg))
+                                                   for e in tcfg.relax_deg]
+    for eps0_deg, epsd_deg in ladder:
+        tried = set()
+        for offset in _target_offsets(tcfg.target_search):
+            x_t = grip_x(terrain, start[0] + cfg.stride + offset)
+            if round(x_t, 9) in tried:
+                continue
+            tried.add(round(x_t, 9))
+            target = np.array([x_t, float(terrain.height(x_t)), 0.0])
+            target[2] = _wrap_near(float(terrain.normal_angle(x_t)) - math.pi, start[2])
+            try:
+                traj = plan_swing(
+                    start_pose=start, target_pose=target, depart_angle=start[2] + math.pi, arrive_angle=target[2],
+                    duration=cfg.step_time, surface=terrain, t0=t, eps0=math.radians(eps0_deg),
+                    epsd=math.radians(epsd_deg), clearance=tcfg.clearance,
+                )
+                return traj, target
+            except TrajectoryError as exc:
+                first_error = first_error or exc
+    raise TrajectoryError(
+        f"{first_error} (also at every target within {1000 * tcfg.target_search:g} mm, with tolerances up to "
+        f"{max([tcfg.eps0_deg, *tcfg.relax_deg]):g} deg)")
 
 
 def _step_record(k, chain, outcome, reason, t0, t1, start, target, x_end, series) -> StepRecord:

@@ -24,7 +24,7 @@ import numpy as np
 
 from .errors import ConfigError
 
-__all__ = ["RigidGrip", "SpringDamperGrip", "make_grip"]
+__all__ = ["RigidGrip", "SpringDamperGrip", "GripLimits", "make_grip"]
 
 
 @dataclass(frozen=True)
@@ -63,6 +63,61 @@ class SpringDamperGrip:
     def force(self, x_s: np.ndarray, xd_s: np.ndarray, anchor: np.ndarray) -> np.ndarray:
         """``F_s = -k_p (x_s - anchor) - k_c xd_s``, world components, shape (3,)."""
         return -self.kp * (x_s - anchor) - self.kc * xd_s
+
+
+@dataclass(frozen=True)
+class GripLimits:
+    """How much a gripper holds before it lets go (surface frame at the grip).
+
+    Parameters
+    ----------
+    tangential : float
+        Largest ``|F_t|`` [N] (sliding).
+    pull_out : float
+        Largest pull-out force ``max(0, -F_n)`` [N]; pushing into the rock
+        (``F_n > 0``) never detaches.
+    moment : float
+        Largest ``|M|`` [N m].
+
+    ``inf`` (the default) means no limit. The check applies to the force
+    the grip transmits: the spring-damper force (eq. 24) with the spring
+    model, the rigid-grip reaction with a rigid grip.
+    """
+
+    tangential: float = np.inf
+    pull_out: float = np.inf
+    moment: float = np.inf
+
+    def __post_init__(self) -> None:
+        for name in ("tangential", "pull_out", "moment"):
+            val = getattr(self, name)
+            if isinstance(val, bool) or not isinstance(val, (int, float)) or np.isnan(val) or val <= 0:
+                raise ConfigError(f"grip.limits.{name}: expected a number > 0 (or inf), got {val!r}")
+            object.__setattr__(self, name, float(val))
+
+    @property
+    def limited(self) -> bool:
+        return bool(np.isfinite([self.tangential, self.pull_out, self.moment]).any())
+
+    def loads(self, F_surface: np.ndarray) -> np.ndarray:
+        """``(|F_t| / tangential, max(0, -F_n) / pull_out, |M| / moment)``: 1 is the limit."""
+        F = np.asarray(F_surface, dtype=float)
+        return np.array([abs(F[0]) / self.tangential, max(0.0, -F[1]) / self.pull_out, abs(F[2]) / self.moment])
+
+    def margin(self, F_surface: np.ndarray) -> float:
+        """``1 - max(loads)``: the fraction of the grip left (negative once exceeded)."""
+        return float(1.0 - np.max(self.loads(F_surface)))
+
+    def exceeded(self, F_surface: np.ndarray) -> str | None:
+        """A description of the first limit exceeded (strictly), or None."""
+        F = np.asarray(F_surface, dtype=float)
+        if abs(F[0]) > self.tangential:
+            return f"tangential reaction {abs(F[0]):.4g} N beyond the grip's {self.tangential:.4g} N"
+        if -F[1] > self.pull_out:
+            return f"pull-out force {-F[1]:.4g} N beyond the grip's {self.pull_out:.4g} N"
+        if abs(F[2]) > self.moment:
+            return f"moment {abs(F[2]):.4g} N m beyond the grip's {self.moment:.4g} N m"
+        return None
 
 
 def make_grip(name: str, *, kp=3000.0, kc=3000.0) -> RigidGrip | SpringDamperGrip:

@@ -31,7 +31,7 @@ from ._threads import single_threaded
 from .control import ComputedTorqueServo, ControlInput, Controller, selection_matrix, surface_rotation
 from .dynamics import NX, ChainModel
 from .errors import ConfigError, SimulationError
-from .reaction import RigidGrip, SpringDamperGrip
+from .reaction import GripLimits, RigidGrip, SpringDamperGrip
 
 __all__ = ["Outcome", "SimSettings", "TimeSeries", "PhaseResult", "simulate_phase", "rk4_step"]
 
@@ -42,6 +42,7 @@ class Outcome(str, enum.Enum):
     COMPLETED = "completed"
     DIVERGED = "diverged"
     TARGET_NOT_REACHED = "target_not_reached"
+    DETACHED = "detached"
 
 
 @dataclass(frozen=True)
@@ -60,12 +61,16 @@ class SimSettings:
         A ``w`` below this ends the run as diverged (default 0: no floor).
     check_joint_limits : bool
         End the run when a joint leaves the robot's limits (if it has any).
+    grip_limits : GripLimits
+        The supporting grip's holding limits; exceeding one ends the run as
+        detached (default: none).
     """
 
     dt: float = 1e-3
     max_joint_rate: float = 2.0 * math.pi
     min_w: float = 0.0
     check_joint_limits: bool = True
+    grip_limits: GripLimits = GripLimits()
 
     def __post_init__(self) -> None:
         if not (isinstance(self.dt, (int, float)) and math.isfinite(self.dt) and 0 < self.dt <= 0.1):
@@ -311,6 +316,7 @@ def simulate_phase(
     else:
         plant = _SpringPlant(chain, grip, q0[:NX] if anchor is None else anchor)
     data = chain.create_data()
+    data_eval = chain.create_data()
     dt = settings.dt
     N = int(round(duration / dt))
     S = selection_matrix(axis, tangent_angle)
@@ -321,6 +327,8 @@ def simulate_phase(
     y = plant.state(q0, v0)
     outcome, reason, reached = Outcome.COMPLETED, "", False
     k_logged = 0
+    glim = settings.grip_limits
+    min_margin = 1.0
     for k in range(N + 1):
         t = t0 + k * dt
         q, v = plant.full(y)
@@ -330,7 +338,13 @@ def simulate_phase(
         terms = dyn.compute_terms(chain, data, q, v)
         x_d = np.asarray(trajectory.desired(t), dtype=float)
         xd_d = np.asarray(trajectory.desired_velocity(t), dtype=float)
-        inp = ControlInput(terms=terms, S=S, x_d=x_d, xd_d=xd_d, phid=v[NX:], t=t)
+
+        def evaluate(dphi, q=q):
+            q_eval = q.copy()
+            q_eval[NX:] += dphi
+            return dyn.coupling_and_jacobian(chain, data_eval, q_eval)
+
+        inp = ControlInput(terms=terms, S=S, x_d=x_d, xd_d=xd_d, phid=v[NX:], t=t, evaluate=evaluate)
         out = controller(inp)
         F_s = plant.spring_force(q, v)
         phidd_c = servo.acceleration(inp, out, reactionless=controller.reactionless)
@@ -363,6 +377,13 @@ def simulate_phase(
                 f"commanded joint rate {cmd:.3g} rad/s beyond the limit {settings.max_joint_rate:.3g} "
                 f"at t = {t:.3f} s (w = {out.w:.3g})")
             break
+        if glim.limited:
+            F_grip = log.reaction_spring[k] if F_s is not None else log.reaction_rigid[k]
+            min_margin = min(min_margin, glim.margin(F_grip))
+            why = glim.exceeded(F_grip)
+            if why:
+                outcome, reason = Outcome.DETACHED, f"{why} at t = {t:.3f} s"
+                break
         if out.w < settings.min_w:
             outcome, reason = Outcome.DIVERGED, f"w = {out.w:.3g} below the floor {settings.min_w:.3g} at t = {t:.3f} s"
             break
@@ -386,4 +407,5 @@ def simulate_phase(
         t_end = float(series.t[-1])
     else:
         q_end, v_end, t_end = q0, v0, t0
-    return PhaseResult(outcome=outcome, reason=reason, series=series, q=q_end, v=v_end, t_end=t_end, reached=reached)
+    return PhaseResult(outcome=outcome, reason=reason, series=series, q=q_end, v=v_end, t_end=t_end, reached=reached,
+                       info={"min_grip_margin": min_margin if glim.limited else None})

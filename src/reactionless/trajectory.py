@@ -60,7 +60,7 @@ _DEFAULT_EPS = float(np.deg2rad(2.0))
 # Tolerances used to decide success (world units) and margins by which the
 # optimiser's constraints are tightened so that its answer passes them.
 _TOL_ENDPOINT = 1e-9  # m
-_TOL_ANGLE = 1e-9  # rad
+_TOL_ANGLE = 1e-6  # rad (the optimiser meets active angle constraints to ~1e-8)
 _TOL_CLEARANCE = 1e-6  # m
 _MARGIN_ANGLE = 1e-6  # rad
 _MARGIN_CLEARANCE = 2e-6  # m
@@ -695,7 +695,7 @@ def solve_ellipse(problem: EllipseProblem, *, raise_on_failure: bool = True, max
     feasible ellipses are found and returns the shortest.
 
     Conditions are judged with tolerances of 1e-9 m on the end points,
-    1e-9 rad on the directions and 1 um on the clearance (the optimiser
+    1e-6 rad on the directions and 1 um on the clearance (the optimiser
     works with margins 1e-6 rad and 2 um inside them).
 
     Parameters
