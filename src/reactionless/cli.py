@@ -33,6 +33,8 @@ def _experiment(args: argparse.Namespace) -> int:
         cfg = cfg.with_control(controller=args.controller)
     if args.robot:
         cfg = cfg.replace(robot=args.robot)
+    if args.engine:
+        cfg = cfg.with_engine(args.engine)
     t0 = time.perf_counter()
     result = run_experiment(cfg)
     out = result.write(args.out, figures=not args.no_figures)
@@ -62,6 +64,8 @@ def _walk_config(args: argparse.Namespace):
         changes["controller"] = args.controller
     if changes:
         cfg = cfg.with_control(**changes)
+    if args.engine:
+        cfg = cfg.with_engine(args.engine)
     if args.cycles is not None:
         if args.cycles < 1:
             raise ReactionlessError(f"--cycles: must be >= 1, got {args.cycles}")
@@ -157,6 +161,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", choices=CONTROLLERS, help="control law (default: paper, eq. 13)")
     p.add_argument("--config", metavar="FILE", help="TOML configuration overriding the defaults")
     p.add_argument("--robot", metavar="NAME|FILE", help="robot preset or TOML file (default: air-floating)")
+    p.add_argument("--engine", choices=["fast", "reference"], help="compiled (fast, default) or Python reference loop")
     p.add_argument("--out", metavar="DIR", default="out/experiment", help="output folder (default: %(default)s)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--strict", action="store_true", help="exit 3 unless the run completed")

@@ -132,13 +132,20 @@ class GripConfig:
 
 @dataclasses.dataclass(frozen=True)
 class SimulationConfig:
-    """Integrator step [s] and divergence limits (see :class:`reactionless.simulation.SimSettings`)."""
+    """Integrator step [s], divergence limits (see :class:`reactionless.simulation.SimSettings`) and engine.
+
+    ``engine``: ``fast`` (the compiled loop, default; a controller written in
+    Python still runs on the reference) or ``reference`` (the Python loop).
+    """
 
     dt: float = 1e-3
     max_joint_rate: float = 2.0 * math.pi
     min_w: float = 0.0
+    engine: str = "fast"
 
     def __post_init__(self) -> None:
+        if self.engine not in ("fast", "reference"):
+            raise ConfigError(f"simulation.engine: expected 'fast' or 'reference', got {self.engine!r}")
         _finite(self.dt, "simulation.dt", positive=True)
         if self.dt > 0.1:
             raise ConfigError(f"simulation.dt: a step of {self.dt} s is too long (at most 0.1 s)")

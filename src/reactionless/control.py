@@ -117,7 +117,7 @@ def reaction_null_space(Hhat_sm: np.ndarray, *, rcond: float = 1e-12) -> tuple[n
     n = Hhat_sm.shape[1]
     if Hhat_sm.shape[0] == 0:
         return np.eye(n), np.zeros((n, 0))
-    pinv = np.linalg.pinv(Hhat_sm, rcond=rcond)
+    pinv, _ = _pinv_and_w(Hhat_sm, rcond=rcond)
     return np.eye(n) - pinv @ Hhat_sm, pinv
 
 
@@ -150,6 +150,10 @@ def manipulability(Hhat_sm: np.ndarray, J_m: np.ndarray, R_rns: np.ndarray) -> t
 
 def _pinv_and_w(J_tilde: np.ndarray, *, rcond: float = 1e-15) -> tuple[np.ndarray, float]:
     """``J~^+`` and ``w`` from one SVD of ``J~ = J_m R_rns``.
+
+    The pseudo-inverse keeps the singular values above ``rcond`` times the
+    largest (the rule of ``numpy.linalg.pinv``; the compiled engine uses the
+    same). Used for every pseudo-inverse of the laws.
 
     ``R_rns`` is a symmetric idempotent matrix, so ``R_rns^+ = R_rns`` and
     ``J_q = J~ R_rns^+ = J_m R_rns R_rns = J~``: ``w`` (eq. 16) is the product
@@ -286,7 +290,7 @@ class NoReactionless:
         r = self.K @ tip_error(inp.x_d, terms.x_h)
         if self.feedforward:
             r = r + inp.xd_d
-        phid_d = np.linalg.pinv(terms.J_m) @ r
+        phid_d = _pinv_and_w(terms.J_m)[0] @ r
         Hhat = inp.S @ terms.H_sm
         R, _ = reaction_null_space(Hhat)
         _, w = _pinv_and_w(terms.J_m @ R)

@@ -111,6 +111,10 @@ class ExperimentConfig:
         """A copy with fields of the ``[control]`` section replaced."""
         return self.replace(control=dataclasses.replace(self.control, **changes))
 
+    def with_engine(self, engine: str) -> "ExperimentConfig":
+        """A copy that runs on ``engine`` (``fast`` or ``reference``)."""
+        return self.replace(simulation=dataclasses.replace(self.simulation, engine=engine))
+
 
 def load_experiment_config(path: str | Path | None = None, **overrides) -> ExperimentConfig:
     """The default configuration, updated from a TOML file and keyword overrides."""
@@ -265,7 +269,7 @@ def run_experiment(config: ExperimentConfig | None = None, **overrides) -> Exper
     phase = simulate_phase(
         chain, q0=q0, v0=np.zeros(chain.nv), trajectory=trajectory, controller=controller, servo=servo,
         grip=grip, axis=c.axis, tangent_angle=math.radians(cfg.support_tangent_deg),
-        duration=cfg.measure_time, settings=settings,
+        duration=cfg.measure_time, settings=settings, engine=cfg.simulation.engine,
     )
     return ExperimentResult(config=cfg, robot=robot, phase=phase, trajectory=trajectory, surface=surface,
                             start_pose=start, target_pose=target, reactionless=controller.reactionless, chain=chain)

@@ -59,7 +59,7 @@ from .control import ComputedTorqueServo, make_controller, tip_error
 from .errors import ConfigError, ReactionlessError, SimulationError, TrajectoryError
 from .reaction import make_grip
 from .robot import Robot, resolve_robot
-from .simulation import Outcome, SimSettings, TimeSeries, simulate_phase
+from .simulation import Outcome, Reach, SimSettings, TimeSeries, simulate_phase
 from .surface import PolylineSurface, TerrainParams, generate_terrain
 from .trajectory import plan_swing
 
@@ -108,6 +108,10 @@ class WalkConfig:
 
     def with_control(self, **changes) -> "WalkConfig":
         return self.replace(control=dataclasses.replace(self.control, **changes))
+
+    def with_engine(self, engine: str) -> "WalkConfig":
+        """A copy that runs on ``engine`` (``fast`` or ``reference``)."""
+        return self.replace(simulation=dataclasses.replace(self.simulation, engine=engine))
 
 
 def load_walk_config(path: str | Path | None = None) -> WalkConfig:
@@ -326,7 +330,12 @@ def walk(config: WalkConfig | None = None, *, seed: int = 0, run: int | None = N
     outcome, reason = Outcome.COMPLETED, ""
     ang_tol = math.radians(cfg.ang_tol_deg)
     for k in range(2 * cfg.cycles):
-        start = dyn.tip_pose(chain, data, q)
+        # The planner (SLSQP from several starts) is not continuous at rounding
+        # level: inputs that differ by 1e-15 can pick another local optimum. So
+        # it plans from the tip pose rounded to 1 nm / 1 nrad, which makes the
+        # plan a function of the state to far better than the tolerances, and
+        # the two engines (equal to ~1e-12) plan the same swings.
+        start = np.round(dyn.tip_pose(chain, data, q), 9)
         try:
             traj, target = _plan_step(cfg, terrain, start, t)
         except TrajectoryError as exc:
@@ -334,19 +343,12 @@ def walk(config: WalkConfig | None = None, *, seed: int = 0, run: int | None = N
             outcome, reason = Outcome.TARGET_NOT_REACHED, f"step {k}: no swing trajectory: {exc}"
             steps.append(_step_record(k, chain, Outcome.TARGET_NOT_REACHED, reason, t, t, start, target, start, None))
             break
-        t_swing_end = t + cfg.step_time
-
-        def reached(time, x_h, target=target, t_swing_end=t_swing_end):
-            if time < t_swing_end - 1e-12:
-                return False
-            e = tip_error(target, x_h)
-            return bool(np.hypot(e[0], e[1]) <= cfg.pos_tol and abs(e[2]) <= ang_tol)
-
+        reach = Reach(target=target, pos_tol=cfg.pos_tol, ang_tol=ang_tol, t_from=t + cfg.step_time)
         tangent = float(terrain.slope_angle(q[0]))
         phase = simulate_phase(
             chain, q0=q, v0=v, trajectory=traj, controller=controller, servo=servo, grip=grip, axis=c.axis,
             tangent_angle=tangent, duration=cfg.step_time + cfg.settle_time, settings=settings, t0=t,
-            stop=reached, step_index=k,
+            reach=reach, step_index=k, engine=cfg.simulation.engine,
         )
         parts.append(phase.series)
         x_end = phase.series.x_h[-1] if len(phase.series) else start

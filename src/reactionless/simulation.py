@@ -28,12 +28,12 @@ import numpy as np
 
 from . import dynamics as dyn
 from ._threads import single_threaded
-from .control import ComputedTorqueServo, ControlInput, Controller, selection_matrix, surface_rotation
+from .control import ComputedTorqueServo, ControlInput, Controller, selection_matrix, surface_rotation, tip_error
 from .dynamics import NX, ChainModel
 from .errors import ConfigError, SimulationError
 from .reaction import GripLimits, RigidGrip, SpringDamperGrip
 
-__all__ = ["Outcome", "SimSettings", "TimeSeries", "PhaseResult", "simulate_phase", "rk4_step"]
+__all__ = ["Outcome", "SimSettings", "Reach", "TimeSeries", "PhaseResult", "simulate_phase", "rk4_step"]
 
 
 class Outcome(str, enum.Enum):
@@ -79,6 +79,26 @@ class SimSettings:
             raise ConfigError(f"simulation.max_joint_rate: expected a number > 0, got {self.max_joint_rate!r}")
         if not (isinstance(self.min_w, (int, float)) and self.min_w >= 0):
             raise ConfigError(f"simulation.min_w: expected a number >= 0, got {self.min_w!r}")
+
+
+@dataclass(frozen=True)
+class Reach:
+    """The phase ends, completed and ``reached``, once the tip is at ``target``.
+
+    From time ``t_from`` on, when ``|x_h - target|`` (position) is at most
+    ``pos_tol`` [m] and the posture error at most ``ang_tol`` [rad].
+    """
+
+    target: np.ndarray
+    pos_tol: float
+    ang_tol: float
+    t_from: float
+
+    def __call__(self, t: float, x_h: np.ndarray) -> bool:
+        if t < self.t_from - 1e-12:
+            return False
+        e = tip_error(self.target, x_h)
+        return bool(np.hypot(e[0], e[1]) <= self.pos_tol and abs(e[2]) <= self.ang_tol)
 
 
 @dataclass
@@ -270,7 +290,9 @@ def simulate_phase(
     t0: float = 0.0,
     anchor: np.ndarray | None = None,
     stop: Callable[[float, np.ndarray], bool] | None = None,
+    reach: Reach | None = None,
     step_index: int = 0,
+    engine: str = "fast",
 ) -> PhaseResult:
     """Simulate one swing of the idling arm.
 
@@ -297,7 +319,14 @@ def simulate_phase(
         Grip point pose for the spring (default ``q0[:3]``).
     stop : callable, optional
         ``stop(t, x_h) -> bool``, checked at every sample; True ends the
-        phase as completed with ``reached=True``.
+        phase as completed with ``reached=True`` (reference engine only).
+    reach : Reach, optional
+        The same, declared (both engines).
+    engine : {"fast", "reference"}
+        ``fast`` (default) runs the compiled loop of :mod:`reactionless.fast`
+        when it supports the phase (a built-in controller, a swing ellipse, no
+        ``stop`` callable) and this reference loop otherwise; ``reference``
+        always runs this loop.
 
     Returns
     -------
@@ -309,9 +338,24 @@ def simulate_phase(
         raise SimulationError(f"initial state: expected q0 and v0 of size {chain.nv}")
     if not (np.all(np.isfinite(q0)) and np.all(np.isfinite(v0))):
         raise SimulationError("initial state: not finite")
+    if isinstance(grip, RigidGrip) and np.any(v0[:NX] != 0.0):
+        raise SimulationError("initial state: a rigidly held gripper cannot move (v0[:3] must be 0)")
+    if engine not in ("fast", "reference"):
+        raise ConfigError(f"engine: expected 'fast' or 'reference', got {engine!r}")
+    if engine == "fast":
+        from . import fast
+
+        fast.require()
+        if fast.supports(controller, trajectory, stop):
+            return fast.simulate_phase_fast(
+                chain, q0=q0, v0=v0, trajectory=trajectory, controller=controller, servo=servo, grip=grip,
+                S=selection_matrix(axis, tangent_angle), T=surface_rotation(tangent_angle), duration=duration,
+                settings=settings, t0=t0, anchor=anchor, reach=reach, step_index=step_index)
+    if reach is not None:
+        if stop is not None:
+            raise ConfigError("simulate_phase: give stop or reach, not both")
+        stop = reach
     if isinstance(grip, RigidGrip):
-        if np.any(v0[:NX] != 0.0):
-            raise SimulationError("initial state: a rigidly held gripper cannot move (v0[:3] must be 0)")
         plant = _RigidPlant(chain, q0[:NX])
     else:
         plant = _SpringPlant(chain, grip, q0[:NX] if anchor is None else anchor)

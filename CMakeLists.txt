@@ -1,0 +1,40 @@
+cmake_minimum_required(VERSION 3.18...3.31)
+project(reactionless_engine LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+find_package(Python 3.11 COMPONENTS Interpreter Development.Module REQUIRED)
+
+# nanobind from its pip package
+execute_process(
+  COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
+  OUTPUT_STRIP_TRAILING_WHITESPACE OUTPUT_VARIABLE nanobind_ROOT)
+find_package(nanobind CONFIG REQUIRED)
+
+# Pinocchio, Boost and Eigen headers from the pin / cmeel-boost / cmeel-eigen wheels (header-only use:
+# Pinocchio's installed CMake config wants urdfdom_headers, which the wheels lack).
+execute_process(
+  COMMAND "${Python_EXECUTABLE}" -c "import cmeel, pathlib; print(pathlib.Path(cmeel.__file__).resolve().parents[1] / 'cmeel.prefix')"
+  OUTPUT_STRIP_TRAILING_WHITESPACE OUTPUT_VARIABLE CMEEL_PREFIX RESULT_VARIABLE CMEEL_RESULT)
+if(NOT CMEEL_RESULT EQUAL 0 OR NOT EXISTS "${CMEEL_PREFIX}/include/pinocchio")
+  message(FATAL_ERROR "Pinocchio headers not found under '${CMEEL_PREFIX}': the build needs the 'pin' wheel")
+endif()
+if(NOT EXISTS "${CMEEL_PREFIX}/include/eigen3/Eigen")
+  message(FATAL_ERROR "Eigen headers not found under '${CMEEL_PREFIX}/include/eigen3': the build needs 'cmeel-eigen'")
+endif()
+message(STATUS "cmeel prefix: ${CMEEL_PREFIX}")
+
+nanobind_add_module(_engine NB_STATIC cpp/engine.cpp)
+target_include_directories(_engine SYSTEM PRIVATE "${CMEEL_PREFIX}/include" "${CMEEL_PREFIX}/include/eigen3")
+target_compile_definitions(_engine PRIVATE
+  BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS
+  BOOST_MPL_LIMIT_LIST_SIZE=30
+  BOOST_MPL_LIMIT_VECTOR_SIZE=30
+  BOOST_FUSION_INVOKE_MAX_ARITY=12
+  PINOCCHIO_WITH_HPP_FCL=0)
+target_compile_options(_engine PRIVATE -O2 -Wno-deprecated-declarations)
+install(TARGETS _engine LIBRARY DESTINATION reactionless)
