@@ -18,6 +18,7 @@
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/jacobian.hpp>
 #include <pinocchio/algorithm/kinematics.hpp>
+#include <pinocchio/algorithm/rnea.hpp>
 
 #include <Eigen/Dense>
 #include <Eigen/SVD>
@@ -112,6 +113,12 @@ static Mat pinv_and_prod(const Mat &A, double rcond, double *prod) {
     if (prod) *prod = 1.0;
     return Mat::Zero(A.cols(), A.rows());
   }
+  if (A.rows() == 1) {  // a row: its singular value is its norm, its pinv A^T / |A|^2
+    const double s = A.norm();
+    if (prod) *prod = s;
+    if (!(s > 0.0)) return Mat::Zero(A.cols(), 1);
+    return A.transpose() / (s * s);
+  }
   Eigen::JacobiSVD<Mat> svd(A, Eigen::ComputeThinU | Eigen::ComputeThinV);
   const Vec &sv = svd.singularValues();
   const double cutoff = rcond * sv[0];
@@ -127,8 +134,16 @@ static Mat pinv_and_prod(const Mat &A, double rcond, double *prod) {
 
 static double prod_sv(const Mat &A) {
   if (A.rows() == 0) return 1.0;
+  if (A.rows() == 1) return A.norm();  // the one singular value of a row
   Eigen::JacobiSVD<Mat> svd(A);
   return svd.singularValues().prod();
+}
+
+// sqrt(det(A A^T)) of a well-conditioned wide A (v = the tip's manipulability,
+// never near zero on a walk: ~0.05); same number as the product of singular values.
+static double sqrt_det_gram(const Mat &A) {
+  const double d = (A * A.transpose()).determinant();
+  return std::sqrt(std::max(d, 0.0));
 }
 
 // singular.damped_pinv: variable damping near the smallest singular value.
@@ -244,16 +259,20 @@ class Engine {
       fdata = pin::Data(fixed);
     }
     base_len = bodies[sp.base_index].length;
+    J6 = Mat::Zero(6, nv);
   }
 
+  // The dynamics at (q, v): CRBA, nonlinear effects (RNEA), joint Jacobians and
+  // the tip frame; the same calls as dynamics.compute_terms.
   Terms compute_terms(const Vec &q, const Vec &v) {
-    pin::computeAllTerms(model, data, q, v);
+    pin::crba(model, data, q, pin::Convention::LOCAL);
+    pin::nonLinearEffects(model, data, q, v);
+    pin::computeJointJacobians(model, data, q);
     pin::updateFramePlacement(model, data, tip);
-    Mat M = data.M.triangularView<Eigen::Upper>();
+    Mat &M = data.M;
     M.triangularView<Eigen::StrictlyLower>() = M.transpose().triangularView<Eigen::StrictlyLower>();
-    Mat J(6, nv);
-    J.setZero();
-    pin::getFrameJacobian(model, data, tip, pin::LOCAL_WORLD_ALIGNED, J);
+    J6.setZero();
+    pin::getFrameJacobian(model, data, tip, pin::LOCAL_WORLD_ALIGNED, J6);
     Terms t;
     t.H_s = M.topLeftCorner(NX, NX);
     t.H_sm = M.topRightCorner(NX, n);
@@ -261,9 +280,9 @@ class Engine {
     t.c_s = data.nle.head(NX);
     t.c_m = data.nle.tail(n);
     t.J_m.resize(3, n);
-    t.J_m.row(0) = J.row(0).tail(n);
-    t.J_m.row(1) = J.row(1).tail(n);
-    t.J_m.row(2) = J.row(5).tail(n);
+    t.J_m.row(0) = J6.row(0).tail(n);
+    t.J_m.row(1) = J6.row(1).tail(n);
+    t.J_m.row(2) = J6.row(5).tail(n);
     const auto &p = data.oMf[tip].translation();
     t.x_h << p[0], p[1], q[2] + q.tail(n).sum();
     Vec3 pb = data.oMi[NX + sp.base_index].act(Vec3(0.5 * base_len, 0.0, 0.0));
@@ -337,7 +356,7 @@ class Engine {
         o.R = R;
         o.Hpinv = Hpinv;
         o.u = prod_sv(o.Hhat);
-        o.v = prod_sv(t.J_m);
+        o.v = sqrt_det_gram(t.J_m);
         o.w = w;
         break;
       }
@@ -346,7 +365,7 @@ class Engine {
         double w;
         pinv_and_prod(t.J_m * R, 1e-15, &w);
         o.u = prod_sv(o.Hhat);
-        o.v = prod_sv(t.J_m);
+        o.v = sqrt_det_gram(t.J_m);
         o.w = w;
         o.R = Mat::Identity(n, n);
         o.Hpinv = Mat::Zero(n, 0);
@@ -369,7 +388,7 @@ class Engine {
         o.R = R;
         o.Hpinv = Hpinv;
         o.u = prod_sv(o.Hhat);
-        o.v = prod_sv(t.J_m);
+        o.v = sqrt_det_gram(t.J_m);
         o.w = w;
         break;
       }
@@ -657,6 +676,7 @@ class Engine {
   pin::FrameIndex tip = 0;
   PINOCCHIO_ALIGNED_STD_VECTOR(pin::Force) fext;
   double base_len = 0.0;
+  Mat J6;
 };
 
 static PhaseOut simulate_phase(const PhaseSpec &spec) {

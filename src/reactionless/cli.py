@@ -118,6 +118,7 @@ def _add_walk_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="terrain seed (default: %(default)s)")
     p.add_argument("--cycles", type=int, help="motion cycles, one step of each arm (default: 8)")
     p.add_argument("--config", metavar="FILE", help="TOML configuration overriding the defaults")
+    p.add_argument("--engine", choices=["fast", "reference"], help="compiled (fast, default) or Python reference loop")
 
 
 def _paper(args: argparse.Namespace) -> int:
@@ -129,6 +130,28 @@ def _paper(args: argparse.Namespace) -> int:
     run_paper(args.out, runs=args.runs, cycles=args.cycles, workers=args.workers, scheduler=args.scheduler,
               progress=not args.no_progress)
     print(f"paper: wrote {args.out}/index.md in {time.perf_counter() - t0:.1f} s wall")
+    return 0
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from .bench import run_bench, write_json
+
+    if args.repeats < 1 or args.runs < 1:
+        raise ReactionlessError("--repeats and --runs must be >= 1")
+    result = run_bench(repeats=args.repeats, runs=args.runs, studies=not args.no_studies, workers=args.workers)
+    if args.json:
+        write_json(result, args.json)
+        print(f"bench: wrote {args.json}")
+    return 0
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from .compare import run_compare
+
+    if args.runs < 1:
+        raise ReactionlessError(f"--runs: must be >= 1, got {args.runs}")
+    run_compare(args.out, runs=args.runs, cycles=args.cycles, workers=args.workers, progress=not args.no_progress)
+    print(f"compare: wrote {args.out}/controllers.md")
     return 0
 
 
@@ -192,6 +215,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", metavar="ADDRESS", help="existing Dask scheduler")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=_paper)
+
+    p = sub.add_parser("bench", help="engine cost per step (reference, fast, floor) and study wall times")
+    p.add_argument("--json", metavar="FILE", help="write the figures as JSON")
+    p.add_argument("--repeats", type=int, default=5, help="timings per figure; medians reported (default: %(default)s)")
+    p.add_argument("--runs", type=int, default=50, help="terrains per study (default: %(default)s)")
+    p.add_argument("--no-studies", action="store_true", help="skip the two 50-terrain studies")
+    p.add_argument("--workers", type=int, help="Dask worker processes for the studies (default: one per CPU)")
+    p.set_defaults(func=_bench)
+
+    p = sub.add_parser("compare", help="every controller, both axes, the same terrains (singularity study)")
+    p.add_argument("--out", metavar="DIR", default="out/compare", help="output folder (default: %(default)s)")
+    p.add_argument("--runs", type=int, default=50, help="terrains per study (default: %(default)s)")
+    p.add_argument("--cycles", type=int, default=8, help="motion cycles per walk (default: %(default)s)")
+    p.add_argument("--workers", type=int, help="Dask worker processes (default: one per CPU; 0 = serial)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=_compare)
 
     p = sub.add_parser("robot", help="validate and print a robot description")
     p.add_argument("spec", nargs="?", metavar="NAME|FILE")

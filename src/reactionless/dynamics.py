@@ -200,10 +200,10 @@ def _symmetric(M: np.ndarray) -> np.ndarray:
 def compute_terms(chain: ChainModel, data: pin.Data, q: np.ndarray, v: np.ndarray) -> DynamicTerms:
     """Inertia partition, nonlinear terms, tip pose and tip Jacobian at ``(q, v)``."""
     model = chain.model
-    pin.computeAllTerms(model, data, q, v)
+    M = _symmetric(pin.crba(model, data, q))
+    c = pin.nonLinearEffects(model, data, q, v).copy()
+    pin.computeJointJacobians(model, data, q)
     pin.updateFramePlacement(model, data, chain.tip_frame)
-    M = _symmetric(data.M)
-    c = data.nle.copy()
     J = pin.getFrameJacobian(model, data, chain.tip_frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
     x_h = _tip_pose_from_data(chain, data, q)
     return DynamicTerms(

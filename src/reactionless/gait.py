@@ -189,6 +189,7 @@ class WalkResult:
             "peak_axis_reaction": float(np.max(s.reaction_axis)) if len(s) else 0.0,
             "max_base_backward_m": float(max(back)) if back else 0.0,
             "mean_base_dx_m": float(np.mean(dx)) if dx else 0.0,
+            "max_tracking_error_m": float(np.max(np.hypot(*(s.x_h[:, :2] - s.x_d[:, :2]).T))) if len(s) else 0.0,
             "max_final_tip_error_m": float(max((st.final_tip_error_m for st in self.steps
                                                 if st.outcome == Outcome.COMPLETED.value), default=0.0)),
         }

@@ -303,3 +303,32 @@ def study_outcomes(counts: dict, paper: dict, path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return Path(path)
+
+
+def controller_comparison(walks: dict, path, *, title: str = "") -> Path:
+    """w, and the spring reaction along and across the axis, for several controllers on one terrain."""
+    plt = _plt()
+    fig, axes = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
+    for k, (name, res) in enumerate(walks.items()):
+        s = res.series
+        if not len(s):
+            continue
+        color = f"C{k}"
+        rec = res.record()
+        label = f"{name}: {rec['outcome']} ({rec['steps_completed']}/{rec['steps_planned']} steps)"
+        axes[0].semilogy(s.t, np.maximum(s.w, 1e-12), color=color, lw=0.9, label=label)
+        along = 0 if rec["axis"] == "tangential" else 1
+        axes[1].semilogy(s.t, np.maximum(np.abs(s.reaction_spring[:, along]), 1e-14), color=color, lw=0.8)
+        axes[2].plot(s.t, s.reaction_spring[:, 1 - along], color=color, lw=0.8)
+    axes[0].set_ylabel("w (algorithmic)")
+    axes[0].legend(fontsize=7, loc="lower left")
+    axes[1].set_ylabel("|spring reaction| along axis [N]")
+    axes[2].set_ylabel("spring reaction across axis [N]")
+    axes[2].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3, which="both")
+    fig.suptitle(f"Controllers on one hard terrain ({title})")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)

@@ -1,0 +1,123 @@
+"""``reactionless bench``: the engines' cost per step, side by side in one run.
+
+Measures, on this machine and in this process:
+
+* ``us_per_step``: microseconds per simulated 1 kHz step of the 6-DOF robot
+  (spring-damper grip, the paper's law, normal axis, one 8 s swing on terrain
+  0) for the ``reference`` (Python) engine, the ``fast`` (compiled) engine,
+  and the ``floor``: Pinocchio's own C++ calls that one step needs
+  (computeAllTerms and the tip Jacobian once, ABA with the grip wrench four
+  times) and nothing else;
+* ``montecarlo_s``: wall time of the 50-terrain study for both axes on the
+  fast engine (a local Dask cluster, one worker per CPU).
+
+Each figure is the median of ``repeats`` timings; the JSON keeps them all.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import statistics
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import dynamics as dyn
+from ._threads import single_threaded
+from .control import ComputedTorqueServo, TaskPriorityRNS
+from .gait import WalkConfig, place_robot, terrain_rng
+from .reaction import SpringDamperGrip
+from .robot import preset
+from .simulation import SimSettings, simulate_phase
+from .surface import generate_terrain
+from .trajectory import plan_swing
+
+__all__ = ["run_bench"]
+
+
+def _swing_case():
+    robot = preset("planar-6dof")
+    cfg = WalkConfig()
+    terrain = generate_terrain(cfg.terrain, terrain_rng(0, 0))
+    q0 = place_robot(robot, terrain, start_x=0.0, phi0=np.array(robot.initial_joints))
+    chain = dyn.build_chain(robot, root="a")
+    start = dyn.tip_pose(chain, chain.create_data(), q0)
+    x_t = start[0] + cfg.stride
+    target = np.array([x_t, float(terrain.height(x_t)), float(terrain.normal_angle(x_t)) - math.pi])
+    target[2] = start[2] + math.remainder(target[2] - start[2], 2 * math.pi)
+    traj = plan_swing(start_pose=start, target_pose=target, depart_angle=start[2] + math.pi, arrive_angle=target[2],
+                      duration=8.0, surface=terrain, eps0=math.radians(5), epsd=math.radians(5))
+    kwargs = dict(q0=q0, v0=np.zeros(chain.nv), trajectory=traj, controller=TaskPriorityRNS(K=[12.0, 12.0, 12.0]),
+                  servo=ComputedTorqueServo(), grip=SpringDamperGrip(), axis="normal",
+                  tangent_angle=float(terrain.slope_angle(q0[0])), settings=SimSettings())
+    return chain, kwargs
+
+
+@single_threaded
+def _time_engine(chain, kwargs, engine: str, duration: float, repeats: int) -> list[float]:
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        res = simulate_phase(chain, duration=duration, engine=engine, **kwargs)
+        out.append((time.perf_counter() - t0) / len(res.series) * 1e6)
+    return out
+
+
+def machine() -> dict[str, Any]:
+    """What the figures were measured on."""
+    info = {"platform": platform.platform(), "python": platform.python_version(), "cpus": os.cpu_count(),
+            "processor": platform.processor() or platform.machine()}
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    info["cpu"] = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return info
+
+
+def run_bench(*, repeats: int = 5, runs: int = 50, studies: bool = True, workers: int | None = None,
+              log=print) -> dict[str, Any]:
+    """Run the benchmark; returns the JSON-ready result."""
+    from . import fast
+
+    fast.require()
+    chain, kwargs = _swing_case()
+    ref = _time_engine(chain, kwargs, "reference", 1.0, repeats)
+    log(f"reference: {statistics.median(ref):.1f} us/step (median of {repeats} x 1000 steps)")
+    fst = _time_engine(chain, kwargs, "fast", 8.0, repeats)
+    log(f"fast:      {statistics.median(fst):.2f} us/step (median of {repeats} x 8000 steps)")
+    floor = [fast.floor_us(chain, kwargs["q0"], kwargs["v0"], 20000) for _ in range(repeats)]
+    log(f"floor:     {statistics.median(floor):.2f} us/step (Pinocchio calls only)")
+    result: dict[str, Any] = {
+        "us_per_step": {"reference": statistics.median(ref), "fast": statistics.median(fst),
+                        "floor": statistics.median(floor)},
+        "samples_us_per_step": {"reference": ref, "fast": fst, "floor": floor},
+        "ratios": {"reference_over_fast": statistics.median(ref) / statistics.median(fst),
+                   "fast_over_floor": statistics.median(fst) / statistics.median(floor)},
+        "machine": machine(),
+    }
+    if studies:
+        from .study import run_study
+
+        result["montecarlo_s"] = {}
+        result["montecarlo_outcomes"] = {}
+        for axis in ("tangential", "normal"):
+            t0 = time.perf_counter()
+            res = run_study(WalkConfig().with_control(axis=axis), runs=runs, seed=0, workers=workers, progress=False)
+            result["montecarlo_s"][axis] = time.perf_counter() - t0
+            result["montecarlo_outcomes"][axis] = res.outcomes()
+            log(f"montecarlo {axis} ({runs} runs): {result['montecarlo_s'][axis]:.1f} s, {res.outcomes()}")
+        result["montecarlo_runs"] = runs
+    return result
+
+
+def write_json(result: dict, path: str | Path) -> None:
+    Path(path).write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")

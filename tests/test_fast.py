@@ -1,0 +1,123 @@
+"""The compiled engine against the reference engine, number for number.
+
+On the experiment (both laws) and on one full terrain walk (8 cycles, 16
+steps), every logged time series of the fast engine equals the reference's to
+1e-9 relative (to each signal's largest magnitude), and the outcomes and
+reasons are identical. Also: selection rules (a Python controller runs on the
+reference engine), and that the fast engine is deterministic.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from reactionless import fast
+from reactionless.control import ControlOutput, TaskPriorityRNS
+from reactionless.experiment import ExperimentConfig, run_experiment
+from reactionless.gait import WalkConfig, walk
+
+pytestmark = pytest.mark.skipif(not fast.available(), reason="compiled engine not built")
+
+FIELDS = ("t", "q", "v", "tau", "phid_d", "reaction_rigid", "reaction_spring", "reaction_axis", "x_h", "x_d",
+          "p_base", "u", "v_m", "w", "root", "step")
+
+
+# reaction_axis is the rigid-grip reaction along the reactionless axis: what is
+# left after a cancellation (~1e-8 N of ~0.1 N), so its rounding is judged
+# against the reaction it is a component of.
+SCALE_OF = {"reaction_axis": "reaction_rigid"}
+
+
+def assert_series_equal(ref, fst, rtol=1e-9):
+    assert len(ref) == len(fst)
+    for name in FIELDS:
+        a, b = getattr(ref, name), getattr(fst, name)
+        assert a.shape == b.shape, name
+        ref_scale = getattr(ref, SCALE_OF.get(name, name))
+        scale = max(float(np.max(np.abs(ref_scale))), 1e-300) if a.size else 1.0
+        err = float(np.max(np.abs(a - b))) / scale if a.size else 0.0
+        assert err <= rtol, f"{name}: relative difference {err:.3g} > {rtol}"
+
+
+@pytest.mark.parametrize("controller", ["paper", "no-rns"])
+def test_experiment_fast_equals_reference(controller):
+    cfg = ExperimentConfig().with_control(controller=controller)
+    ref = run_experiment(cfg.with_engine("reference"))
+    fst = run_experiment(cfg.with_engine("fast"))
+    assert fst.outcome == ref.outcome
+    assert_series_equal(ref.series, fst.series)
+
+
+@pytest.mark.parametrize("grip", ["spring"])
+def test_experiment_spring_grip_fast_equals_reference(grip):
+    from reactionless.config import GripConfig
+
+    cfg = ExperimentConfig(control_time=3.0, measure_time=3.5, target_offset=(0.02, 0.01), grip=GripConfig(model=grip))
+    ref = run_experiment(cfg.with_engine("reference"))
+    fst = run_experiment(cfg.with_engine("fast"))
+    assert_series_equal(ref.series, fst.series)
+
+
+def test_full_walk_fast_equals_reference():
+    cfg = WalkConfig(cycles=8).with_control(axis="normal")
+    ref = walk(cfg.with_engine("reference"), seed=0, run=0)
+    fst = walk(cfg.with_engine("fast"), seed=0, run=0)
+    assert ref.outcome == fst.outcome and ref.reason == fst.reason
+    assert len(ref.steps) == len(fst.steps) == 16
+    assert_series_equal(ref.series, fst.series)
+
+
+@pytest.mark.parametrize("controller", ["dls", "sr-tp", "w-gradient"])
+def test_singularity_robust_laws_fast_equal_reference(controller):
+    cfg = WalkConfig(cycles=1, step_time=2.0, settle_time=0.5).with_control(axis="tangential", controller=controller)
+    ref = walk(cfg.with_engine("reference"), seed=0, run=0)
+    fst = walk(cfg.with_engine("fast"), seed=0, run=0)
+    assert ref.outcome == fst.outcome and ref.reason == fst.reason
+    # w-gradient differentiates w by forward differences (h = 1e-6 rad): the
+    # subtraction multiplies rounding (1e-16) by 1/h, so the engines agree to
+    # ~1e-8 there; the other laws to rounding.
+    assert_series_equal(ref.series, fst.series, rtol=1e-6 if controller == "w-gradient" else 1e-9)
+
+
+def test_divergence_and_detachment_match():
+    from reactionless.config import GripConfig, SimulationConfig
+
+    cfg = WalkConfig(cycles=1, step_time=2.0, settle_time=0.5, grip=GripConfig(model="spring", tangential_limit=0.01))
+    cfg = cfg.with_control(axis="normal")
+    ref = walk(cfg.with_engine("reference"), seed=0, run=1)
+    fst = walk(cfg.with_engine("fast"), seed=0, run=1)
+    assert ref.outcome.value == fst.outcome.value == "detached"
+    assert ref.reason == fst.reason
+    assert_series_equal(ref.series, fst.series)
+    cfg = WalkConfig(cycles=1, step_time=2.0, simulation=SimulationConfig(max_joint_rate=0.05))
+    ref = walk(cfg.with_engine("reference"), seed=0, run=1)
+    fst = walk(cfg.with_engine("fast"), seed=0, run=1)
+    assert ref.outcome.value == fst.outcome.value == "diverged"
+    assert ref.reason == fst.reason
+
+
+class MyLaw(TaskPriorityRNS):
+    """A user's law in Python: a subclass, so it must run on the reference engine."""
+
+    def __call__(self, inp):
+        out = super().__call__(inp)
+        return ControlOutput(phid_d=0.5 * out.phid_d, Hhat_sm=out.Hhat_sm, R_rns=out.R_rns, Hhat_pinv=out.Hhat_pinv,
+                             u=out.u, v=out.v, w=out.w)
+
+
+def test_python_controller_runs_on_reference():
+    from reactionless.trajectory import SwingTrajectory
+
+    traj = SwingTrajectory.__new__(SwingTrajectory)  # type only
+    assert fast.supports(TaskPriorityRNS(), traj, None)
+    assert not fast.supports(MyLaw(), traj, None)
+    assert not fast.supports(TaskPriorityRNS(), traj, lambda t, x: False)
+
+
+def test_fast_is_deterministic():
+    cfg = ExperimentConfig(control_time=2.0, measure_time=2.0, target_offset=(0.01, 0.005))
+    a = run_experiment(cfg).series
+    b = run_experiment(cfg).series
+    for name in FIELDS:
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
