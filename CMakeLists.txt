@@ -36,5 +36,10 @@ target_compile_definitions(_engine PRIVATE
   BOOST_MPL_LIMIT_VECTOR_SIZE=30
   BOOST_FUSION_INVOKE_MAX_ARITY=12
   PINOCCHIO_WITH_HPP_FCL=0)
-target_compile_options(_engine PRIVATE -O2 -Wno-deprecated-declarations)
+target_compile_options(_engine PRIVATE -O3 -Wno-deprecated-declarations)
+# REACTIONLESS_NATIVE=ON tunes for this CPU (not for wheels that travel).
+option(REACTIONLESS_NATIVE "compile the engine with -march=native" OFF)
+if(REACTIONLESS_NATIVE)
+  target_compile_options(_engine PRIVATE -march=native)
+endif()
 install(TARGETS _engine LIBRARY DESTINATION reactionless)

@@ -264,7 +264,7 @@ class Engine {
 
   // The dynamics at (q, v): CRBA, nonlinear effects (RNEA), joint Jacobians and
   // the tip frame; the same calls as dynamics.compute_terms.
-  Terms compute_terms(const Vec &q, const Vec &v) {
+  const Terms &compute_terms(const Vec &q, const Vec &v) {
     pin::crba(model, data, q, pin::Convention::LOCAL);
     pin::nonLinearEffects(model, data, q, v);
     pin::computeJointJacobians(model, data, q);
@@ -273,13 +273,13 @@ class Engine {
     M.triangularView<Eigen::StrictlyLower>() = M.transpose().triangularView<Eigen::StrictlyLower>();
     J6.setZero();
     pin::getFrameJacobian(model, data, tip, pin::LOCAL_WORLD_ALIGNED, J6);
-    Terms t;
+    Terms &t = terms_;
     t.H_s = M.topLeftCorner(NX, NX);
     t.H_sm = M.topRightCorner(NX, n);
     t.H_m = M.bottomRightCorner(n, n);
     t.c_s = data.nle.head(NX);
     t.c_m = data.nle.tail(n);
-    t.J_m.resize(3, n);
+    if (t.J_m.rows() != 3 || t.J_m.cols() != n) t.J_m.resize(3, n);
     t.J_m.row(0) = J6.row(0).tail(n);
     t.J_m.row(1) = J6.row(1).tail(n);
     t.J_m.row(2) = J6.row(5).tail(n);
@@ -525,7 +525,7 @@ class Engine {
         out.reason = fmt("non-finite state at t = %.3f s", t);
         break;
       }
-      Terms terms = compute_terms(q, v);
+      const Terms &terms = compute_terms(q, v);
       Vec3 x_d, xd_d;
       desired(t, x_d, xd_d);
       Out o = control(terms, x_d, xd_d, q);
@@ -543,7 +543,9 @@ class Engine {
         out.reason = fmt("non-finite control at t = %.3f s (w = %.3g)", t, o.w);
         break;
       }
-      Vec phidd = sp.rigid ? fd_fixed(q.tail(n), phid, tau) : Vec(fd_spring(q, v, tau, F_s).tail(n));
+      // The acceleration at the sample, which the log needs, is also RK4's first stage.
+      Vec a_full = sp.rigid ? fd_fixed(q.tail(n), phid, tau) : fd_spring(q, v, tau, F_s);
+      Vec phidd = sp.rigid ? a_full : Vec(a_full.tail(n));
       Vec3 F_rigid = terms.H_sm * phidd + terms.c_s;
       out.t(k, 0) = t;
       out.q.row(k) = q.transpose();
@@ -633,7 +635,14 @@ class Engine {
       if (k == N) break;
       // RK4, zero-order hold on tau
       const double dt = sp.dt;
-      Vec k1 = deriv(y, tau);
+      Vec k1(y.size());
+      if (sp.rigid) {
+        k1.head(n) = y.tail(n);
+        k1.tail(n) = a_full;
+      } else {
+        k1.head(nv) = y.tail(nv);
+        k1.tail(nv) = a_full;
+      }
       Vec k2 = deriv(y + 0.5 * dt * k1, tau);
       Vec k3 = deriv(y + 0.5 * dt * k2, tau);
       Vec k4 = deriv(y + dt * k3, tau);
@@ -649,7 +658,8 @@ class Engine {
   }
 
   // The floor: only the Pinocchio calls one step of the spring plant needs
-  // (computeAllTerms + tip frame + Jacobian once, ABA with fext four times).
+  // (CRBA, nonlinear effects, joint Jacobians and the tip frame once; ABA with
+  // the grip wrench four times, for RK4).
   double floor_us(int steps) {
     Vec q = sp.q0, v = sp.v0, tau = Vec::Zero(n);
     Vec3 F(1.0, 2.0, 0.1);
@@ -658,7 +668,9 @@ class Engine {
     Vec acc = Vec::Zero(nv);
     auto t0 = std::chrono::steady_clock::now();
     for (int i = 0; i < steps; ++i) {
-      pin::computeAllTerms(model, data, q, v);
+      pin::crba(model, data, q, pin::Convention::LOCAL);
+      pin::nonLinearEffects(model, data, q, v);
+      pin::computeJointJacobians(model, data, q);
       pin::updateFramePlacement(model, data, tip);
       pin::getFrameJacobian(model, data, tip, pin::LOCAL_WORLD_ALIGNED, J);
       for (int s = 0; s < 4; ++s) acc += fd_spring(q, v, tau, F);
@@ -677,6 +689,7 @@ class Engine {
   PINOCCHIO_ALIGNED_STD_VECTOR(pin::Force) fext;
   double base_len = 0.0;
   Mat J6;
+  Terms terms_;
 };
 
 static PhaseOut simulate_phase(const PhaseSpec &spec) {

@@ -130,8 +130,9 @@ def simulate_phase_fast(chain, **kw):
 def floor_us(chain, q0, v0, steps: int = 20000) -> float:
     """Microseconds per step of Pinocchio's own C++ calls that one spring-plant step needs.
 
-    ``computeAllTerms`` + the tip frame and Jacobian once, and ABA with the
-    grip wrench four times (RK4): the floor under any engine on this model.
+    CRBA, the nonlinear effects, the joint Jacobians and the tip frame once,
+    and ABA with the grip wrench four times (RK4): the floor under any engine
+    on this model.
     """
     require()
     sp = _engine.PhaseSpec()
