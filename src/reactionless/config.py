@@ -19,6 +19,10 @@ from typing import Any, Mapping
 from .errors import ConfigError
 
 __all__ = [
+    "Scenario",
+    "Runtime",
+    "build_runtime",
+    "initial_joints",
     "ControlConfig",
     "ServoConfig",
     "GripConfig",
@@ -178,6 +182,63 @@ class TrajectoryConfig:
         _finite(self.eps0_deg, "trajectory.eps0_deg", nonneg=True)
         _finite(self.epsd_deg, "trajectory.epsd_deg", nonneg=True)
         _finite(self.clearance, "trajectory.clearance", nonneg=True)
+
+
+class Scenario:
+    """Copy helpers shared by the scenario configurations (frozen dataclasses
+    with ``control`` and ``simulation`` sections)."""
+
+    def replace(self, **changes):
+        """A copy with fields replaced."""
+        return dataclasses.replace(self, **changes)
+
+    def with_control(self, **changes):
+        """A copy with fields of the ``[control]`` section replaced."""
+        return self.replace(control=dataclasses.replace(self.control, **changes))
+
+    def with_engine(self, engine: str):
+        """A copy that runs on ``engine`` (``fast`` or ``reference``)."""
+        return self.replace(simulation=dataclasses.replace(self.simulation, engine=engine))
+
+
+@dataclasses.dataclass(frozen=True)
+class Runtime:
+    """The objects a scenario's sections configure: law, servo, grip model, settings."""
+
+    controller: Any
+    servo: Any
+    grip: Any
+    settings: Any
+
+
+def build_runtime(cfg) -> Runtime:
+    """Controller, servo, grip model and simulation settings from a scenario's sections."""
+    from .control import ComputedTorqueServo, make_controller
+    from .reaction import make_grip
+    from .simulation import SimSettings
+
+    c = cfg.control
+    return Runtime(
+        controller=make_controller(c.controller, K=c.gains, feedforward=c.feedforward, **c.params()),
+        servo=ComputedTorqueServo(kv=cfg.servo.kv, km=cfg.servo.km, project=cfg.servo.project),
+        grip=make_grip(cfg.grip.model, kp=cfg.grip.kp, kc=cfg.grip.kc),
+        settings=SimSettings(dt=cfg.simulation.dt, max_joint_rate=cfg.simulation.max_joint_rate,
+                             min_w=cfg.simulation.min_w, grip_limits=cfg.grip.limits()),
+    )
+
+
+def initial_joints(robot, joints_deg):
+    """The starting joint angles [rad]: ``joints_deg`` if given, else the robot's own posture."""
+    import numpy as np
+
+    if joints_deg is not None:
+        if len(joints_deg) != robot.n_joints:
+            raise ConfigError(
+                f"joints_deg: expected {robot.n_joints} angles for robot {robot.name!r}, got {len(joints_deg)}")
+        return np.radians(joints_deg)
+    if robot.initial_joints is not None:
+        return np.array(robot.initial_joints)
+    raise ConfigError(f"joints_deg: robot {robot.name!r} has no initial posture; give joints_deg")
 
 
 def _convert(value: Any, hint: Any, where: str) -> Any:

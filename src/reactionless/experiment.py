@@ -25,7 +25,6 @@ Inferred (the paper does not say; see ``docs/inferences.md``):
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 from dataclasses import dataclass, field
@@ -38,6 +37,9 @@ from . import dynamics as dyn
 from ._threads import single_threaded
 from .config import (
     ControlConfig,
+    Scenario,
+    build_runtime,
+    initial_joints,
     GripConfig,
     ServoConfig,
     SimulationConfig,
@@ -46,11 +48,10 @@ from .config import (
     read_toml,
     to_dict,
 )
-from .control import ComputedTorqueServo, make_controller, tip_error
+from .control import tip_error
 from .errors import ConfigError, SimulationError
-from .reaction import make_grip
 from .robot import Robot, resolve_robot, robot_to_dict
-from .simulation import Outcome, PhaseResult, SimSettings, TimeSeries, simulate_phase
+from .simulation import Outcome, PhaseResult, TimeSeries, simulate_phase
 from .surface import PolylineSurface
 from .trajectory import SwingTrajectory, plan_swing
 
@@ -58,7 +59,7 @@ __all__ = ["ExperimentConfig", "ExperimentResult", "run_experiment", "load_exper
 
 
 @dataclass(frozen=True)
-class ExperimentConfig:
+class ExperimentConfig(Scenario):
     """Settings of the single-step experiment (TOML sections in brackets).
 
     Parameters
@@ -103,17 +104,6 @@ class ExperimentConfig:
             raise ConfigError(
                 f"measure_time: must be >= control_time ({self.control_time}), got {self.measure_time}")
 
-    def replace(self, **changes) -> "ExperimentConfig":
-        """A copy with fields replaced."""
-        return dataclasses.replace(self, **changes)
-
-    def with_control(self, **changes) -> "ExperimentConfig":
-        """A copy with fields of the ``[control]`` section replaced."""
-        return self.replace(control=dataclasses.replace(self.control, **changes))
-
-    def with_engine(self, engine: str) -> "ExperimentConfig":
-        """A copy that runs on ``engine`` (``fast`` or ``reference``)."""
-        return self.replace(simulation=dataclasses.replace(self.simulation, engine=engine))
 
 
 def load_experiment_config(path: str | Path | None = None, **overrides) -> ExperimentConfig:
@@ -224,14 +214,7 @@ def run_experiment(config: ExperimentConfig | None = None, **overrides) -> Exper
     robot = resolve_robot(cfg.robot)
     chain = dyn.build_chain(robot, root="a", gripping=True)
     data = chain.create_data()
-    if cfg.joints_deg is not None:
-        if len(cfg.joints_deg) != robot.n_joints:
-            raise ConfigError(f"joints_deg: expected {robot.n_joints} angles for robot {robot.name!r}, got {len(cfg.joints_deg)}")
-        phi0 = np.radians(cfg.joints_deg)
-    elif robot.initial_joints is not None:
-        phi0 = np.array(robot.initial_joints)
-    else:
-        raise ConfigError(f"joints_deg: robot {robot.name!r} has no initial posture; give joints_deg")
+    phi0 = initial_joints(robot, cfg.joints_deg)
     x, y, th = cfg.support_pose
     q0 = np.concatenate([[x, y, math.radians(th)], phi0])
     start = dyn.tip_pose(chain, data, q0)
@@ -260,16 +243,12 @@ def run_experiment(config: ExperimentConfig | None = None, **overrides) -> Exper
         duration=cfg.control_time, surface=surface, eps0=math.radians(tcfg.eps0_deg),
         epsd=math.radians(tcfg.epsd_deg), clearance=tcfg.clearance,
     )
-    c = cfg.control
-    controller = make_controller(c.controller, K=c.gains, feedforward=c.feedforward, **c.params())
-    servo = ComputedTorqueServo(kv=cfg.servo.kv, km=cfg.servo.km, project=cfg.servo.project)
-    grip = make_grip(cfg.grip.model, kp=cfg.grip.kp, kc=cfg.grip.kc)
-    settings = SimSettings(dt=cfg.simulation.dt, max_joint_rate=cfg.simulation.max_joint_rate,
-                           min_w=cfg.simulation.min_w, grip_limits=cfg.grip.limits())
+    rt = build_runtime(cfg)
     phase = simulate_phase(
-        chain, q0=q0, v0=np.zeros(chain.nv), trajectory=trajectory, controller=controller, servo=servo,
-        grip=grip, axis=c.axis, tangent_angle=math.radians(cfg.support_tangent_deg),
-        duration=cfg.measure_time, settings=settings, engine=cfg.simulation.engine,
+        chain, q0=q0, v0=np.zeros(chain.nv), trajectory=trajectory, controller=rt.controller, servo=rt.servo,
+        grip=rt.grip, axis=cfg.control.axis, tangent_angle=math.radians(cfg.support_tangent_deg),
+        duration=cfg.measure_time, settings=rt.settings, engine=cfg.simulation.engine,
     )
     return ExperimentResult(config=cfg, robot=robot, phase=phase, trajectory=trajectory, surface=surface,
-                            start_pose=start, target_pose=target, reactionless=controller.reactionless, chain=chain)
+                            start_pose=start, target_pose=target, reactionless=rt.controller.reactionless,
+                            chain=chain)

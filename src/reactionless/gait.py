@@ -47,6 +47,9 @@ from . import dynamics as dyn
 from ._threads import single_threaded
 from .config import (
     ControlConfig,
+    Scenario,
+    build_runtime,
+    initial_joints,
     GripConfig,
     ServoConfig,
     SimulationConfig,
@@ -55,11 +58,10 @@ from .config import (
     read_toml,
     to_dict,
 )
-from .control import ComputedTorqueServo, make_controller, tip_error
-from .errors import ConfigError, ReactionlessError, SimulationError, TrajectoryError
-from .reaction import make_grip
+from .control import tip_error
+from .errors import ConfigError, SimulationError, TrajectoryError
 from .robot import Robot, resolve_robot
-from .simulation import Outcome, Reach, SimSettings, TimeSeries, simulate_phase
+from .simulation import Outcome, Reach, TimeSeries, simulate_phase
 from .surface import PolylineSurface, TerrainParams, generate_terrain
 from .trajectory import plan_swing
 
@@ -67,7 +69,7 @@ __all__ = ["WalkConfig", "StepRecord", "WalkResult", "walk", "place_robot", "ter
 
 
 @dataclass(frozen=True)
-class WalkConfig:
+class WalkConfig(Scenario):
     """Settings of a walk over rough terrain (paper section 5; TOML sections in brackets).
 
     ``stride`` [m], ``step_time`` [s] (the swing duration), ``cycles``
@@ -103,15 +105,6 @@ class WalkConfig:
         if not (isinstance(self.cycles, int) and self.cycles >= 1):
             raise ConfigError(f"cycles: must be a whole number >= 1, got {self.cycles!r}")
 
-    def replace(self, **changes) -> "WalkConfig":
-        return dataclasses.replace(self, **changes)
-
-    def with_control(self, **changes) -> "WalkConfig":
-        return self.replace(control=dataclasses.replace(self.control, **changes))
-
-    def with_engine(self, engine: str) -> "WalkConfig":
-        """A copy that runs on ``engine`` (``fast`` or ``reference``)."""
-        return self.replace(simulation=dataclasses.replace(self.simulation, engine=engine))
 
 
 def load_walk_config(path: str | Path | None = None) -> WalkConfig:
@@ -306,20 +299,9 @@ def walk(config: WalkConfig | None = None, *, seed: int = 0, run: int | None = N
     robot = resolve_robot(cfg.robot)
     if terrain is None:
         terrain = generate_terrain(cfg.terrain, terrain_rng(seed, run))
-    if cfg.joints_deg is not None:
-        if len(cfg.joints_deg) != robot.n_joints:
-            raise ConfigError(f"joints_deg: expected {robot.n_joints} angles, got {len(cfg.joints_deg)}")
-        phi0 = np.radians(cfg.joints_deg)
-    elif robot.initial_joints is not None:
-        phi0 = np.array(robot.initial_joints)
-    else:
-        raise ConfigError(f"joints_deg: robot {robot.name!r} has no initial posture; give joints_deg")
-    c = cfg.control
-    controller = make_controller(c.controller, K=c.gains, feedforward=c.feedforward, **c.params())
-    servo = ComputedTorqueServo(kv=cfg.servo.kv, km=cfg.servo.km, project=cfg.servo.project)
-    grip = make_grip(cfg.grip.model, kp=cfg.grip.kp, kc=cfg.grip.kc)
-    settings = SimSettings(dt=cfg.simulation.dt, max_joint_rate=cfg.simulation.max_joint_rate,
-                           min_w=cfg.simulation.min_w, grip_limits=cfg.grip.limits())
+    phi0 = initial_joints(robot, cfg.joints_deg)
+    rt = build_runtime(cfg)
+    settings = rt.settings
     chains = {"a": dyn.build_chain(robot, root="a"), "b": dyn.build_chain(robot, root="b")}
     chain = chains["a"]
     data = chain.create_data()
@@ -347,7 +329,8 @@ def walk(config: WalkConfig | None = None, *, seed: int = 0, run: int | None = N
         reach = Reach(target=target, pos_tol=cfg.pos_tol, ang_tol=ang_tol, t_from=t + cfg.step_time)
         tangent = float(terrain.slope_angle(q[0]))
         phase = simulate_phase(
-            chain, q0=q, v0=v, trajectory=traj, controller=controller, servo=servo, grip=grip, axis=c.axis,
+            chain, q0=q, v0=v, trajectory=traj, controller=rt.controller, servo=rt.servo, grip=rt.grip,
+            axis=cfg.control.axis,
             tangent_angle=tangent, duration=cfg.step_time + cfg.settle_time, settings=settings, t0=t,
             reach=reach, step_index=k, engine=cfg.simulation.engine,
         )

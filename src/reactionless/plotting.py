@@ -6,7 +6,6 @@ the axes it drew on. ``experiment_figures`` writes the experiment's PNGs.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -219,8 +218,6 @@ def walk_figures(result, out_dir) -> list[Path]:
         paths.append(_save(plot_reactions(s, which="rigid", title=f"Rigid-grip reaction, axis {axis}"),
                            out / "reactions_rigid.png"))
         paths.append(_save(plot_manipulability(s, title=f"Manipulability, axis {axis}"), out / "manipulability.png"))
-    from .surface import PolylineSurface  # noqa: F401  (terrain plot)
-
     ax = plot_surface(result.terrain, x_range=(float(result.terrain.xs[0]), float(result.terrain.xs[-1])))
     ax.set_title(f"Terrain, seed {result.seed}")
     ax.set_xlabel("X [m]")
