@@ -11,14 +11,11 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from conftest import run_cli
 from reactionless.errors import ConfigError
 from reactionless.experiment import ExperimentConfig, load_experiment_config, run_experiment
 
@@ -99,11 +96,7 @@ def test_config_file_overrides(tmp_path):
 
 
 def _cli(*args, cwd=None):
-    env = dict(os.environ)
-    src = str(Path(__file__).resolve().parents[1] / "src")
-    env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
-    return subprocess.run([sys.executable, "-m", "reactionless", *args], capture_output=True, text=True, env=env,
-                          cwd=cwd, timeout=300)
+    return run_cli(*args, cwd=cwd)
 
 
 @pytest.mark.parametrize(

@@ -21,9 +21,7 @@ from __future__ import annotations
 import copy
 import json
 import math
-import os
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -350,9 +348,9 @@ def test_robot_file_error_is_a_value_error():
 
 
 def run_cli(*args: str) -> subprocess.CompletedProcess:
-    env = dict(os.environ, PYTHONPATH="src")
-    return subprocess.run([sys.executable, "-m", "reactionless", *args], cwd=MAIN, env=env,
-                          capture_output=True, text=True, timeout=60)
+    from conftest import run_cli as _run
+
+    return _run(*args, cwd=MAIN, timeout=60)
 
 
 def test_cli_bad_robot_file_exits_2_with_one_error_line(tmp_path):

@@ -6,13 +6,10 @@ Tiny walks (1 s swings, one cycle) so a study of a few runs takes seconds.
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
+from conftest import run_cli
 from reactionless import study
 from reactionless.errors import ConfigError
 from reactionless.gait import WalkConfig, walk
@@ -85,13 +82,11 @@ def test_serial_and_parallel_tables_are_identical(tmp_path):
 def test_montecarlo_cli(tmp_path):
     cfg = tmp_path / "tiny.toml"
     cfg.write_text("cycles = 1\nstep_time = 1.0\nsettle_time = 0.5\n")
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(Path(__file__).resolve().parents[1] / "src") + os.pathsep + env.get("PYTHONPATH", "")
-    cmd = [sys.executable, "-m", "reactionless", "montecarlo", "--axis", "normal", "--runs", "2", "--workers", "0",
-           "--config", str(cfg), "--out", str(tmp_path / "mc")]
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    args = ["montecarlo", "--axis", "normal", "--runs", "2", "--workers", "0", "--config", str(cfg),
+            "--out", str(tmp_path / "mc")]
+    proc = run_cli(*args)
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((tmp_path / "mc" / "summary.json").read_text())
     assert summary["runs"] == 2 and summary["axis"] == "normal"
-    bad = subprocess.run(cmd[:-2] + ["--runs", "0"], capture_output=True, text=True, env=env, timeout=60)
+    bad = run_cli(*args[:-2], "--runs", "0", timeout=60)
     assert bad.returncode == 2 and "Traceback" not in bad.stderr and "--runs" in bad.stderr
