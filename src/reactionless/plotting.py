@@ -83,8 +83,22 @@ def plot_motion_sequence(chain, series, *, frames: int = 7, ax=None, trajectory=
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("I_x [m]")
     ax.set_ylabel("I_y [m]")
-    ax.legend(loc="best", fontsize=8)
+    ax.legend(loc="upper right", fontsize=8)
     ax.set_title(title or f"Motion sequence ({frames} frames, t = {series.t[0]:.0f} to {series.t[-1]:.0f} s)")
+    if trajectory is not None:  # the swing is small beside the robot: zoom on it
+        pts = trajectory.ellipse.sample(200)
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        pad = 0.15 * max(hi - lo) + 1e-3
+        inset = ax.inset_axes([0.03, 0.55, 0.33, 0.33])
+        inset.plot(pts[:, 0], pts[:, 1], "--", color="C3", lw=1.0)
+        inset.plot(series.x_h[:, 0], series.x_h[:, 1], "-", color="C1", lw=1.0)
+        if surface is not None:
+            plot_surface(surface, ax=inset, x_range=(lo[0] - pad, hi[0] + pad), label=None)
+        inset.set_xlim(lo[0] - pad, hi[0] + pad)
+        inset.set_ylim(lo[1] - pad, hi[1] + pad)
+        inset.set_aspect("equal", adjustable="datalim")
+        inset.tick_params(labelsize=6)
+        inset.set_title("swing (zoom)", fontsize=7)
     return ax
 
 
