@@ -343,39 +343,33 @@ class Engine {
   }
 
   Out control(const Terms &t, const Vec3 &x_d, const Vec3 &xd_d, const Vec &q) {
+    // What every law shares: the projector the servo keeps and u, v. A law
+    // sets phid_d and w, and overrides the rest where it differs.
     Out o;
     o.Hhat = sp.S * t.H_sm;
-    Mat R, Hpinv;
-    reaction_null_space(o.Hhat, R, Hpinv);
+    reaction_null_space(o.Hhat, o.R, o.Hpinv);
+    o.u = prod_sv(o.Hhat);
+    o.v = sqrt_det_gram(t.J_m);
+    const Mat &R = o.R;
     const Vec3 r = task_rate(x_d, xd_d, t);
     switch (sp.controller) {
       case PAPER: {
-        double w;
-        Mat Jp = pinv_and_prod(t.J_m * R, 1e-15, &w);
+        Mat Jp = pinv_and_prod(t.J_m * R, 1e-15, &o.w);
         o.phid_d = R * (Jp * r);
-        o.R = R;
-        o.Hpinv = Hpinv;
-        o.u = prod_sv(o.Hhat);
-        o.v = sqrt_det_gram(t.J_m);
-        o.w = w;
         break;
       }
       case NO_RNS: {
         o.phid_d = pinv_and_prod(t.J_m, 1e-15, nullptr) * r;
-        double w;
-        pinv_and_prod(t.J_m * R, 1e-15, &w);
-        o.u = prod_sv(o.Hhat);
-        o.v = sqrt_det_gram(t.J_m);
-        o.w = w;
-        o.R = Mat::Identity(n, n);
+        pinv_and_prod(t.J_m * R, 1e-15, &o.w);
+        o.R = Mat::Identity(n, n);  // no constraint for the servo to keep
         o.Hpinv = Mat::Zero(n, 0);
         break;
       }
       case DLS:
       case W_GRADIENT: {
         const Mat J_tilde = t.J_m * R;
-        double lam, w;
-        Mat Js = damped_pinv(J_tilde, sp.sigma0, sp.lambda_max, &lam, &w);
+        double lam;
+        Mat Js = damped_pinv(J_tilde, sp.sigma0, sp.lambda_max, &lam, &o.w);
         o.phid_d = R * (Js * r);
         if (sp.controller == W_GRADIENT && sp.k_w > 0) {
           Mat Jplus = pinv_and_prod(J_tilde, 1e-10, nullptr);
@@ -385,24 +379,13 @@ class Engine {
           if (norm > sp.max_rate) extra *= sp.max_rate / norm;
           o.phid_d = o.phid_d + extra;
         }
-        o.R = R;
-        o.Hpinv = Hpinv;
-        o.u = prod_sv(o.Hhat);
-        o.v = sqrt_det_gram(t.J_m);
-        o.w = w;
         break;
       }
       case SR_TP: {
-        double lam, v;
-        Mat Js = damped_pinv(t.J_m, sp.sigma0, sp.lambda_max, &lam, &v);
+        double lam;
+        Mat Js = damped_pinv(t.J_m, sp.sigma0, sp.lambda_max, &lam, &o.v);  // v from J_m's own SVD
         o.phid_d = R * (Js * r);
-        double w;
-        pinv_and_prod(t.J_m * R, 1e-15, &w);
-        o.R = R;
-        o.Hpinv = Hpinv;
-        o.u = prod_sv(o.Hhat);
-        o.v = v;
-        o.w = w;
+        pinv_and_prod(t.J_m * R, 1e-15, &o.w);
         break;
       }
       default:

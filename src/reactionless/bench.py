@@ -17,7 +17,6 @@ Each figure is the median of ``repeats`` timings; the JSON keeps them all.
 from __future__ import annotations
 
 import json
-import math
 import os
 import platform
 import statistics
@@ -30,12 +29,11 @@ import numpy as np
 from . import dynamics as dyn
 from ._threads import single_threaded
 from .control import ComputedTorqueServo, TaskPriorityRNS
-from .gait import WalkConfig, place_robot, terrain_rng
+from .gait import WalkConfig, _plan_step, place_robot, terrain_rng
 from .reaction import SpringDamperGrip
 from .robot import preset
 from .simulation import SimSettings, simulate_phase
 from .surface import generate_terrain
-from .trajectory import plan_swing
 
 __all__ = ["run_bench"]
 
@@ -46,12 +44,8 @@ def _swing_case():
     terrain = generate_terrain(cfg.terrain, terrain_rng(0, 0))
     q0 = place_robot(robot, terrain, start_x=0.0, phi0=np.array(robot.initial_joints))
     chain = dyn.build_chain(robot, root="a")
-    start = dyn.tip_pose(chain, chain.create_data(), q0)
-    x_t = start[0] + cfg.stride
-    target = np.array([x_t, float(terrain.height(x_t)), float(terrain.normal_angle(x_t)) - math.pi])
-    target[2] = start[2] + math.remainder(target[2] - start[2], 2 * math.pi)
-    traj = plan_swing(start_pose=start, target_pose=target, depart_angle=start[2] + math.pi, arrive_angle=target[2],
-                      duration=8.0, surface=terrain, eps0=math.radians(5), epsd=math.radians(5))
+    start = np.round(dyn.tip_pose(chain, chain.create_data(), q0), 9)
+    traj, _ = _plan_step(cfg, terrain, start, 0.0)  # the walk's first swing
     kwargs = dict(q0=q0, v0=np.zeros(chain.nv), trajectory=traj, controller=TaskPriorityRNS(K=[12.0, 12.0, 12.0]),
                   servo=ComputedTorqueServo(), grip=SpringDamperGrip(), axis="normal",
                   tangent_angle=float(terrain.slope_angle(q0[0])), settings=SimSettings())

@@ -36,6 +36,7 @@ __all__ = [
     "ControlInput",
     "ControlOutput",
     "Controller",
+    "TipLaw",
     "TaskPriorityRNS",
     "NoReactionless",
     "ComputedTorqueServo",
@@ -234,7 +235,26 @@ def _gain(K: Sequence[float] | np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class TaskPriorityRNS:
+class TipLaw:
+    """Base of the built-in laws: the tip gain ``K`` and the task rate they all use.
+
+    ``task_rate = K (x_d - x_h)`` (posture error wrapped), plus the desired tip
+    rate ``xd_d`` when ``feedforward`` is on.
+    """
+
+    K: np.ndarray = field(default_factory=lambda: np.diag([2.0, 2.0, 2.0]))
+    feedforward: bool = False
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "K", _gain(self.K))
+
+    def task_rate(self, inp: ControlInput) -> np.ndarray:
+        r = self.K @ tip_error(inp.x_d, inp.terms.x_h)
+        return r + inp.xd_d if self.feedforward else r
+
+
+@dataclass(frozen=True)
+class TaskPriorityRNS(TipLaw):
     """The paper's law (eq. 13): reactionless constraint first, tip second.
 
     ``phid_d = R_rns J~_m^+ (K (x_d - x_h) [+ xd_d])`` with
@@ -248,17 +268,8 @@ class TaskPriorityRNS:
     feedforward : bool
     """
 
-    K: np.ndarray = field(default_factory=lambda: np.diag([2.0, 2.0, 2.0]))
-    feedforward: bool = False
     name: str = "paper"
     reactionless: bool = True
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "K", _gain(self.K))
-
-    def task_rate(self, inp: ControlInput) -> np.ndarray:
-        r = self.K @ tip_error(inp.x_d, inp.terms.x_h)
-        return r + inp.xd_d if self.feedforward else r
 
     def __call__(self, inp: ControlInput) -> ControlOutput:
         terms = inp.terms
@@ -271,26 +282,18 @@ class TaskPriorityRNS:
 
 
 @dataclass(frozen=True)
-class NoReactionless:
+class NoReactionless(TipLaw):
     """The baseline without reactionless control: ``phid_d = J_m^+ K (x_d - x_h)``.
 
     ``u, v, w`` are still computed for the chosen axis so runs compare.
     """
 
-    K: np.ndarray = field(default_factory=lambda: np.diag([2.0, 2.0, 2.0]))
-    feedforward: bool = False
     name: str = "no-rns"
     reactionless: bool = False
 
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "K", _gain(self.K))
-
     def __call__(self, inp: ControlInput) -> ControlOutput:
         terms = inp.terms
-        r = self.K @ tip_error(inp.x_d, terms.x_h)
-        if self.feedforward:
-            r = r + inp.xd_d
-        phid_d = _pinv_and_w(terms.J_m)[0] @ r
+        phid_d = _pinv_and_w(terms.J_m)[0] @ self.task_rate(inp)
         Hhat = inp.S @ terms.H_sm
         R, _ = reaction_null_space(Hhat)
         _, w = _pinv_and_w(terms.J_m @ R)

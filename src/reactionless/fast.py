@@ -59,15 +59,21 @@ def require() -> None:
             "with `pip install .` or use --engine reference")
 
 
-def _spec(chain, *, q0, v0, trajectory, controller, servo, grip, S, T, duration, settings, t0, anchor, reach,
-          step_index):
-    from .reaction import RigidGrip
-
+def _base_spec(chain, q0, v0):
+    """A spec holding the robot (bodies walked from the root, grip inertia) and the state."""
     sp = _engine.PhaseSpec()
     sp.bodies = [(b.mass, b.inertia, b.length, b.com_from_proximal) for b in chain.bodies]
     sp.grip_mass, sp.grip_inertia, sp.gripping = chain.robot.grip_mass, chain.robot.grip_inertia, chain.gripping
     sp.base_index = chain.base_index
     sp.q0, sp.v0 = np.asarray(q0, dtype=float), np.asarray(v0, dtype=float)
+    return sp
+
+
+def _spec(chain, *, q0, v0, trajectory, controller, servo, grip, S, T, duration, settings, t0, anchor, reach,
+          step_index):
+    from .reaction import RigidGrip
+
+    sp = _base_spec(chain, q0, v0)
     sp.rigid = isinstance(grip, RigidGrip)
     if not sp.rigid:
         sp.kp, sp.kc = np.asarray(grip.kp, dtype=float), np.asarray(grip.kc, dtype=float)
@@ -135,10 +141,6 @@ def floor_us(chain, q0, v0, steps: int = 20000) -> float:
     on this model.
     """
     require()
-    sp = _engine.PhaseSpec()
-    sp.bodies = [(b.mass, b.inertia, b.length, b.com_from_proximal) for b in chain.bodies]
-    sp.grip_mass, sp.grip_inertia, sp.gripping = chain.robot.grip_mass, chain.robot.grip_inertia, chain.gripping
-    sp.base_index = chain.base_index
-    sp.q0, sp.v0 = np.asarray(q0, dtype=float), np.asarray(v0, dtype=float)
+    sp = _base_spec(chain, q0, v0)
     sp.rigid = False
     return float(_engine.floor_us(sp, int(steps)))

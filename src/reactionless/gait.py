@@ -343,9 +343,7 @@ def walk(config: WalkConfig | None = None, *, seed: int = 0, run: int | None = N
             outcome = Outcome.TARGET_NOT_REACHED
             reason = (f"step {k}: tip {1000 * np.hypot(e[0], e[1]):.2f} mm / {math.degrees(abs(e[2])):.2f} deg "
                       f"from the target {cfg.settle_time:g} s after the swing")
-        steps.append(_step_record(k, chain, outcome if outcome != Outcome.COMPLETED else Outcome.COMPLETED,
-                                  reason if outcome != Outcome.COMPLETED else "", t, phase.t_end, start, target,
-                                  x_end, phase.series))
+        steps.append(_step_record(k, chain, outcome, reason, t, phase.t_end, start, target, x_end, phase.series))
         if outcome != Outcome.COMPLETED:
             break
         # grip with the idling gripper, release the supporting one: re-root.

@@ -34,11 +34,10 @@ import numpy as np
 from .control import (
     ControlInput,
     ControlOutput,
-    _gain,
+    TipLaw,
     _pinv_and_w,
     _sqrt_det_gram,
     reaction_null_space,
-    tip_error,
 )
 from .errors import ConfigError
 
@@ -78,7 +77,20 @@ def _check_positive(obj, *names: str) -> None:
 
 
 @dataclass(frozen=True)
-class DampedRNS:
+class _DampedLaw(TipLaw):
+    """The settings of a variable-damping inverse (:func:`damped_pinv`)."""
+
+    K: np.ndarray = field(default_factory=lambda: np.diag([12.0, 12.0, 12.0]))
+    sigma0: float = 0.02
+    lambda_max: float = 0.02
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _check_positive(self, "sigma0", "lambda_max")
+
+
+@dataclass(frozen=True)
+class DampedRNS(_DampedLaw):
     """Eq. 13 with a variable-damping DLS inverse of ``J~_m``.
 
     ``phid_d = R_rns J~_m^# K (x_d - x_h)``, ``J~_m^#`` of
@@ -93,20 +105,8 @@ class DampedRNS:
     manipulator", IEEE T-CST 2(2) (1994).
     """
 
-    K: np.ndarray = field(default_factory=lambda: np.diag([12.0, 12.0, 12.0]))
-    feedforward: bool = False
-    sigma0: float = 0.02
-    lambda_max: float = 0.02
     name: str = "dls"
     reactionless: bool = True
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "K", _gain(self.K))
-        _check_positive(self, "sigma0", "lambda_max")
-
-    def task_rate(self, inp: ControlInput) -> np.ndarray:
-        r = self.K @ tip_error(inp.x_d, inp.terms.x_h)
-        return r + inp.xd_d if self.feedforward else r
 
     def _primary(self, inp: ControlInput):
         terms = inp.terms
@@ -124,7 +124,7 @@ class DampedRNS:
 
 
 @dataclass(frozen=True)
-class SingularityRobustTP:
+class SingularityRobustTP(_DampedLaw):
     """Singularity-robust task priority (Chiaverini 1997), reactionless first.
 
     With task 1 the reactionless constraint (``Hhat_sm phid = 0``, so
@@ -144,26 +144,15 @@ class SingularityRobustTP:
     IEEE T-RA 13(3) (1997).
     """
 
-    K: np.ndarray = field(default_factory=lambda: np.diag([12.0, 12.0, 12.0]))
-    feedforward: bool = False
-    sigma0: float = 0.02
-    lambda_max: float = 0.02
     name: str = "sr-tp"
     reactionless: bool = True
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "K", _gain(self.K))
-        _check_positive(self, "sigma0", "lambda_max")
 
     def __call__(self, inp: ControlInput) -> ControlOutput:
         terms = inp.terms
         Hhat = inp.S @ terms.H_sm
         R, Hpinv = reaction_null_space(Hhat)
         J_sharp, lam, v = damped_pinv(terms.J_m, sigma0=self.sigma0, lambda_max=self.lambda_max)
-        r = self.K @ tip_error(inp.x_d, terms.x_h)
-        if self.feedforward:
-            r = r + inp.xd_d
-        phid_d = R @ (J_sharp @ r)
+        phid_d = R @ (J_sharp @ self.task_rate(inp))
         _, w = _pinv_and_w(terms.J_m @ R)
         return ControlOutput(phid_d=phid_d, Hhat_sm=Hhat, R_rns=R, Hhat_pinv=Hpinv, u=_sqrt_det_gram(Hhat),
                              v=v, w=w, info={"damping": lam})
