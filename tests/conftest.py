@@ -30,5 +30,38 @@ def run_cli(*args: str, cwd=None, timeout: float = 300) -> subprocess.CompletedP
     env = dict(os.environ)
     root = str(Path(reactionless.__file__).resolve().parents[1])
     env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
+    # Under mutation testing (docs/mutation.md) the child runs the active mutant
+    # too; only mutmut's coverage pass ("stats") is not wanted there: it needs
+    # mutmut's configuration, which the child's working folder lacks.
+    if env.get("MUTANT_UNDER_TEST") == "stats":
+        del env["MUTANT_UNDER_TEST"]
     return subprocess.run([sys.executable, "-m", "reactionless", *args], capture_output=True, text=True, env=env,
                           cwd=cwd, timeout=timeout)
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """Under mutation testing (docs/mutation.md), run the cheapest test files first.
+
+    mutmut stops at the first failing test, so a mutant that some quick test
+    kills is not made to wait for the slow ones. Files keep their own order (and
+    their module fixtures); the order comes from the test durations that mutmut
+    recorded (``mutmut-stats.json`` in its working folder). Outside mutmut
+    nothing changes.
+    """
+    if os.environ.get("MUTANT_UNDER_TEST", "") in ("", "stats", "fail", "mutant_generation"):
+        return
+    stats = Path("mutmut-stats.json")
+    if not stats.exists():
+        return
+    import json
+
+    try:
+        durations = json.loads(stats.read_text(encoding="utf-8")).get("duration_by_test", {})
+    except (OSError, ValueError):
+        return
+    per_file: dict[str, float] = {}
+    for nodeid, seconds in durations.items():
+        name = nodeid.split("::")[0]
+        per_file[name] = per_file.get(name, 0.0) + float(seconds)
+    position = {id(item): k for k, item in enumerate(items)}
+    items.sort(key=lambda item: (per_file.get(item.nodeid.split("::")[0], 0.0), position[id(item)]))

@@ -59,6 +59,7 @@ def test_experiment_spring_grip_fast_equals_reference(grip):
     assert_series_equal(ref.series, fst.series)
 
 
+@pytest.mark.slow
 def test_full_walk_fast_equals_reference():
     cfg = WalkConfig(cycles=8).with_control(axis="normal")
     ref = walk(cfg.with_engine("reference"), seed=0, run=0)
@@ -107,12 +108,69 @@ class MyLaw(TaskPriorityRNS):
 
 
 def test_python_controller_runs_on_reference():
+    """A Python subclass of a built-in law runs its own ``__call__`` on the reference engine, even if 'fast' is asked.
+
+    ``MyLaw`` halves the paper law's command. Run with ``engine="fast"``, its
+    ``__call__`` is called once per sample, at the sample times; the whole log
+    is bit for bit the reference engine's run of it; the logged command is half
+    of what the built-in law, called here on the logged state, gives; and the
+    built-in law's own (compiled) run commands about twice as much and moves
+    further. Had the compiled engine taken the subclass as the built-in law it
+    derives from, none of this would hold.
+    """
+    import math
+
+    from reactionless import dynamics as dyn
+    from reactionless.control import ComputedTorqueServo, ControlInput, selection_matrix
+    from reactionless.reaction import RigidGrip
+    from reactionless.simulation import simulate_phase
     from reactionless.trajectory import SwingTrajectory
 
     traj = SwingTrajectory.__new__(SwingTrajectory)  # type only
     assert fast.supports(TaskPriorityRNS(), traj, None)
     assert not fast.supports(MyLaw(), traj, None)
     assert not fast.supports(TaskPriorityRNS(), traj, lambda t, x: False)
+
+    calls = []
+
+    class CountingLaw(MyLaw):
+        def __call__(self, inp):
+            calls.append(inp.t)
+            return super().__call__(inp)
+
+    exp = run_experiment(ExperimentConfig(control_time=2.0, measure_time=2.0, target_offset=(0.01, 0.005)))
+    chain = dyn.build_chain(exp.robot)
+    q0 = exp.series.q[0]
+    K = np.diag([2.0, 2.0, 2.0])
+
+    def run(law, engine):
+        return simulate_phase(chain, q0=q0, v0=np.zeros(chain.nv), trajectory=exp.trajectory, controller=law,
+                              servo=ComputedTorqueServo(), grip=RigidGrip(), axis="tangential",
+                              tangent_angle=math.radians(90.0), duration=0.2, engine=engine)
+
+    mine = run(CountingLaw(K=K), "fast")
+    assert len(mine.series) == 201
+    np.testing.assert_array_equal(calls, mine.series.t)  # its own __call__, once per sample
+    calls.clear()
+    mine_ref = run(CountingLaw(K=K), "reference")
+    assert len(calls) == 201
+    for name in FIELDS:
+        assert np.array_equal(getattr(mine.series, name), getattr(mine_ref.series, name)), name
+    # the logged command is half the built-in law's at the logged state (the law called here directly)
+    data = chain.create_data()
+    S = selection_matrix("tangential", math.radians(90.0))
+    for k in (20, 100, 200):
+        q, v, t = mine.series.q[k], mine.series.v[k], float(mine.series.t[k])
+        inp = ControlInput(terms=dyn.compute_terms(chain, data, q, v), S=S, x_d=exp.trajectory.desired(t),
+                           xd_d=exp.trajectory.desired_velocity(t), phid=v[3:], t=t)
+        full = TaskPriorityRNS(K=K)(inp).phid_d
+        assert np.abs(full).max() > 1e-3
+        np.testing.assert_allclose(mine.series.phid_d[k], 0.5 * full, rtol=1e-12, atol=1e-14)
+    # the built-in law itself (compiled) commands about twice as much, and the runs part ways
+    builtin = run(TaskPriorityRNS(K=K), "fast")
+    ratio = np.abs(builtin.series.phid_d[100]).max() / np.abs(mine.series.phid_d[100]).max()
+    assert 1.5 < ratio < 2.5
+    assert np.abs(mine.series.q[-1, 3:] - q0[3:]).max() < 0.75 * np.abs(builtin.series.q[-1, 3:] - q0[3:]).max()
 
 
 def test_fast_is_deterministic():

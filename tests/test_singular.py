@@ -145,26 +145,49 @@ def test_grip_limits_fire_exactly_when_exceeded():
         GripLimits(moment=0.0)
 
 
-@pytest.mark.parametrize("engine", ["fast", "reference"])
-def test_run_detaches_at_the_first_sample_beyond_the_limit(engine):
+def test_run_detaches_at_the_first_sample_beyond_the_limit():
+    """A moment limit ends the run ``detached`` at the first sample whose |M| exceeds it, identically on both engines.
+
+    The oracle is the same swing without a limit (a limit does not change the
+    motion): with the limit at a tenth of its peak |M|, the run must stop at
+    the first sample of that run beyond the limit (early in the swing), log |M|
+    beyond the limit there and within it at every earlier sample, and give a reason that
+    names the moment, its value, the limit and the time. A limit just above
+    the peak lets the run complete (margin ~1e-9); just below it detaches.
+    Both engines give the same sample, reason and log.
+    """
     from reactionless.config import GripConfig
 
-    base = ExperimentConfig(control_time=2.0, measure_time=2.5, target_offset=(0.01, 0.005)).with_engine(engine)
-    free = run_experiment(base)
-    normal = np.abs(free.series.reaction_rigid[:, 1])
-    peak = float(normal.max())
-    # pull-out and push both count for |F_n|? no: only pull-out; use the tangential-free normal via moment limit
-    moment = np.abs(free.series.reaction_rigid[:, 2])
-    mpeak = float(moment.max())
-    just_above = run_experiment(base.replace(grip=GripConfig(model="rigid", moment_limit=mpeak * (1 + 1e-9))))
-    assert just_above.outcome.value == "completed"
-    assert just_above.phase.info["min_grip_margin"] == pytest.approx(1 - 1 / (1 + 1e-9), abs=1e-9)
-    just_below = run_experiment(base.replace(grip=GripConfig(model="rigid", moment_limit=mpeak * (1 - 1e-6))))
-    assert just_below.outcome.value == "detached"
-    first = int(np.flatnonzero(moment > mpeak * (1 - 1e-6))[0])
-    assert len(just_below.series) == first + 1  # ended at exactly that sample
-    assert "moment" in just_below.phase.reason
-    assert peak > 0
+    runs = {}
+    for engine in ("reference", "fast"):
+        base = ExperimentConfig(control_time=2.0, measure_time=2.5, target_offset=(0.01, 0.005)).with_engine(engine)
+        free = run_experiment(base)
+        assert free.outcome.value == "completed"
+        moment = np.abs(free.series.reaction_rigid[:, 2])
+        mpeak = float(moment.max())
+        just_above = run_experiment(base.replace(grip=GripConfig(model="rigid", moment_limit=mpeak * (1 + 1e-9))))
+        assert just_above.outcome.value == "completed" and len(just_above.series) == len(free.series)
+        assert just_above.phase.info["min_grip_margin"] == pytest.approx(1 - 1 / (1 + 1e-9), abs=1e-9)
+        just_below = run_experiment(base.replace(grip=GripConfig(model="rigid", moment_limit=mpeak * (1 - 1e-6))))
+        assert just_below.outcome.value == "detached"
+        limit = 0.1 * mpeak  # |M| rises past it within ~0.1 s, dips below it mid-swing, and rises again
+        det = run_experiment(base.replace(grip=GripConfig(model="rigid", moment_limit=limit)))
+        first = int(np.flatnonzero(moment > limit)[0])
+        assert 0 < first < len(free.series) - 100  # well before the end
+        assert det.outcome.value == "detached"
+        assert len(det.series) == first + 1  # ended at exactly that sample
+        M = np.abs(det.series.reaction_rigid[:, 2])
+        assert M[-1] > limit and np.all(M[:-1] <= limit)
+        np.testing.assert_array_equal(det.series.q, free.series.q[: first + 1])  # the same motion until then
+        t = float(free.series.t[first])
+        assert det.phase.reason == f"moment {M[-1]:.4g} N m beyond the grip's {limit:.4g} N m at t = {t:.3f} s"
+        assert det.phase.info["min_grip_margin"] == pytest.approx(1 - M[-1] / limit, rel=1e-9)
+        runs[engine] = det
+    ref, fst = runs["reference"], runs["fast"]
+    assert ref.phase.reason == fst.phase.reason and len(ref.series) == len(fst.series)
+    for name in ("q", "v", "tau", "reaction_rigid"):
+        a, b = getattr(ref.series, name), getattr(fst.series, name)
+        assert np.abs(a - b).max() <= 1e-9 * np.abs(a).max(), name
 
 
 def test_tangential_axis_pins_the_centre_of_mass_on_flat_ground():

@@ -52,14 +52,14 @@ def _swing_case():
     return chain, kwargs
 
 
-@single_threaded
 def _time_engine(chain, kwargs, engine: str, duration: float, repeats: int) -> list[float]:
-    out = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        res = simulate_phase(chain, duration=duration, engine=engine, **kwargs)
-        out.append((time.perf_counter() - t0) / len(res.series) * 1e6)
-    return out
+    with single_threaded():
+        out = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            res = simulate_phase(chain, duration=duration, engine=engine, **kwargs)
+            out.append((time.perf_counter() - t0) / len(res.series) * 1e6)
+        return out
 
 
 def machine() -> dict[str, Any]:

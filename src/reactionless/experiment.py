@@ -193,7 +193,6 @@ class ExperimentResult:
         return out
 
 
-@single_threaded
 def run_experiment(config: ExperimentConfig | None = None, **overrides) -> ExperimentResult:
     """Run the air-floating experiment.
 
@@ -208,47 +207,48 @@ def run_experiment(config: ExperimentConfig | None = None, **overrides) -> Exper
     -------
     ExperimentResult
     """
-    cfg = config or ExperimentConfig()
-    if overrides:
-        cfg = cfg.replace(**overrides)
-    robot = resolve_robot(cfg.robot)
-    chain = dyn.build_chain(robot, root="a", gripping=True)
-    data = chain.create_data()
-    phi0 = initial_joints(robot, cfg.joints_deg)
-    x, y, th = cfg.support_pose
-    q0 = np.concatenate([[x, y, math.radians(th)], phi0])
-    start = dyn.tip_pose(chain, data, q0)
-    target = np.array([start[0] + cfg.target_offset[0], start[1] + cfg.target_offset[1],
-                       math.radians(cfg.target_posture_deg)])
-    # The tip can be at most the chain's length, less the idling gripper's, from
-    # the grip point to the target's wrist (the gripper's own joint).
-    bodies = chain.bodies
-    wrist = target[:2] - bodies[-1].length * np.array([math.cos(target[2]), math.sin(target[2])])
-    reach = sum(b.length for b in bodies[:-1])
-    dist = float(np.hypot(*(wrist - q0[:2])))
-    if dist > reach:
-        raise SimulationError(
-            f"target ({target[0]:.3f}, {target[1]:.3f}) m at {cfg.target_posture_deg:g} deg is out of reach: "
-            f"its wrist is {dist:.3f} m from the grip point, the arm reaches {reach:.3f} m")
-    # Unwrap the target posture to the turn nearest the start posture.
-    target[2] = start[2] + tip_error(target, start)[2]
-    # The tip leaves backwards along its gripper axis (away from the surface it
-    # touches) and arrives forwards along it (into the target surface).
-    depart = start[2] + math.pi
-    arrive = target[2]
-    surface = PolylineSurface.from_tip_poses(start[:2], depart, target[:2], arrive + math.pi)
-    tcfg = cfg.trajectory
-    trajectory = plan_swing(
-        start_pose=start, target_pose=target, depart_angle=depart, arrive_angle=arrive,
-        duration=cfg.control_time, surface=surface, eps0=math.radians(tcfg.eps0_deg),
-        epsd=math.radians(tcfg.epsd_deg), clearance=tcfg.clearance,
-    )
-    rt = build_runtime(cfg)
-    phase = simulate_phase(
-        chain, q0=q0, v0=np.zeros(chain.nv), trajectory=trajectory, controller=rt.controller, servo=rt.servo,
-        grip=rt.grip, axis=cfg.control.axis, tangent_angle=math.radians(cfg.support_tangent_deg),
-        duration=cfg.measure_time, settings=rt.settings, engine=cfg.simulation.engine,
-    )
-    return ExperimentResult(config=cfg, robot=robot, phase=phase, trajectory=trajectory, surface=surface,
-                            start_pose=start, target_pose=target, reactionless=rt.controller.reactionless,
-                            chain=chain)
+    with single_threaded():
+        cfg = config or ExperimentConfig()
+        if overrides:
+            cfg = cfg.replace(**overrides)
+        robot = resolve_robot(cfg.robot)
+        chain = dyn.build_chain(robot, root="a", gripping=True)
+        data = chain.create_data()
+        phi0 = initial_joints(robot, cfg.joints_deg)
+        x, y, th = cfg.support_pose
+        q0 = np.concatenate([[x, y, math.radians(th)], phi0])
+        start = dyn.tip_pose(chain, data, q0)
+        target = np.array([start[0] + cfg.target_offset[0], start[1] + cfg.target_offset[1],
+                           math.radians(cfg.target_posture_deg)])
+        # The tip can be at most the chain's length, less the idling gripper's, from
+        # the grip point to the target's wrist (the gripper's own joint).
+        bodies = chain.bodies
+        wrist = target[:2] - bodies[-1].length * np.array([math.cos(target[2]), math.sin(target[2])])
+        reach = sum(b.length for b in bodies[:-1])
+        dist = float(np.hypot(*(wrist - q0[:2])))
+        if dist > reach:
+            raise SimulationError(
+                f"target ({target[0]:.3f}, {target[1]:.3f}) m at {cfg.target_posture_deg:g} deg is out of reach: "
+                f"its wrist is {dist:.3f} m from the grip point, the arm reaches {reach:.3f} m")
+        # Unwrap the target posture to the turn nearest the start posture.
+        target[2] = start[2] + tip_error(target, start)[2]
+        # The tip leaves backwards along its gripper axis (away from the surface it
+        # touches) and arrives forwards along it (into the target surface).
+        depart = start[2] + math.pi
+        arrive = target[2]
+        surface = PolylineSurface.from_tip_poses(start[:2], depart, target[:2], arrive + math.pi)
+        tcfg = cfg.trajectory
+        trajectory = plan_swing(
+            start_pose=start, target_pose=target, depart_angle=depart, arrive_angle=arrive,
+            duration=cfg.control_time, surface=surface, eps0=math.radians(tcfg.eps0_deg),
+            epsd=math.radians(tcfg.epsd_deg), clearance=tcfg.clearance,
+        )
+        rt = build_runtime(cfg)
+        phase = simulate_phase(
+            chain, q0=q0, v0=np.zeros(chain.nv), trajectory=trajectory, controller=rt.controller, servo=rt.servo,
+            grip=rt.grip, axis=cfg.control.axis, tangent_angle=math.radians(cfg.support_tangent_deg),
+            duration=cfg.measure_time, settings=rt.settings, engine=cfg.simulation.engine,
+        )
+        return ExperimentResult(config=cfg, robot=robot, phase=phase, trajectory=trajectory, surface=surface,
+                                start_pose=start, target_pose=target, reactionless=rt.controller.reactionless,
+                                chain=chain)

@@ -118,6 +118,9 @@ def terrain_rng(seed: int, run: int | None = None) -> np.random.Generator:
 
     ``numpy.random.default_rng([seed, run])``: run ``i``'s terrain depends only on
     ``(seed, i)``, not on how many runs there are or in which order they finish.
+    A single walk (``run=None``) uses ``[seed]``, which numpy's ``SeedSequence``
+    pads with zeros into the same key as ``[seed, 0]``: ``walk --seed S`` walks
+    the terrain of run 0 of the study with seed S.
     """
     return np.random.default_rng([int(seed)] if run is None else [int(seed), int(run)])
 
@@ -276,7 +279,6 @@ def place_robot(robot: Robot, terrain: PolylineSurface, *, start_x: float, phi0:
     return q
 
 
-@single_threaded
 def walk(config: WalkConfig | None = None, *, seed: int = 0, run: int | None = None,
          terrain: PolylineSurface | None = None) -> WalkResult:
     """Walk the robot over one random terrain.
@@ -295,66 +297,67 @@ def walk(config: WalkConfig | None = None, *, seed: int = 0, run: int | None = N
         Never raises for a run that goes wrong: a swing with no feasible
         ellipse ends the walk as ``target_not_reached`` with the reason.
     """
-    cfg = config or WalkConfig()
-    robot = resolve_robot(cfg.robot)
-    if terrain is None:
-        terrain = generate_terrain(cfg.terrain, terrain_rng(seed, run))
-    phi0 = initial_joints(robot, cfg.joints_deg)
-    rt = build_runtime(cfg)
-    settings = rt.settings
-    chains = {"a": dyn.build_chain(robot, root="a"), "b": dyn.build_chain(robot, root="b")}
-    chain = chains["a"]
-    data = chain.create_data()
-    q = place_robot(robot, terrain, start_x=cfg.start_x, phi0=phi0)
-    v = np.zeros(chain.nv)
-    t = 0.0
-    steps: list[StepRecord] = []
-    parts: list[TimeSeries] = []
-    outcome, reason = Outcome.COMPLETED, ""
-    ang_tol = math.radians(cfg.ang_tol_deg)
-    for k in range(2 * cfg.cycles):
-        # The planner (SLSQP from several starts) is not continuous at rounding
-        # level: inputs that differ by 1e-15 can pick another local optimum. So
-        # it plans from the tip pose rounded to 1 nm / 1 nrad, which makes the
-        # plan a function of the state to far better than the tolerances, and
-        # the two engines (equal to ~1e-12) plan the same swings.
-        start = np.round(dyn.tip_pose(chain, data, q), 9)
-        try:
-            traj, target = _plan_step(cfg, terrain, start, t)
-        except TrajectoryError as exc:
-            target = np.array([start[0] + cfg.stride, float(terrain.height(start[0] + cfg.stride)), start[2]])
-            outcome, reason = Outcome.TARGET_NOT_REACHED, f"step {k}: no swing trajectory: {exc}"
-            steps.append(_step_record(k, chain, Outcome.TARGET_NOT_REACHED, reason, t, t, start, target, start, None))
-            break
-        reach = Reach(target=target, pos_tol=cfg.pos_tol, ang_tol=ang_tol, t_from=t + cfg.step_time)
-        tangent = float(terrain.slope_angle(q[0]))
-        phase = simulate_phase(
-            chain, q0=q, v0=v, trajectory=traj, controller=rt.controller, servo=rt.servo, grip=rt.grip,
-            axis=cfg.control.axis,
-            tangent_angle=tangent, duration=cfg.step_time + cfg.settle_time, settings=settings, t0=t,
-            reach=reach, step_index=k, engine=cfg.simulation.engine,
-        )
-        parts.append(phase.series)
-        x_end = phase.series.x_h[-1] if len(phase.series) else start
-        if phase.outcome != Outcome.COMPLETED:
-            outcome, reason = phase.outcome, f"step {k}: {phase.reason}"
-        elif not phase.reached:
-            e = tip_error(target, x_end)
-            outcome = Outcome.TARGET_NOT_REACHED
-            reason = (f"step {k}: tip {1000 * np.hypot(e[0], e[1]):.2f} mm / {math.degrees(abs(e[2])):.2f} deg "
-                      f"from the target {cfg.settle_time:g} s after the swing")
-        steps.append(_step_record(k, chain, outcome, reason, t, phase.t_end, start, target, x_end, phase.series))
-        if outcome != Outcome.COMPLETED:
-            break
-        # grip with the idling gripper, release the supporting one: re-root.
-        q = dyn.reroot_configuration(chain, data, phase.q)
-        v = np.zeros(chain.nv)  # phases 1-2 end at rest
-        chain = chains[chain.idle]
+    with single_threaded():
+        cfg = config or WalkConfig()
+        robot = resolve_robot(cfg.robot)
+        if terrain is None:
+            terrain = generate_terrain(cfg.terrain, terrain_rng(seed, run))
+        phi0 = initial_joints(robot, cfg.joints_deg)
+        rt = build_runtime(cfg)
+        settings = rt.settings
+        chains = {"a": dyn.build_chain(robot, root="a"), "b": dyn.build_chain(robot, root="b")}
+        chain = chains["a"]
         data = chain.create_data()
-        t = phase.t_end + settings.dt
-    series = TimeSeries.concatenate(parts) if parts else TimeSeries.empty(0, robot.n_joints)
-    return WalkResult(config=cfg, seed=seed, run=run, outcome=outcome, reason=reason, steps=steps,
-                      series=series, terrain=terrain, chains=chains)
+        q = place_robot(robot, terrain, start_x=cfg.start_x, phi0=phi0)
+        v = np.zeros(chain.nv)
+        t = 0.0
+        steps: list[StepRecord] = []
+        parts: list[TimeSeries] = []
+        outcome, reason = Outcome.COMPLETED, ""
+        ang_tol = math.radians(cfg.ang_tol_deg)
+        for k in range(2 * cfg.cycles):
+            # The planner (SLSQP from several starts) is not continuous at rounding
+            # level: inputs that differ by 1e-15 can pick another local optimum. So
+            # it plans from the tip pose rounded to 1 nm / 1 nrad, which makes the
+            # plan a function of the state to far better than the tolerances, and
+            # the two engines (equal to ~1e-12) plan the same swings.
+            start = np.round(dyn.tip_pose(chain, data, q), 9)
+            try:
+                traj, target = _plan_step(cfg, terrain, start, t)
+            except TrajectoryError as exc:
+                target = np.array([start[0] + cfg.stride, float(terrain.height(start[0] + cfg.stride)), start[2]])
+                outcome, reason = Outcome.TARGET_NOT_REACHED, f"step {k}: no swing trajectory: {exc}"
+                steps.append(_step_record(k, chain, Outcome.TARGET_NOT_REACHED, reason, t, t, start, target, start, None))
+                break
+            reach = Reach(target=target, pos_tol=cfg.pos_tol, ang_tol=ang_tol, t_from=t + cfg.step_time)
+            tangent = float(terrain.slope_angle(q[0]))
+            phase = simulate_phase(
+                chain, q0=q, v0=v, trajectory=traj, controller=rt.controller, servo=rt.servo, grip=rt.grip,
+                axis=cfg.control.axis,
+                tangent_angle=tangent, duration=cfg.step_time + cfg.settle_time, settings=settings, t0=t,
+                reach=reach, step_index=k, engine=cfg.simulation.engine,
+            )
+            parts.append(phase.series)
+            x_end = phase.series.x_h[-1] if len(phase.series) else start
+            if phase.outcome != Outcome.COMPLETED:
+                outcome, reason = phase.outcome, f"step {k}: {phase.reason}"
+            elif not phase.reached:
+                e = tip_error(target, x_end)
+                outcome = Outcome.TARGET_NOT_REACHED
+                reason = (f"step {k}: tip {1000 * np.hypot(e[0], e[1]):.2f} mm / {math.degrees(abs(e[2])):.2f} deg "
+                          f"from the target {cfg.settle_time:g} s after the swing")
+            steps.append(_step_record(k, chain, outcome, reason, t, phase.t_end, start, target, x_end, phase.series))
+            if outcome != Outcome.COMPLETED:
+                break
+            # grip with the idling gripper, release the supporting one: re-root.
+            q = dyn.reroot_configuration(chain, data, phase.q)
+            v = np.zeros(chain.nv)  # phases 1-2 end at rest
+            chain = chains[chain.idle]
+            data = chain.create_data()
+            t = phase.t_end + settings.dt
+        series = TimeSeries.concatenate(parts) if parts else TimeSeries.empty(0, robot.n_joints)
+        return WalkResult(config=cfg, seed=seed, run=run, outcome=outcome, reason=reason, steps=steps,
+                          series=series, terrain=terrain, chains=chains)
 
 
 def _target_offsets(search: float, step: float = 0.002) -> list[float]:

@@ -35,8 +35,11 @@ class RigidGrip:
 
 
 def _stiffness(value, where: str) -> np.ndarray:
-    arr = np.broadcast_to(np.asarray(value, dtype=float), (3,)).copy()
-    if not np.all(np.isfinite(arr)) or np.any(arr < 0):
+    try:
+        arr = np.broadcast_to(np.asarray(value, dtype=float), (3,)).copy()
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or not np.all(np.isfinite(arr)) or np.any(arr < 0):
         raise ConfigError(f"{where}: expected a number >= 0 or 3 of them (x, y, theta), got {value!r}")
     return arr
 
@@ -120,10 +123,14 @@ class GripLimits:
         return None
 
 
-def make_grip(name: str, *, kp=3000.0, kc=3000.0) -> RigidGrip | SpringDamperGrip:
-    """A grip model by name: ``"rigid"`` or ``"spring"``."""
+def make_grip(name: str, **spring) -> RigidGrip | SpringDamperGrip:
+    """A grip model by name: ``"rigid"``, or ``"spring"`` with :class:`SpringDamperGrip`'s ``kp``, ``kc``.
+
+    The spring's settings are ignored for a rigid grip; those not given take
+    :class:`SpringDamperGrip`'s defaults (the paper's 3000).
+    """
     if name == "rigid":
         return RigidGrip()
     if name == "spring":
-        return SpringDamperGrip(kp=kp, kc=kc)
+        return SpringDamperGrip(**spring)
     raise ConfigError(f"grip: unknown grip model {name!r} (use 'rigid' or 'spring')")

@@ -273,7 +273,6 @@ class _SpringPlant:
         return f
 
 
-@single_threaded
 def simulate_phase(
     chain: ChainModel,
     *,
@@ -332,124 +331,125 @@ def simulate_phase(
     -------
     PhaseResult
     """
-    q0 = np.array(q0, dtype=float)
-    v0 = np.array(v0, dtype=float)
-    if q0.shape != (chain.nv,) or v0.shape != (chain.nv,):
-        raise SimulationError(f"initial state: expected q0 and v0 of size {chain.nv}")
-    if not (np.all(np.isfinite(q0)) and np.all(np.isfinite(v0))):
-        raise SimulationError("initial state: not finite")
-    if isinstance(grip, RigidGrip) and np.any(v0[:NX] != 0.0):
-        raise SimulationError("initial state: a rigidly held gripper cannot move (v0[:3] must be 0)")
-    if engine not in ("fast", "reference"):
-        raise ConfigError(f"engine: expected 'fast' or 'reference', got {engine!r}")
-    if engine == "fast":
-        from . import fast
+    with single_threaded():
+        q0 = np.array(q0, dtype=float)
+        v0 = np.array(v0, dtype=float)
+        if q0.shape != (chain.nv,) or v0.shape != (chain.nv,):
+            raise SimulationError(f"initial state: expected q0 and v0 of size {chain.nv}")
+        if not (np.all(np.isfinite(q0)) and np.all(np.isfinite(v0))):
+            raise SimulationError("initial state: not finite")
+        if isinstance(grip, RigidGrip) and np.any(v0[:NX] != 0.0):
+            raise SimulationError("initial state: a rigidly held gripper cannot move (v0[:3] must be 0)")
+        if engine not in ("fast", "reference"):
+            raise ConfigError(f"engine: expected 'fast' or 'reference', got {engine!r}")
+        if engine == "fast":
+            from . import fast
 
-        fast.require()
-        if fast.supports(controller, trajectory, stop):
-            return fast.simulate_phase_fast(
-                chain, q0=q0, v0=v0, trajectory=trajectory, controller=controller, servo=servo, grip=grip,
-                S=selection_matrix(axis, tangent_angle), T=surface_rotation(tangent_angle), duration=duration,
-                settings=settings, t0=t0, anchor=anchor, reach=reach, step_index=step_index)
-    if reach is not None:
-        if stop is not None:
-            raise ConfigError("simulate_phase: give stop or reach, not both")
-        stop = reach
-    if isinstance(grip, RigidGrip):
-        plant = _RigidPlant(chain, q0[:NX])
-    else:
-        plant = _SpringPlant(chain, grip, q0[:NX] if anchor is None else anchor)
-    data = chain.create_data()
-    data_eval = chain.create_data()
-    dt = settings.dt
-    N = int(round(duration / dt))
-    S = selection_matrix(axis, tangent_angle)
-    T = surface_rotation(tangent_angle)
-    limits = chain.joint_limits() if settings.check_joint_limits else None
-    log = TimeSeries.empty(N + 1, chain.n)
-    root_flag = 0 if chain.root == "a" else 1
-    y = plant.state(q0, v0)
-    outcome, reason, reached = Outcome.COMPLETED, "", False
-    k_logged = 0
-    glim = settings.grip_limits
-    min_margin = 1.0
-    for k in range(N + 1):
-        t = t0 + k * dt
-        q, v = plant.full(y)
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
-            outcome, reason = Outcome.DIVERGED, f"non-finite state at t = {t:.3f} s"
-            break
-        terms = dyn.compute_terms(chain, data, q, v)
-        x_d = np.asarray(trajectory.desired(t), dtype=float)
-        xd_d = np.asarray(trajectory.desired_velocity(t), dtype=float)
-
-        def evaluate(dphi, q=q):
-            q_eval = q.copy()
-            q_eval[NX:] += dphi
-            return dyn.coupling_and_jacobian(chain, data_eval, q_eval)
-
-        inp = ControlInput(terms=terms, S=S, x_d=x_d, xd_d=xd_d, phid=v[NX:], t=t, evaluate=evaluate)
-        out = controller(inp)
-        F_s = plant.spring_force(q, v)
-        phidd_c = servo.acceleration(inp, out, reactionless=controller.reactionless)
-        tau = servo.torque(terms, phidd_c, F_s)
-        if not (np.all(np.isfinite(tau)) and np.all(np.isfinite(out.phid_d))):
-            outcome, reason = Outcome.DIVERGED, f"non-finite control at t = {t:.3f} s (w = {out.w:.3g})"
-            break
-        phidd = plant.accel(q, v, tau, F_s)
-        F_rigid = terms.H_sm @ phidd + terms.c_s
-        # log the sample
-        log.t[k] = t
-        log.q[k], log.v[k], log.tau[k], log.phid_d[k] = q, v, tau, out.phid_d
-        log.reaction_rigid[k] = T @ F_rigid
-        if F_s is not None:
-            log.reaction_spring[k] = T @ F_s
-        log.reaction_axis[k] = np.linalg.norm(S @ F_rigid) if S.shape[0] else 0.0
-        log.x_h[k], log.x_d[k], log.p_base[k] = terms.x_h, x_d, terms.p_base
-        log.u[k], log.v_m[k], log.w[k] = out.u, out.v, out.w
-        log.root[k], log.step[k] = root_flag, step_index
-        k_logged = k + 1
-        # outcome checks
-        rate = float(np.max(np.abs(v[NX:])))
-        cmd = float(np.max(np.abs(out.phid_d)))
-        if rate > settings.max_joint_rate:
-            outcome, reason = Outcome.DIVERGED, (
-                f"joint rate {rate:.3g} rad/s beyond the limit {settings.max_joint_rate:.3g} at t = {t:.3f} s (w = {out.w:.3g})")
-            break
-        if cmd > settings.max_joint_rate:
-            outcome, reason = Outcome.DIVERGED, (
-                f"commanded joint rate {cmd:.3g} rad/s beyond the limit {settings.max_joint_rate:.3g} "
-                f"at t = {t:.3f} s (w = {out.w:.3g})")
-            break
-        if glim.limited:
-            F_grip = log.reaction_spring[k] if F_s is not None else log.reaction_rigid[k]
-            min_margin = min(min_margin, glim.margin(F_grip))
-            why = glim.exceeded(F_grip)
-            if why:
-                outcome, reason = Outcome.DETACHED, f"{why} at t = {t:.3f} s"
+            fast.require()
+            if fast.supports(controller, trajectory, stop):
+                return fast.simulate_phase_fast(
+                    chain, q0=q0, v0=v0, trajectory=trajectory, controller=controller, servo=servo, grip=grip,
+                    S=selection_matrix(axis, tangent_angle), T=surface_rotation(tangent_angle), duration=duration,
+                    settings=settings, t0=t0, anchor=anchor, reach=reach, step_index=step_index)
+        if reach is not None:
+            if stop is not None:
+                raise ConfigError("simulate_phase: give stop or reach, not both")
+            stop = reach
+        if isinstance(grip, RigidGrip):
+            plant = _RigidPlant(chain, q0[:NX])
+        else:
+            plant = _SpringPlant(chain, grip, q0[:NX] if anchor is None else anchor)
+        data = chain.create_data()
+        data_eval = chain.create_data()
+        dt = settings.dt
+        N = int(round(duration / dt))
+        S = selection_matrix(axis, tangent_angle)
+        T = surface_rotation(tangent_angle)
+        limits = chain.joint_limits() if settings.check_joint_limits else None
+        log = TimeSeries.empty(N + 1, chain.n)
+        root_flag = 0 if chain.root == "a" else 1
+        y = plant.state(q0, v0)
+        outcome, reason, reached = Outcome.COMPLETED, "", False
+        k_logged = 0
+        glim = settings.grip_limits
+        min_margin = 1.0
+        for k in range(N + 1):
+            t = t0 + k * dt
+            q, v = plant.full(y)
+            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+                outcome, reason = Outcome.DIVERGED, f"non-finite state at t = {t:.3f} s"
                 break
-        if out.w < settings.min_w:
-            outcome, reason = Outcome.DIVERGED, f"w = {out.w:.3g} below the floor {settings.min_w:.3g} at t = {t:.3f} s"
-            break
-        if limits is not None:
-            phi = q[NX:]
-            bad = np.flatnonzero((phi < limits[:, 0]) | (phi > limits[:, 1]))
-            if bad.size:
-                j = int(bad[0])
+            terms = dyn.compute_terms(chain, data, q, v)
+            x_d = np.asarray(trajectory.desired(t), dtype=float)
+            xd_d = np.asarray(trajectory.desired_velocity(t), dtype=float)
+
+            def evaluate(dphi, q=q):
+                q_eval = q.copy()
+                q_eval[NX:] += dphi
+                return dyn.coupling_and_jacobian(chain, data_eval, q_eval)
+
+            inp = ControlInput(terms=terms, S=S, x_d=x_d, xd_d=xd_d, phid=v[NX:], t=t, evaluate=evaluate)
+            out = controller(inp)
+            F_s = plant.spring_force(q, v)
+            phidd_c = servo.acceleration(inp, out, reactionless=controller.reactionless)
+            tau = servo.torque(terms, phidd_c, F_s)
+            if not (np.all(np.isfinite(tau)) and np.all(np.isfinite(out.phid_d))):
+                outcome, reason = Outcome.DIVERGED, f"non-finite control at t = {t:.3f} s (w = {out.w:.3g})"
+                break
+            phidd = plant.accel(q, v, tau, F_s)
+            F_rigid = terms.H_sm @ phidd + terms.c_s
+            # log the sample
+            log.t[k] = t
+            log.q[k], log.v[k], log.tau[k], log.phid_d[k] = q, v, tau, out.phid_d
+            log.reaction_rigid[k] = T @ F_rigid
+            if F_s is not None:
+                log.reaction_spring[k] = T @ F_s
+            log.reaction_axis[k] = np.linalg.norm(S @ F_rigid) if S.shape[0] else 0.0
+            log.x_h[k], log.x_d[k], log.p_base[k] = terms.x_h, x_d, terms.p_base
+            log.u[k], log.v_m[k], log.w[k] = out.u, out.v, out.w
+            log.root[k], log.step[k] = root_flag, step_index
+            k_logged = k + 1
+            # outcome checks
+            rate = float(np.max(np.abs(v[NX:])))
+            cmd = float(np.max(np.abs(out.phid_d)))
+            if rate > settings.max_joint_rate:
                 outcome, reason = Outcome.DIVERGED, (
-                    f"joint {j + 1} at {math.degrees(phi[j]):.1f} deg outside its limits at t = {t:.3f} s")
+                    f"joint rate {rate:.3g} rad/s beyond the limit {settings.max_joint_rate:.3g} at t = {t:.3f} s (w = {out.w:.3g})")
                 break
-        if stop is not None and stop(t, terms.x_h):
-            reached = True
-            break
-        if k == N:
-            break
-        y = rk4_step(plant.derivative(tau), y, dt)
-    series = log.truncated(k_logged)
-    if k_logged:
-        q_end, v_end = series.q[-1].copy(), series.v[-1].copy()
-        t_end = float(series.t[-1])
-    else:
-        q_end, v_end, t_end = q0, v0, t0
-    return PhaseResult(outcome=outcome, reason=reason, series=series, q=q_end, v=v_end, t_end=t_end, reached=reached,
-                       info={"min_grip_margin": min_margin if glim.limited else None})
+            if cmd > settings.max_joint_rate:
+                outcome, reason = Outcome.DIVERGED, (
+                    f"commanded joint rate {cmd:.3g} rad/s beyond the limit {settings.max_joint_rate:.3g} "
+                    f"at t = {t:.3f} s (w = {out.w:.3g})")
+                break
+            if glim.limited:
+                F_grip = log.reaction_spring[k] if F_s is not None else log.reaction_rigid[k]
+                min_margin = min(min_margin, glim.margin(F_grip))
+                why = glim.exceeded(F_grip)
+                if why:
+                    outcome, reason = Outcome.DETACHED, f"{why} at t = {t:.3f} s"
+                    break
+            if out.w < settings.min_w:
+                outcome, reason = Outcome.DIVERGED, f"w = {out.w:.3g} below the floor {settings.min_w:.3g} at t = {t:.3f} s"
+                break
+            if limits is not None:
+                phi = q[NX:]
+                bad = np.flatnonzero((phi < limits[:, 0]) | (phi > limits[:, 1]))
+                if bad.size:
+                    j = int(bad[0])
+                    outcome, reason = Outcome.DIVERGED, (
+                        f"joint {j + 1} at {math.degrees(phi[j]):.1f} deg outside its limits at t = {t:.3f} s")
+                    break
+            if stop is not None and stop(t, terms.x_h):
+                reached = True
+                break
+            if k == N:
+                break
+            y = rk4_step(plant.derivative(tau), y, dt)
+        series = log.truncated(k_logged)
+        if k_logged:
+            q_end, v_end = series.q[-1].copy(), series.v[-1].copy()
+            t_end = float(series.t[-1])
+        else:
+            q_end, v_end, t_end = q0, v0, t0
+        return PhaseResult(outcome=outcome, reason=reason, series=series, q=q_end, v=v_end, t_end=t_end, reached=reached,
+                           info={"min_grip_margin": min_margin if glim.limited else None})

@@ -107,7 +107,7 @@ def _load_done(out: Path, runs: Iterable[int], key: str) -> dict[int, dict]:
                 rec = json.loads(p.read_text(encoding="utf-8"))
             except (OSError, json.JSONDecodeError):
                 continue  # a torn file: run it again
-            if rec.get("study_key") == key:
+            if rec.get("study_key") == key and rec.get("run") == i:
                 done[i] = rec["row"]
     return done
 

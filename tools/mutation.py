@@ -1,0 +1,152 @@
+"""Mutation testing of the physics and study modules, module by module (docs/mutation.md).
+
+Usage (from the repository root, in the venv that has the package installed
+with its test extras and ``mutmut``)::
+
+    python tools/mutation.py                 # every module of MODULES
+    python tools/mutation.py control study   # some of them
+    python tools/mutation.py --report        # only tabulate the last results
+
+It runs ``mutmut run "reactionless.MODULE.*"`` for each module, then prints, per
+module, the mutants killed, survived (and not run, timed out, suspicious),
+the survivors listed as equivalent in ``tools/mutation_equivalents.toml``
+(each with the reason it cannot change behaviour), and the score
+
+    killed / (all - equivalent)
+
+The compiled engine is copied from the installed package into ``src/`` first:
+mutmut runs the tests on a mutated copy of ``src/`` (``mutants/src``), and the
+fast engine's tests need the extension there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import re
+import shutil
+import subprocess
+import sys
+import tomllib
+from collections import Counter
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+MODULES = ("reaction", "control", "dynamics", "simulation", "study", "gait", "surface", "trajectory")
+EQUIVALENTS = ROOT / "tools" / "mutation_equivalents.toml"
+_LINE = re.compile(r"^\s*(reactionless\.(\w+)\.\S+): (.+)$")
+
+
+def copy_engine() -> None:
+    """Put the installed compiled engine beside the sources that mutmut copies."""
+    target_dir = ROOT / "src" / "reactionless"
+    if any(target_dir.glob("_engine*.so")) or any(target_dir.glob("_engine*.pyd")):
+        return
+    sys.path = [p for p in sys.path if Path(p or ".").resolve() not in (ROOT, ROOT / "src")]
+    spec = importlib.util.find_spec("reactionless._engine")
+    if spec is None or spec.origin is None:
+        sys.exit("mutation: the compiled engine is not installed; run `pip install .` first")
+    shutil.copy2(spec.origin, target_dir / Path(spec.origin).name)
+
+
+def results() -> dict[str, str]:
+    """``mutant name -> status`` from ``mutmut results --all true``."""
+    out = subprocess.run(["mutmut", "results", "--all", "true"], cwd=ROOT, capture_output=True, text=True,
+                         check=True).stdout
+    found = {}
+    for line in out.splitlines():
+        m = _LINE.match(line)
+        if m:
+            found[m.group(1)] = m.group(3).strip()
+    return found
+
+
+def equivalents() -> dict[str, dict]:
+    """The equivalent mutants: ``name -> {"reason", "diff"}`` (the diff's changed lines, to spot stale entries)."""
+    if not EQUIVALENTS.exists():
+        return {}
+    data = tomllib.loads(EQUIVALENTS.read_text(encoding="utf-8"))
+    return {name: entry for name, entry in data.get("mutant", {}).items()}
+
+
+def changed_lines(name: str) -> list[str]:
+    """The ``-``/``+`` lines of ``mutmut show NAME``."""
+    out = subprocess.run(["mutmut", "show", name], cwd=ROOT, capture_output=True, text=True).stdout
+    return [ln.rstrip() for ln in out.splitlines()
+            if ln[:1] in "+-" and not ln.startswith(("+++", "---"))]
+
+
+def report(modules, *, check_equivalents: bool = True) -> tuple[list[dict], list[str]]:
+    status = results()
+    equiv = equivalents()
+    rows, problems = [], []
+    for mod in modules:
+        mine = {k: v for k, v in status.items() if k.startswith(f"reactionless.{mod}.")}
+        counts = Counter(mine.values())
+        survivors = sorted(k for k, v in mine.items() if v != "killed")
+        eq = [k for k in survivors if k in equiv]
+        if check_equivalents:
+            for k in eq:
+                if changed_lines(k) != equiv[k].get("diff", []):
+                    problems.append(f"{k}: listed as equivalent, but its mutation changed; check it again")
+        for k, v in mine.items():
+            if k in equiv and v == "killed":
+                problems.append(f"{k}: listed as equivalent but killed; remove it from the list")
+        total = len(mine)
+        denom = total - len(eq)
+        score = counts.get("killed", 0) / denom if denom else 1.0
+        rows.append({"module": mod, "mutants": total, "killed": counts.get("killed", 0),
+                     "equivalent": len(eq), "survived": len(survivors) - len(eq),
+                     "not_killed_by_status": dict(sorted((s, c) for s, c in counts.items() if s != "killed")),
+                     "score": score})
+    return rows, problems
+
+
+def print_table(rows) -> None:
+    print(f"{'module':<12} {'mutants':>7} {'killed':>7} {'equiv.':>7} {'left':>6} {'score':>7}")
+    for r in rows:
+        print(f"{r['module']:<12} {r['mutants']:>7} {r['killed']:>7} {r['equivalent']:>7} {r['survived']:>6} "
+              f"{100 * r['score']:>6.1f}%   {r['not_killed_by_status']}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("modules", nargs="*", metavar="MODULE",
+                    help=f"modules to mutate (default: all of {', '.join(MODULES)})")
+    ap.add_argument("--report", action="store_true", help="only tabulate the results of the last runs")
+    ap.add_argument("--survivors", action="store_true", help="also print each surviving, non-equivalent mutant's diff")
+    ap.add_argument("--json", metavar="FILE", help="write the table as JSON")
+    args = ap.parse_args(argv)
+    unknown = sorted(set(args.modules) - set(MODULES))
+    if unknown:
+        ap.error(f"unknown module(s) {', '.join(unknown)} (use {', '.join(MODULES)})")
+    modules = args.modules or list(MODULES)
+    if not args.report:
+        copy_engine()
+        for mod in modules:
+            print(f"mutation: reactionless.{mod}", flush=True)
+            subprocess.run(["mutmut", "run", f"reactionless.{mod}.*"], cwd=ROOT, stdout=subprocess.DEVNULL)
+            # mutmut keeps a survivor's verdict from an earlier run even when tests were
+            # added since; name the survivors to test them again against today's tests.
+            again = [k for k, v in results().items() if k.startswith(f"reactionless.{mod}.") and v != "killed"]
+            if again:
+                print(f"mutation: reactionless.{mod}: {len(again)} earlier survivors again", flush=True)
+                subprocess.run(["mutmut", "run", *again], cwd=ROOT, stdout=subprocess.DEVNULL)
+    rows, problems = report(modules)
+    print_table(rows)
+    for p in problems:
+        print("mutation:", p)
+    if args.survivors:
+        equiv = equivalents()
+        for name, st in sorted(results().items()):
+            if st != "killed" and name not in equiv and name.split(".")[1] in modules:
+                print(f"\n## {name}: {st}")
+                print("\n".join(changed_lines(name)))
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=2) + "\n", encoding="utf-8")
+    return 1 if problems else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
