@@ -6,6 +6,8 @@ with its test extras and ``mutmut``)::
     python tools/mutation.py                 # every module of MODULES
     python tools/mutation.py control study   # some of them
     python tools/mutation.py --report        # only tabulate the last results
+    python tools/mutation.py --survivors --report control   # diffs of what is left
+    python tools/mutation.py --equivalent NAME --reason "why it cannot change behaviour"
 
 It runs ``mutmut run "reactionless.MODULE.*"`` for each module, then prints, per
 module, the mutants killed, survived (and not run, timed out, suspicious),
@@ -77,6 +79,27 @@ def changed_lines(name: str) -> list[str]:
             if ln[:1] in "+-" and not ln.startswith(("+++", "---"))]
 
 
+def _toml_str(text: str) -> str:
+    return json.dumps(text, ensure_ascii=False)  # a JSON string is a valid TOML basic string
+
+
+def add_equivalent(name: str, reason: str) -> None:
+    """Record ``name`` as equivalent, with the reason and its diff (to notice when it changes)."""
+    if name not in results():
+        sys.exit(f"mutation: no mutant {name!r} in the last results")
+    lines = changed_lines(name)
+    entry = (f"\n[mutant.{_toml_str(name)}]\nreason = {_toml_str(reason)}\n"
+             f"diff = [{', '.join(_toml_str(ln) for ln in lines)}]\n")
+    if not EQUIVALENTS.exists():
+        EQUIVALENTS.write_text("# Surviving mutants that cannot change behaviour (docs/mutation.md), each with the reason.\n"
+                               "# Written by `python tools/mutation.py --equivalent NAME --reason ...`.\n",
+                               encoding="utf-8")
+    if name in equivalents():
+        sys.exit(f"mutation: {name} is listed already")
+    with EQUIVALENTS.open("a", encoding="utf-8") as fh:
+        fh.write(entry)
+
+
 def report(modules, *, check_equivalents: bool = True) -> tuple[list[dict], list[str]]:
     status = results()
     equiv = equivalents()
@@ -117,7 +140,14 @@ def main(argv=None) -> int:
     ap.add_argument("--report", action="store_true", help="only tabulate the results of the last runs")
     ap.add_argument("--survivors", action="store_true", help="also print each surviving, non-equivalent mutant's diff")
     ap.add_argument("--json", metavar="FILE", help="write the table as JSON")
+    ap.add_argument("--equivalent", metavar="NAME", help="record mutant NAME as equivalent (with --reason)")
+    ap.add_argument("--reason", help="why the --equivalent mutant cannot change behaviour")
     args = ap.parse_args(argv)
+    if args.equivalent:
+        if not args.reason:
+            ap.error("--equivalent needs --reason")
+        add_equivalent(args.equivalent, args.reason)
+        return 0
     unknown = sorted(set(args.modules) - set(MODULES))
     if unknown:
         ap.error(f"unknown module(s) {', '.join(unknown)} (use {', '.join(MODULES)})")
