@@ -19,6 +19,21 @@ def rng():
     return np.random.default_rng(20240613)
 
 
+def count_computed_runs(monkeypatch) -> list[int]:
+    """Replace ``study.run_one`` by a wrapper that records, in the list returned, which runs are computed."""
+    from reactionless import study
+
+    computed: list[int] = []
+    real = study.run_one
+
+    def counting(config, seed, run):
+        computed.append(run)
+        return real(config, seed, run)
+
+    monkeypatch.setattr(study, "run_one", counting)
+    return computed
+
+
 def run_cli(*args: str, cwd=None, timeout: float = 300) -> subprocess.CompletedProcess:
     """Run ``python -m reactionless ARGS`` on the same package the tests import.
 

@@ -325,3 +325,107 @@ def test_servo_rejects_bad_gains():
             ComputedTorqueServo(kv=bad)
         with pytest.raises(ConfigError, match="servo"):
             ComputedTorqueServo(km=bad)
+
+
+# ---------------------------------------------------------------------------- the registry of laws
+
+
+@pytest.mark.parametrize("name", ["paper", "no-rns", "dls", "sr-tp", "w-gradient"])
+def test_make_controller_passes_every_setting_to_the_law(name):
+    """``make_controller`` builds the named law with exactly the settings given, and its defaults otherwise.
+
+    K as three numbers becomes diag(K); ``feedforward`` reaches the law; the damped
+    laws get ``sigma0`` and ``lambda_max``, the gradient law also ``k_w``.
+    """
+    from reactionless import singular
+    from reactionless.control import make_controller
+
+    kinds = {"paper": TaskPriorityRNS, "no-rns": NoReactionless, "dls": singular.DampedRNS,
+             "sr-tp": singular.SingularityRobustTP, "w-gradient": singular.GradientRNS}
+    law = make_controller(name, K=[1.0, 5.0, 9.0], feedforward=True, sigma0=0.0123, lambda_max=0.0456, k_w=0.789)
+    assert type(law) is kinds[name] and law.name == name
+    np.testing.assert_array_equal(law.K, np.diag([1.0, 5.0, 9.0]))
+    assert law.feedforward is True
+    assert make_controller(name, K=[1.0, 5.0, 9.0]).feedforward is False
+    if name in ("dls", "sr-tp", "w-gradient"):
+        assert (law.sigma0, law.lambda_max) == (0.0123, 0.0456)
+        default = kinds[name]()
+        plain = make_controller(name, K=[1.0, 5.0, 9.0], sigma0=None, lambda_max=None, k_w=None)
+        assert (plain.sigma0, plain.lambda_max) == (default.sigma0, default.lambda_max)
+    if name == "w-gradient":
+        assert law.k_w == 0.789
+        assert make_controller(name, K=[1.0, 5.0, 9.0]).k_w == singular.GradientRNS().k_w
+
+
+def test_make_controller_unknown_name():
+    """An unknown law is refused, naming it and listing the built-in ones."""
+    from reactionless.control import make_controller
+
+    with pytest.raises(ConfigError, match=r"^controller: unknown controller 'pid' \(available: paper, no-rns, dls, "
+                                          r"sr-tp, w-gradient\)$"):
+        make_controller("pid", K=[1.0, 1.0, 1.0])
+
+
+def test_no_reactionless_law_reports_the_axis_it_ignores(rng):
+    """The baseline still reports ``Hhat_sm = S H_sm`` and u, v, w for the chosen axis, so runs compare."""
+    for chain, q, v, inp in random_inputs(rng, "planar-6dof", "b", "tangential", count=5):
+        out = NoReactionless(K=[3.0, 3.0, 3.0])(inp)
+        rns = TaskPriorityRNS(K=[3.0, 3.0, 3.0])(inp)
+        np.testing.assert_allclose(out.Hhat_sm, inp.S @ inp.terms.H_sm, rtol=1e-14, atol=1e-15)
+        assert (out.u, out.v, out.w) == pytest.approx((rns.u, rns.v, rns.w), rel=1e-12)
+
+
+# ---------------------------------------------------------------------------- pseudo-inverses at their edges
+
+
+def _with_singular_values(rng, rows, cols, values):
+    """A ``rows x cols`` matrix with the given singular values (random orthonormal factors)."""
+    U, _ = np.linalg.qr(rng.standard_normal((rows, rows)))
+    V, _ = np.linalg.qr(rng.standard_normal((cols, cols)))
+    S = np.zeros((rows, cols))
+    S[np.arange(len(values)), np.arange(len(values))] = values
+    return U @ S @ V.T
+
+
+def test_pinv_cuts_singular_values_relative_to_the_largest(rng):
+    """The laws' pseudo-inverse keeps singular values above 1e-15 of the largest, as ``numpy.linalg.pinv``.
+
+    Reference: numpy's own ``pinv`` with the same relative cut-off, on matrices
+    whose smallest singular value lies just below or above it; a zero matrix
+    gives a zero pseudo-inverse and w = 0, an empty one an empty inverse and w = 1.
+    """
+    from reactionless.control import _pinv_and_w
+
+    for values in ([1e3, 2.0, 1e-13], [1e3, 2.0, 1e-11], [1e-3, 1e-3, 1e-3], [5.0, 0.0, 0.0]):
+        A = _with_singular_values(rng, 3, 5, values)
+        pinv, w = _pinv_and_w(A)
+        ref = np.linalg.pinv(A, rcond=1e-15)
+        np.testing.assert_allclose(pinv, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
+        assert w == pytest.approx(np.prod(np.linalg.svd(A, compute_uv=False)), rel=1e-9, abs=1e-300)
+    pinv, w = _pinv_and_w(np.zeros((3, 4)))
+    np.testing.assert_array_equal(pinv, np.zeros((4, 3)))
+    assert w == 0.0
+    pinv, w = _pinv_and_w(np.zeros((0, 4)))
+    assert pinv.shape == (4, 0) and w == 1.0
+
+
+def test_rns_projector_cuts_at_1e_12(rng):
+    """``reaction_null_space`` drops directions of ``Hhat_sm`` below 1e-12 of the largest (numpy's rule, rcond 1e-12).
+
+    Two reactionless rows whose second singular value is 1e-13 of the first
+    constrain one direction only: ``R_rns`` has rank n - 1, as
+    ``I - pinv(H, rcond=1e-12) H`` computed here with numpy (the laws' own
+    default, 1e-15, would keep it); at 1e-9 both count. With no row the
+    projector is the identity and the pseudo-inverse is (n, 0).
+    """
+    n = 6
+    H = _with_singular_values(rng, 2, n, [2.0, 2e-13])
+    R, pinv = reaction_null_space(H)
+    ref = np.eye(n) - np.linalg.pinv(H, rcond=1e-12) @ H
+    np.testing.assert_allclose(R, ref, atol=1e-12)
+    assert np.linalg.matrix_rank(R, tol=1e-6) == n - 1
+    H2 = _with_singular_values(rng, 2, n, [2.0, 2e-9])  # above the cut: both directions constrained
+    assert np.linalg.matrix_rank(reaction_null_space(H2)[0], tol=1e-3) == n - 2
+    R0, pinv0 = reaction_null_space(np.zeros((0, n)))
+    np.testing.assert_array_equal(R0, np.eye(n))
+    assert pinv0.shape == (n, 0)

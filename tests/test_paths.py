@@ -29,6 +29,7 @@ import os
 import numpy as np
 import pytest
 
+from conftest import count_computed_runs
 from reactionless import dynamics as dyn
 from reactionless import fast, study
 from reactionless.config import GripConfig
@@ -303,19 +304,6 @@ def test_study_counts_detached_runs(tmp_path):
     assert [int(r["run"]) for r in table] == list(range(runs))
 
 
-def _counting(monkeypatch):
-    """Replace ``study.run_one`` by a wrapper that records which runs are computed."""
-    computed = []
-    real = study.run_one
-
-    def counting(config, seed, run):
-        computed.append(run)
-        return real(config, seed, run)
-
-    monkeypatch.setattr(study, "run_one", counting)
-    return computed
-
-
 def _age(paths):
     """Set the files' times to an hour ago; return (mtime_ns, bytes) to compare with later."""
     state = {}
@@ -340,7 +328,7 @@ def test_resume_fills_a_gap_and_leaves_finished_runs_untouched(tmp_path, monkeyp
     run_study(TINY, runs=3, seed=5, out=out, workers=0, progress=False)
     (out / "runs" / "run_0001.json").unlink()
     before = _age([out / "runs" / "run_0000.json", out / "runs" / "run_0002.json"])
-    computed = _counting(monkeypatch)
+    computed = count_computed_runs(monkeypatch)
     res = run_study(TINY, runs=3, seed=5, out=out, workers=0, progress=False)
     assert computed == [1] and res.computed == 1
     for name, (mtime, blob) in before.items():
@@ -374,7 +362,7 @@ def test_resume_recomputes_a_torn_or_foreign_run_file(tmp_path, monkeypatch, bad
     else:
         bogus = dict(first.rows[1], outcome="diverged", reason="from another study")
         path.write_text(json.dumps({"study_key": "0123456789abcdef", "run": 1, "row": bogus}), encoding="utf-8")
-    computed = _counting(monkeypatch)
+    computed = count_computed_runs(monkeypatch)
     res = run_study(TINY, runs=3, seed=5, out=out, workers=0, progress=False)
     assert computed == [1] and res.computed == 1
     assert res.rows == first.rows

@@ -9,7 +9,7 @@ import json
 
 import pytest
 
-from conftest import run_cli
+from conftest import count_computed_runs, run_cli
 from reactionless import study
 from reactionless.errors import ConfigError
 from reactionless.gait import WalkConfig, walk
@@ -44,14 +44,7 @@ def test_interrupted_study_resumes_without_recomputing(tmp_path, monkeypatch):
         run_study(TINY, runs=4, seed=1, out=out, workers=0, progress=False, on_result=stop_after_two)
     finished = sorted(p.name for p in (out / "runs").glob("run_*.json"))
     assert finished == ["run_0000.json", "run_0001.json"]
-    computed = []
-    real = study.run_one
-
-    def counting(config, seed, run):
-        computed.append(run)
-        return real(config, seed, run)
-
-    monkeypatch.setattr(study, "run_one", counting)
+    computed = count_computed_runs(monkeypatch)
     res = run_study(TINY, runs=4, seed=1, out=out, workers=0, progress=False)
     assert computed == [2, 3]
     assert res.computed == 2

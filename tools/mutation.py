@@ -170,7 +170,7 @@ def main(argv=None) -> int:
     if args.survivors:
         equiv = equivalents()
         for name, st in sorted(results().items()):
-            if st != "killed" and name not in equiv and name.split(".")[1] in modules:
+            if st not in ("killed", "not checked") and name not in equiv and name.split(".")[1] in modules:
                 print(f"\n## {name}: {st}")
                 print("\n".join(changed_lines(name)))
     if args.json:
