@@ -23,6 +23,8 @@ tangent angles:
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -429,3 +431,101 @@ def test_rns_projector_cuts_at_1e_12(rng):
     R0, pinv0 = reaction_null_space(np.zeros((0, n)))
     np.testing.assert_array_equal(R0, np.eye(n))
     assert pinv0.shape == (n, 0)
+
+
+# ---------------------------------------------------------------------------- axes, gains, posture error
+
+
+def test_surface_rotation_worked_numbers():
+    """``T`` at 30 deg, element by element (cos 30 = sqrt(3)/2, sin 30 = 1/2): rows t, n, and the moment kept."""
+    c, s = math.sqrt(3.0) / 2.0, 0.5
+    np.testing.assert_allclose(surface_rotation(math.radians(30.0)),
+                               [[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]], atol=1e-15)
+    np.testing.assert_array_equal(surface_rotation(0.0), np.eye(3))
+
+
+def test_axis_rows_by_name_list_and_direction():
+    """Named axes are the unit rows of the surface frame; directions are normalised; order is kept."""
+    np.testing.assert_array_equal(axis_rows("tangential"), [[1.0, 0.0, 0.0]])
+    np.testing.assert_array_equal(axis_rows("normal"), [[0.0, 1.0, 0.0]])
+    np.testing.assert_array_equal(axis_rows("moment"), [[0.0, 0.0, 1.0]])
+    np.testing.assert_array_equal(axis_rows(["moment", "tangential"]), [[0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+    np.testing.assert_allclose(axis_rows([[0.0, 3.0, 4.0], "tangential"]), [[0.0, 0.6, 0.8], [1.0, 0.0, 0.0]],
+                               atol=1e-15)
+    np.testing.assert_array_equal(axis_rows(["tangential", "normal", "moment"]), np.eye(3))
+    assert axis_rows([]).shape == (0, 3)
+    # S T picks the world components: on a 90 deg slope the tangent is world +y
+    np.testing.assert_allclose(selection_matrix("tangential", math.pi / 2), [[0.0, 1.0, 0.0]], atol=1e-15)
+
+
+@pytest.mark.parametrize(("axis", "message"), [
+    ("sideways", r"^axis: unknown reactionless axis 'sideways' \(use tangential, normal, moment or a direction "
+                 r"\[t, n, m\]\)$"),
+    ([[0.0, 0.0, 0.0]], r"^axis: a direction must be 3 finite numbers \(t, n, m\), not all zero; got "),
+    ([[1.0, 2.0]], r"^axis: a direction must be 3 finite numbers"),
+    ([[1.0, math.nan, 0.0]], r"^axis: a direction must be 3 finite numbers"),
+    ([[math.inf, 0.0, 0.0]], r"^axis: a direction must be 3 finite numbers"),
+    (["normal", "normal"], r"^axis: the reactionless directions are linearly dependent$"),
+    (["normal", [0.0, -2.0, 0.0]], r"^axis: the reactionless directions are linearly dependent$"),
+    (["tangential", "normal", "moment", [1.0, 1.0, 1.0]],
+     r"^axis: at most 3 reactionless directions in the plane, got 4$"),
+])
+def test_axis_rows_refuses_bad_axes_naming_the_problem(axis, message):
+    """Each kind of bad axis gets its own message."""
+    with pytest.raises(ConfigError, match=message):
+        axis_rows(axis)
+
+
+def test_gains_as_three_numbers_or_a_matrix():
+    """K given as 3 numbers is diag(K); a 3x3 matrix is kept as given (floats); anything else is refused by shape."""
+    law = TaskPriorityRNS(K=[1, 2, 3])
+    assert law.K.dtype == np.float64
+    np.testing.assert_array_equal(law.K, np.diag([1.0, 2.0, 3.0]))
+    M = [[1.0, 0.5, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, 3.0]]
+    np.testing.assert_array_equal(NoReactionless(K=M).K, M)
+    for bad, shape in (([1.0, 2.0], r"\(2,\)"), (np.eye(4), r"\(4, 4\)"), (np.ones((3, 4)), r"\(3, 4\)"),
+                       (np.ones((4, 3)), r"\(4, 3\)"), (5.0, r"\(\)")):
+        with pytest.raises(ConfigError, match=rf"^gains: expected 3 numbers \(diagonal of K\) or a 3x3 matrix, got "
+                                              rf"shape {shape}$"):
+            TaskPriorityRNS(K=bad)
+    for bad in ([1.0, math.nan, 1.0], [[math.inf, 0, 0], [0, 1, 0], [0, 0, 1]]):
+        with pytest.raises(ConfigError, match=r"^gains: "):
+            TaskPriorityRNS(K=bad)
+
+
+def test_task_rate_is_gain_times_wrapped_error_plus_feedforward():
+    """``task_rate = K (x_d - x_h)`` with the posture error wrapped, plus ``xd_d`` only with feedforward (worked numbers)."""
+    terms = dyn.DynamicTerms(H_s=np.eye(3), H_sm=np.zeros((3, 2)), H_m=np.eye(2), c_s=np.zeros(3), c_m=np.zeros(2),
+                             J_m=np.zeros((3, 2)), x_h=np.array([1.0, 2.0, math.pi - 0.1]))
+    inp = ControlInput(terms=terms, S=np.zeros((0, 3)), x_d=np.array([1.5, 1.0, -math.pi + 0.1]),
+                       xd_d=np.array([0.1, 0.2, 0.3]), phid=np.zeros(2))
+    K = np.diag([2.0, 3.0, 4.0])
+    np.testing.assert_allclose(TaskPriorityRNS(K=K).task_rate(inp), [1.0, -3.0, 0.8], atol=1e-14)
+    np.testing.assert_allclose(TaskPriorityRNS(K=K, feedforward=True).task_rate(inp), [1.1, -2.8, 1.1], atol=1e-14)
+
+
+@pytest.mark.parametrize(("x_d", "x_h", "expected"), [
+    ([0.0, 0.0, 0.5], [0.0, 0.0, 0.2], [0.0, 0.0, 0.3]),
+    ([0.0, 0.0, -3.0], [0.0, 0.0, 3.0], [0.0, 0.0, 2 * math.pi - 6.0]),
+    ([0.0, 0.0, 3.0], [0.0, 0.0, -3.0], [0.0, 0.0, 6.0 - 2 * math.pi]),
+    ([1.0, -1.0, 7.0], [0.25, 0.5, 0.0], [0.75, -1.5, 7.0 - 2 * math.pi]),
+    ([0.0, 0.0, math.pi], [0.0, 0.0, 0.0], [0.0, 0.0, math.pi]),
+    ([0.0, 0.0, -math.pi], [0.0, 0.0, 0.0], [0.0, 0.0, math.pi]),
+])
+def test_tip_error_worked_numbers(x_d, x_h, expected):
+    """``x_d - x_h`` with the posture difference wrapped to (-pi, pi] (pi itself stays pi); inputs are not changed."""
+    xd, xh = np.array(x_d), np.array(x_h)
+    before = xd.copy(), xh.copy()
+    np.testing.assert_allclose(tip_error(xd, xh), expected, atol=1e-14)
+    np.testing.assert_array_equal(xd, before[0])
+    np.testing.assert_array_equal(xh, before[1])
+    assert tip_error([0, 0, 1], [0, 0, 0]).dtype == np.float64  # integer poses are not truncated
+
+
+@pytest.mark.parametrize("field", ["kv", "km"])
+@pytest.mark.parametrize("bad", [-1.0, math.nan, math.inf, True, "50", None])
+def test_servo_gains_must_be_numbers_at_least_zero(field, bad):
+    """The servo's gains are refused unless a finite number >= 0, naming the field; 0 is allowed."""
+    with pytest.raises(ConfigError, match=rf"^servo\.{field}: expected a number >= 0, got "):
+        ComputedTorqueServo(**{field: bad})
+    assert getattr(ComputedTorqueServo(**{field: 0}), field) == 0
