@@ -148,7 +148,7 @@ def build_chain(robot: Robot, *, root: str = "a", gripping: bool = True) -> Chai
     jid = model.addJoint(0, pin.JointModelPX(), eye, "root_x")
     jid = model.addJoint(jid, pin.JointModelPY(), eye, "root_y")
     jid = model.addJoint(jid, pin.JointModelRZ(), eye, "root_theta")
-    fid = model.addJointFrame(jid, -1)
+    fid = model.addJointFrame(jid, 0)  # parent: the universe frame
     first = bodies[0]
     if gripping:
         inertia = _inertia(robot.grip_mass, robot.grip_inertia, first.com_from_proximal)
