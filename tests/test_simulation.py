@@ -548,3 +548,1026 @@ def test_rk4_is_fourth_order():
     # a vector system: the harmonic oscillator over one period
     y = integrate(lambda y: np.array([y[1], -y[0]]), np.array([1.0, 0.0]), 2 * math.pi / 1000, 2 * math.pi)
     np.testing.assert_allclose(y, [1.0, 0.0], rtol=0, atol=2e-10)  # ~ T h^4 / 120 = 8e-11
+
+
+# ============================================================================ the small pieces, pinned
+#
+# Unit tests of the pieces around the physics: the settings' validation and
+# defaults, the reach test, the time series' layout and CSV form, one RK4 step
+# against hand-worked numbers, and simulate_phase's argument handling, flags,
+# final state and reason strings. Every expected value is a literal, a worked
+# number or the documented contract, never the code under test run again.
+# The runs are tiny (0 to 0.02 s, mostly on the reference engine) and most use
+# a scripted law (:class:`ScriptedLaw`) whose commanded rates and ``u, v, w``
+# are set by the test, so the numbers in the reasons are known beforehand.
+
+import csv  # noqa: E402
+import dataclasses  # noqa: E402
+import re  # noqa: E402
+
+from reactionless import simulation  # noqa: E402
+from reactionless.control import ControlOutput  # noqa: E402
+from reactionless.errors import ConfigError  # noqa: E402
+from reactionless.reaction import GripLimits  # noqa: E402
+from reactionless.simulation import Reach, TimeSeries  # noqa: E402
+
+
+def exact(message: str) -> str:
+    """A regex matching ``message`` and nothing else (for ``pytest.raises(match=...)``)."""
+    return "^" + re.escape(message) + "$"
+
+
+# ---------------------------------------------------------------------------- Outcome
+
+
+def test_outcome_values_are_the_documented_strings():
+    """The outcomes are str enums with the values written in result files."""
+    assert [o.value for o in Outcome] == ["completed", "diverged", "target_not_reached", "detached"]
+    assert Outcome("detached") is Outcome.DETACHED
+    assert Outcome.DIVERGED == "diverged" and isinstance(Outcome.COMPLETED, str)
+
+
+# ---------------------------------------------------------------------------- SimSettings
+
+
+def test_sim_settings_defaults():
+    """Defaults: dt 1 ms, a 2 pi rad/s rate limit, no w floor, joint limits checked, no grip limits."""
+    s = SimSettings()
+    assert s.dt == 0.001
+    assert s.max_joint_rate == 6.283185307179586
+    assert s.min_w == 0.0
+    assert s.check_joint_limits is True
+    assert s.grip_limits == GripLimits(tangential=math.inf, pull_out=math.inf, moment=math.inf)
+    assert s.grip_limits.limited is False
+
+
+@pytest.mark.parametrize("dt", [1e-3, 0.1, 5e-324, 0.05, np.float64(0.002), 1e-9])
+def test_sim_settings_accepts_dt_in_its_range(dt):
+    """Any finite step in (0, 0.1] s is accepted, the upper end included."""
+    assert SimSettings(dt=dt).dt == dt
+
+
+@pytest.mark.parametrize("dt, shown", [
+    (0, "0"), (0.0, "0.0"), (-1e-3, "-0.001"), (0.1000000001, "0.1000000001"), (0.2, "0.2"), (1, "1"),
+    (math.inf, "inf"), (-math.inf, "-inf"), (math.nan, "nan"), ("0.001", "'0.001'"), (None, "None"),
+    (True, "True"), ([1e-3], "[0.001]"),
+])
+def test_sim_settings_rejects_dt_outside_its_range(dt, shown):
+    """dt outside (0, 0.1], not finite or not a number raises ConfigError with the documented message."""
+    with pytest.raises(ConfigError, match=exact(f"simulation.dt: expected a step in (0, 0.1] s, got {shown}")):
+        SimSettings(dt=dt)
+
+
+@pytest.mark.parametrize("rate", [1e-300, 0.5, 1, 2 * math.pi, 1e6])
+def test_sim_settings_accepts_positive_max_joint_rate(rate):
+    """Any number > 0 is a valid rate limit."""
+    assert SimSettings(max_joint_rate=rate).max_joint_rate == rate
+
+
+@pytest.mark.parametrize("rate, shown", [
+    (0, "0"), (0.0, "0.0"), (-1.0, "-1.0"), (-1e-300, "-1e-300"), (-math.inf, "-inf"), (math.nan, "nan"),
+    ("1", "'1'"), (None, "None"),
+])
+def test_sim_settings_rejects_non_positive_max_joint_rate(rate, shown):
+    """A rate limit <= 0, NaN or not a number raises ConfigError with the documented message."""
+    with pytest.raises(ConfigError, match=exact(f"simulation.max_joint_rate: expected a number > 0, got {shown}")):
+        SimSettings(max_joint_rate=rate)
+
+
+@pytest.mark.parametrize("floor", [0, 0.0, 1e-300, 0.5, 1, 3.0])
+def test_sim_settings_accepts_non_negative_min_w(floor):
+    """Any number >= 0 is a valid w floor, 0 included."""
+    assert SimSettings(min_w=floor).min_w == floor
+
+
+@pytest.mark.parametrize("floor, shown", [
+    (-1e-300, "-1e-300"), (-0.001, "-0.001"), (-1, "-1"), (-math.inf, "-inf"), (math.nan, "nan"), ("0", "'0'"),
+    (None, "None"),
+])
+def test_sim_settings_rejects_negative_min_w(floor, shown):
+    """A w floor < 0, NaN or not a number raises ConfigError with the documented message."""
+    with pytest.raises(ConfigError, match=exact(f"simulation.min_w: expected a number >= 0, got {shown}")):
+        SimSettings(min_w=floor)
+
+
+# ---------------------------------------------------------------------------- Reach
+
+# x_d - x_h = (0.375, -0.5, 0.25): position error hypot = 0.625, posture error 0.25, all exact in binary
+REACH_TARGET = np.array([0.0, 0.0, 0.5])
+REACH_TIP = np.array([-0.375, 0.5, 0.25])
+
+
+def test_reach_tolerances_are_inclusive_and_position_is_the_hypot():
+    """At exactly pos_tol = |(0.375, -0.5)| = 0.625 and ang_tol = 0.25 the tip has reached; a hair less, not."""
+    assert Reach(REACH_TARGET, 0.625, 0.25, 0.0)(1.0, REACH_TIP) is True
+    # position alone failing: just under the hypot, though above each component
+    assert Reach(REACH_TARGET, np.nextafter(0.625, 0.0), 0.25, 0.0)(1.0, REACH_TIP) is False
+    assert Reach(REACH_TARGET, 0.55, 1.0, 0.0)(1.0, REACH_TIP) is False
+    # posture alone failing
+    assert Reach(REACH_TARGET, 0.625, np.nextafter(0.25, 0.0), 0.0)(1.0, REACH_TIP) is False
+    assert Reach(REACH_TARGET, 1.0, 0.2, 0.0)(1.0, REACH_TIP) is False
+    # both generous
+    assert Reach(REACH_TARGET, 1.0, 1.0, 0.0)(1.0, REACH_TIP) is True
+
+
+def test_reach_posture_error_counts_its_magnitude():
+    """A negative posture error (tip past the target) counts by its size: -0.25 is within 0.25, not within 0.2."""
+    tip = np.array([0.0, 0.0, 0.75])
+    assert Reach(REACH_TARGET, 0.0, 0.25, 0.0)(0.0, tip) is True
+    assert Reach(REACH_TARGET, 0.0, 0.2, 0.0)(0.0, tip) is False
+
+
+def test_reach_posture_error_is_wrapped():
+    """A target at pi and a tip at -pi + 0.125 are 0.125 apart, not 2 pi - 0.125."""
+    target = np.array([0.1, 0.2, math.pi])
+    tip = np.array([0.1, 0.2, -math.pi + 0.125])
+    assert Reach(target, 0.0, 0.125 + 1e-9, 0.0)(0.0, tip) is True
+    assert Reach(target, 0.0, 0.125 - 1e-9, 0.0)(0.0, tip) is False
+    assert Reach(tip, 0.0, 0.125 + 1e-9, 0.0)(0.0, target) is True
+
+
+def test_reach_waits_for_t_from_with_a_1e_12_slack():
+    """Before ``t_from - 1e-12`` the tip never counts as arrived, even on target; from there on it does."""
+    on = Reach(REACH_TARGET, 0.0, 0.0, 0.5)
+    assert on(0.5, REACH_TARGET) is True
+    assert on(0.75, REACH_TARGET) is True
+    assert on(0.5 - 1e-12, REACH_TARGET) is True  # the boundary itself
+    assert on(0.5 - 0.5e-12, REACH_TARGET) is True
+    assert on(0.5 - 2e-12, REACH_TARGET) is False
+    assert on(0.25, REACH_TARGET) is False
+    assert on(0.0, REACH_TARGET) is False
+    assert on(-1.0, REACH_TARGET) is False
+    # and after t_from it is the tolerance that decides
+    assert on(1.0, REACH_TIP) is False
+
+
+# ---------------------------------------------------------------------------- TimeSeries
+
+TS_FIELDS = ("t", "q", "v", "tau", "phid_d", "reaction_rigid", "reaction_spring", "reaction_axis", "x_h", "x_d",
+             "p_base", "u", "v_m", "w", "root", "step")
+
+
+def coded_series(N: int, n: int) -> TimeSeries:
+    """A series whose every entry tells where it is: field f (1-based), row r, column c hold ``1000 f + 10 r + c``.
+
+    ``root`` and ``step`` (int fields) hold ``r % 2`` and ``100 + r``.
+    """
+    widths = {"t": None, "q": 3 + n, "v": 3 + n, "tau": n, "phid_d": n, "reaction_rigid": 3, "reaction_spring": 3,
+              "reaction_axis": None, "x_h": 3, "x_d": 3, "p_base": 2, "u": None, "v_m": None, "w": None}
+    arrays = {}
+    for f, name in enumerate(TS_FIELDS[:14], start=1):
+        r = np.arange(N, dtype=float)
+        if widths[name] is None:
+            arrays[name] = 1000.0 * f + 10.0 * r
+        else:
+            arrays[name] = 1000.0 * f + 10.0 * r[:, None] + np.arange(widths[name])[None, :]
+    arrays["root"] = np.arange(N) % 2
+    arrays["step"] = 100 + np.arange(N)
+    return TimeSeries(**arrays)
+
+
+def column_names(n: int) -> list[str]:
+    """The documented column order of timeseries.csv, for ``n`` joints, written out."""
+    j = range(1, n + 1)
+    return (["t", "step", "support", "xs_x", "xs_y", "xs_theta"] + [f"phi_{i}" for i in j] + [f"phid_{i}" for i in j]
+            + [f"phid_d_{i}" for i in j] + [f"tau_{i}" for i in j]
+            + ["reaction_tangential", "reaction_normal", "reaction_moment", "spring_tangential", "spring_normal",
+               "spring_moment", "reaction_axis", "tip_x", "tip_y", "tip_gamma", "des_x", "des_y", "des_gamma",
+               "base_x", "base_y", "u", "v", "w"])
+
+
+def test_column_names_written_out():
+    """The names for 6 joints, spelled in full (the helper above is checked against this literal)."""
+    assert column_names(6) == [
+        "t", "step", "support", "xs_x", "xs_y", "xs_theta",
+        "phi_1", "phi_2", "phi_3", "phi_4", "phi_5", "phi_6",
+        "phid_1", "phid_2", "phid_3", "phid_4", "phid_5", "phid_6",
+        "phid_d_1", "phid_d_2", "phid_d_3", "phid_d_4", "phid_d_5", "phid_d_6",
+        "tau_1", "tau_2", "tau_3", "tau_4", "tau_5", "tau_6",
+        "reaction_tangential", "reaction_normal", "reaction_moment",
+        "spring_tangential", "spring_normal", "spring_moment", "reaction_axis",
+        "tip_x", "tip_y", "tip_gamma", "des_x", "des_y", "des_gamma", "base_x", "base_y", "u", "v", "w"]
+    assert len(column_names(6)) == 48 and len(column_names(4)) == 40
+
+
+@pytest.mark.parametrize("N, n", [(5, 6), (3, 4), (0, 2), (1, 1)])
+def test_empty_series_shapes_and_dtypes(N, n):
+    """``empty(N, n)``: every array zero with N rows; states 3 + n wide, joints n, poses 3, base 2; root/step int."""
+    s = TimeSeries.empty(N, n)
+    shapes = {"t": (N,), "q": (N, 3 + n), "v": (N, 3 + n), "tau": (N, n), "phid_d": (N, n), "reaction_rigid": (N, 3),
+              "reaction_spring": (N, 3), "reaction_axis": (N,), "x_h": (N, 3), "x_d": (N, 3), "p_base": (N, 2),
+              "u": (N,), "v_m": (N,), "w": (N,), "root": (N,), "step": (N,)}
+    assert set(s.__dataclass_fields__) == set(shapes)
+    for name, shape in shapes.items():
+        a = getattr(s, name)
+        assert a.shape == shape, name
+        assert np.all(a == 0), name
+        kind = "i" if name in ("root", "step") else "f"
+        assert a.dtype.kind == kind, name
+    assert len(s) == N
+
+
+def test_len_is_the_sample_count():
+    """``len`` of a series is its number of samples N (rows), whatever n."""
+    assert len(coded_series(7, 4)) == 7
+    assert len(coded_series(0, 6)) == 0
+
+
+def test_truncated_keeps_the_first_rows_as_copies():
+    """``truncated(k)``: the first k rows of every array, copies (the original is left alone)."""
+    s = coded_series(5, 4)
+    t = s.truncated(2)
+    assert len(t) == 2
+    for f, name in enumerate(TS_FIELDS[:14], start=1):
+        a = getattr(t, name)
+        assert a.shape[0] == 2, name
+        col0 = a if a.ndim == 1 else a[:, 0]
+        np.testing.assert_array_equal(col0, [1000.0 * f, 1000.0 * f + 10.0], err_msg=name)
+    np.testing.assert_array_equal(t.root, [0, 1])
+    np.testing.assert_array_equal(t.step, [100, 101])
+    np.testing.assert_array_equal(t.q[1], 2000.0 + 10.0 + np.arange(7))
+    # copies: writing into the truncated series does not touch the original
+    for name in TS_FIELDS:
+        getattr(t, name)[...] = -1
+    np.testing.assert_array_equal(s.t, 1000.0 + 10.0 * np.arange(5))
+    np.testing.assert_array_equal(s.q[0], 2000.0 + np.arange(7))
+    np.testing.assert_array_equal(s.step, [100, 101, 102, 103, 104])
+    assert len(s.truncated(0)) == 0 and len(s.truncated(5)) == 5
+
+
+def test_concatenate_stacks_every_array_in_order():
+    """``concatenate([a, b])``: the rows of a, then those of b, in every array."""
+    a, b = coded_series(2, 4), coded_series(3, 4)
+    b.step = b.step + 50
+    c = TimeSeries.concatenate([a, b])
+    assert len(c) == 5
+    for f, name in enumerate(TS_FIELDS[:14], start=1):
+        col0 = getattr(c, name) if getattr(c, name).ndim == 1 else getattr(c, name)[:, 0]
+        np.testing.assert_array_equal(col0, 1000.0 * f + 10.0 * np.array([0, 1, 0, 1, 2]), err_msg=name)
+    np.testing.assert_array_equal(c.step, [100, 101, 150, 151, 152])
+    np.testing.assert_array_equal(c.root, [0, 1, 0, 1, 0])
+    assert c.q.shape == (5, 7) and c.tau.shape == (5, 4)
+
+
+def expected_sources(n: int) -> dict[str, tuple[str, int | None]]:
+    """Where each named column comes from: (field, column index or None), written out by hand."""
+    src: dict[str, tuple[str, int | None]] = {"t": ("t", None), "step": ("step", None), "support": ("root", None),
+                                              "xs_x": ("q", 0), "xs_y": ("q", 1), "xs_theta": ("q", 2)}
+    for i in range(n):
+        src[f"phi_{i + 1}"] = ("q", 3 + i)
+    for i in range(n):
+        src[f"phid_{i + 1}"] = ("v", 3 + i)
+    for i in range(n):
+        src[f"phid_d_{i + 1}"] = ("phid_d", i)
+    for i in range(n):
+        src[f"tau_{i + 1}"] = ("tau", i)
+    src.update({
+        "reaction_tangential": ("reaction_rigid", 0), "reaction_normal": ("reaction_rigid", 1),
+        "reaction_moment": ("reaction_rigid", 2), "spring_tangential": ("reaction_spring", 0),
+        "spring_normal": ("reaction_spring", 1), "spring_moment": ("reaction_spring", 2),
+        "reaction_axis": ("reaction_axis", None), "tip_x": ("x_h", 0), "tip_y": ("x_h", 1), "tip_gamma": ("x_h", 2),
+        "des_x": ("x_d", 0), "des_y": ("x_d", 1), "des_gamma": ("x_d", 2), "base_x": ("p_base", 0),
+        "base_y": ("p_base", 1), "u": ("u", None), "v": ("v_m", None), "w": ("w", None)})
+    return src
+
+
+def coded_value(name: str, col: int | None, rows: np.ndarray) -> np.ndarray:
+    """The numbers :func:`coded_series` puts in field ``name``, column ``col``, at ``rows``."""
+    if name == "root":
+        return rows % 2
+    if name == "step":
+        return 100 + rows
+    f = TS_FIELDS.index(name) + 1
+    return 1000.0 * f + 10.0 * rows + (0 if col is None else col)
+
+
+@pytest.mark.parametrize("n", [6, 4])
+def test_columns_names_order_and_contents(n):
+    """``columns()``: the documented names in order, each holding its own slice of the series."""
+    N = 3  # N != n, so that the joint count cannot be mistaken for the sample count
+    s = coded_series(N, n)
+    cols = s.columns()
+    assert list(cols) == column_names(n)
+    rows = np.arange(N)
+    for name, (field_name, col) in expected_sources(n).items():
+        np.testing.assert_array_equal(cols[name], coded_value(field_name, col, rows), err_msg=name)
+    assert cols["step"].dtype.kind == "i" and cols["support"].dtype.kind == "i"
+
+
+def test_write_csv_header_and_ten_significant_digits(tmp_path):
+    """``write_csv``: a bare header line (no comment mark), then one comma-separated row per sample, ``%.10g``."""
+    s = coded_series(2, 4)
+    s.t[:] = [math.pi, 1.5e-20]
+    s.q[0, 3] = -2.5  # phi_1
+    s.q[1, 3] = 123456789012.0
+    s.w[:] = [1.0 / 3.0, 2.0]
+    s.step[:] = [7, 8]
+    path = tmp_path / "ts.csv"
+    s.write_csv(path)
+    text = path.read_text()
+    lines = text.splitlines()
+    assert lines[0] == ",".join(column_names(4))
+    assert len(lines) == 3 and text.endswith("\n")
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    header, r0, r1 = rows
+    assert len(r0) == len(header) == 40
+    got0, got1 = dict(zip(header, r0)), dict(zip(header, r1))
+    assert got0["t"] == "3.141592654" and got1["t"] == "1.5e-20"
+    assert got0["phi_1"] == "-2.5" and got1["phi_1"] == "1.23456789e+11"
+    assert got0["w"] == "0.3333333333" and got1["w"] == "2"
+    assert got0["step"] == "7" and got1["step"] == "8"
+    assert got0["support"] == "0" and got1["support"] == "1"
+    assert got1["tau_4"] == "4013"  # field 4, row 1, column 3
+    assert got0["base_y"] == "11001"
+
+
+def test_write_csv_of_an_empty_series_is_the_header_alone(tmp_path):
+    """An empty series writes the header line and nothing else."""
+    path = tmp_path / "empty.csv"
+    TimeSeries.empty(0, 6).write_csv(path)
+    assert path.read_text() == ",".join(column_names(6)) + "\n"
+
+
+# ---------------------------------------------------------------------------- rk4_step
+
+
+def test_rk4_step_on_a_linear_ode_is_the_fourth_order_taylor_polynomial():
+    """For ``y' = a y`` one step is ``y (1 + z + z^2/2 + z^3/6 + z^4/24)``, z = h a: 3 * 0.81873333... = 2.4562."""
+    y = rk4_step(lambda y: -2.0 * y, np.array([3.0]), 0.1)  # z = -0.2
+    # 1 - 0.2 + 0.02 - 0.008/6 + 0.0016/24 = 0.8187333333...
+    assert y.shape == (1,)
+    assert y[0] == pytest.approx(2.4562, rel=1e-14)
+    # a system: y' = A y, A = [[0, 1], [-1, 0]] (A^2 = -I): (1 - h^2/2 + h^4/24) I + (h - h^3/6) A, h = 0.5
+    y = rk4_step(lambda y: np.array([y[1], -y[0]]), np.array([1.0, 0.0]), 0.5)
+    np.testing.assert_allclose(y, [0.8776041666666666, -0.4791666666666667], rtol=1e-14)
+
+
+def test_rk4_step_nonlinear_by_hand():
+    """``y' = y^2`` from 1, h = 0.1: the four stages and the step, worked by hand in fractions.
+
+    k1 = 1; k2 = 1.05^2 = 1.1025; k3 = (1 + 0.05 k2)^2 = 1.055125^2 = 1.113288765625;
+    k4 = (1 + 0.1 k3)^2 = 1.1113288765625^2 = 1.23505187188166...;
+    y1 = 1 + 0.1/6 (k1 + 2 k2 + 2 k3 + k4) = 1.11111049005219...
+    """
+    seen = []
+
+    def f(y):
+        seen.append(np.array(y))
+        return y * y
+
+    y1 = rk4_step(f, np.array([1.0]), 0.1)
+    # f is evaluated at y, y + h/2 k1, y + h/2 k2, y + h k3
+    np.testing.assert_allclose(np.concatenate(seen), [1.0, 1.05, 1.055125, 1.1113288765625], rtol=1e-15)
+    assert y1[0] == pytest.approx(1.1111104900521944, rel=1e-15)
+    # a 2-D nonlinear system: f(x, y) = (x y, -x^2) from (1, 2), h = 0.2, stages by hand:
+    # k1 = (2, -1); at (1, 2) + 0.1 k1 = (1.2, 1.9): k2 = (2.28, -1.44);
+    # at (1, 2) + 0.1 k2 = (1.228, 1.856): k3 = (2.279168, -1.507984);
+    # at (1, 2) + 0.2 k3 = (1.4558336, 1.6984032): k4 = (2.47259244490752, -2.11945147088896);
+    # y1 = (1, 2) + 0.2/6 (k1 + 2 k2 + 2 k3 + k4) = (1.453030948163584, 1.6994860176370348)
+    seen.clear()
+
+    def g(z):
+        seen.append(np.array(z))
+        return np.array([z[0] * z[1], -z[0] ** 2])
+
+    y = rk4_step(g, np.array([1.0, 2.0]), 0.2)
+    np.testing.assert_allclose(np.array(seen), [[1.0, 2.0], [1.2, 1.9], [1.228, 1.856], [1.4558336, 1.6984032]],
+                               rtol=1e-15)
+    np.testing.assert_allclose(y, [1.453030948163584, 1.6994860176370348], rtol=1e-15)
+
+
+# ---------------------------------------------------------------------------- simulate_phase: arguments and flags
+
+
+class ScriptedLaw:
+    """A controller whose command and ``u, v, w`` are set by the test; it records every input it is given.
+
+    ``rates``: constant joint rates (n,) or a function ``t -> (n,)``. Not
+    reactionless, so the servo asks ``kv (phid_d - phid)``. ``probe``: joint
+    offsets passed to ``inp.evaluate`` at every sample (results kept in
+    ``evaluated``). A Python law: both engines run it on the reference loop.
+    """
+
+    name = "scripted"
+    reactionless = False
+
+    def __init__(self, rates=None, *, u=0.5, v=0.625, w=0.75, probe=None):
+        self.rates, self.u, self.v, self.w, self.probe = rates, u, v, w, probe
+        self.seen: list = []
+        self.evaluated: list = []
+
+    def __call__(self, inp):
+        self.seen.append(inp)
+        n = inp.phid.size
+        if self.probe is not None:
+            self.evaluated.append(inp.evaluate(np.asarray(self.probe, dtype=float)))
+        rates = np.zeros(n) if self.rates is None else self.rates(inp.t) if callable(self.rates) else self.rates
+        return ControlOutput(phid_d=np.array(rates, dtype=float), Hhat_sm=np.zeros((0, n)), R_rns=np.eye(n),
+                             Hhat_pinv=np.zeros((n, 0)), u=self.u, v=self.v, w=self.w)
+
+
+@dataclasses.dataclass(frozen=True)
+class FixedAccelServo(ComputedTorqueServo):
+    """A servo asking the same acceleration of every joint, whatever the law commands (NaN allowed)."""
+
+    accel: float = 0.0
+
+    def acceleration(self, inp, out, *, reactionless):
+        return np.full(inp.phid.size, self.accel)
+
+
+# a target path with known numbers: from (0.1, 0.2, 0.3) at (0.05, -0.1, 0.2) per second over 1 s
+PATH_START, PATH_RATE = np.array([0.1, 0.2, 0.3]), np.array([0.05, -0.1, 0.2])
+
+
+def run(law=None, *, grip="rigid", duration=0.01, settings=None, q0=None, v0=None, root="a", trajectory=None,
+        servo=None, engine="reference", chain=None, axis="normal", tangent_angle=0.0, **kw):
+    """A tiny phase on the reference engine (by default: the scripted law commanding zero, held still)."""
+    if chain is None:
+        chain = chain_for(root)[0]
+    q_init, v_init = initial_state(root)
+    return simulate_phase(
+        chain, q0=q_init if q0 is None else q0, v0=v_init if v0 is None else v0,
+        trajectory=trajectory or LinearTipPath(PATH_START, PATH_RATE, 1.0),
+        controller=law or ScriptedLaw(), servo=servo or ComputedTorqueServo(),
+        grip=make_grip(grip) if isinstance(grip, str) else grip, axis=axis, tangent_angle=tangent_angle,
+        duration=duration, settings=settings or SimSettings(), engine=engine, **kw)
+
+
+def joint_rates(**by_joint):
+    """Initial v0 (9,) with the given joint rates (``j1=0.5``: joint 1), the root still."""
+    v0 = np.zeros(Q0.size)
+    for key, val in by_joint.items():
+        v0[NX + int(key[1:]) - 1] = val
+    return v0
+
+
+@pytest.mark.parametrize("which, size", [("q0", 8), ("q0", 10), ("v0", 8), ("v0", 10)])
+def test_wrong_sized_initial_state_message(which, size):
+    """q0 or v0 of the wrong size (either one alone) raises SimulationError naming the size 9."""
+    state = {"q0": Q0.copy(), "v0": np.zeros(Q0.size)}
+    state[which] = np.resize(state[which], size)
+    for grip in ("rigid", "spring"):
+        with pytest.raises(SimulationError, match=exact("initial state: expected q0 and v0 of size 9")):
+            run(grip=grip, **state)
+    with pytest.raises(SimulationError, match=exact("initial state: expected q0 and v0 of size 9")):
+        run(q0=Q0[None, :])  # 2-D, same number of entries
+
+
+@pytest.mark.parametrize("which, index, value", [("q0", 0, np.nan), ("q0", 8, np.inf), ("v0", 4, np.nan),
+                                                 ("v0", 8, -np.inf)])
+def test_non_finite_initial_state_message(which, index, value):
+    """A NaN or infinity anywhere in q0 or in v0 alone raises SimulationError "initial state: not finite"."""
+    state = {"q0": Q0.copy(), "v0": np.zeros(Q0.size)}
+    state[which][index] = value
+    for grip in ("rigid", "spring"):
+        with pytest.raises(SimulationError, match=exact("initial state: not finite")):
+            run(grip=grip, **state)
+
+
+@pytest.mark.parametrize("index", [0, 1, 2])
+def test_rigid_grip_with_moving_root_message(index):
+    """With a rigid grip any root rate raises with the documented message; the spring grip takes it."""
+    v0 = np.zeros(Q0.size)
+    v0[index] = 1e-6
+    with pytest.raises(SimulationError,
+                       match=exact("initial state: a rigidly held gripper cannot move (v0[:3] must be 0)")):
+        run(grip="rigid", v0=v0)
+    res = run(grip="spring", v0=v0, duration=0.0)
+    assert res.outcome is Outcome.COMPLETED and np.array_equal(res.series.v[0], v0)
+    # joint rates alone are fine with a rigid grip
+    assert run(grip="rigid", v0=joint_rates(j1=1e-3, j6=-1e-3), duration=0.0).outcome is Outcome.COMPLETED
+
+
+@pytest.mark.parametrize("engine, shown", [("turbo", "'turbo'"), ("Fast", "'Fast'"), ("REFERENCE", "'REFERENCE'"),
+                                           (None, "None")])
+def test_unknown_engine_message(engine, shown):
+    """An engine other than "fast" or "reference" raises ConfigError naming it."""
+    with pytest.raises(ConfigError, match=exact(f"engine: expected 'fast' or 'reference', got {shown}")):
+        run(engine=engine)
+
+
+def test_stop_and_reach_together_raise():
+    """Giving both a ``stop`` callable and a ``reach`` raises ConfigError."""
+    reach = Reach(PATH_START, 1.0, 1.0, 0.0)
+    with pytest.raises(ConfigError, match=exact("simulate_phase: give stop or reach, not both")):
+        run(stop=lambda t, x: False, reach=reach)
+
+
+def test_stop_callable_ends_the_run_early_as_reached():
+    """A ``stop`` returning True at t = 5 ms ends the run there: completed, reached, 6 samples, no reason.
+
+    It is asked at every sample with that sample's time and logged tip pose.
+    """
+    calls = []
+
+    def stop(t, x_h):
+        calls.append((t, np.array(x_h)))
+        return t >= 0.005 - 1e-12
+
+    res = run(stop=stop, duration=0.02)
+    assert res.outcome is Outcome.COMPLETED and res.reason == ""
+    assert res.reached is True
+    assert len(res.series) == 6 and res.t_end == pytest.approx(0.005, abs=1e-15)
+    assert [c[0] for c in calls] == list(res.series.t)
+    np.testing.assert_array_equal(np.array([c[1] for c in calls]), res.series.x_h)
+
+
+def test_reach_ends_a_reference_run_early():
+    """A ``reach`` (at the start pose, from t = 3 ms) ends a run held still at t = 3 ms, reached."""
+    chain, data = chain_for("a")
+    start = dyn.tip_pose(chain, data, Q0)
+    res = run(reach=Reach(start, 1e-9, 1e-9, 0.003), duration=0.02)
+    assert res.outcome is Outcome.COMPLETED and res.reached is True and res.reason == ""
+    assert len(res.series) == 4
+
+
+def test_a_run_without_stop_is_not_reached():
+    """A run that just runs out of time completes, not reached, with an empty reason, all its samples."""
+    res = run(duration=0.01)
+    assert res.outcome is Outcome.COMPLETED
+    assert res.reached is False
+    assert res.reason == ""
+    assert len(res.series) == 11
+
+
+@pytest.mark.parametrize("duration, dt, samples", [(0.0, 1e-3, 1), (0.01, 1e-3, 11), (0.05, 0.01, 6),
+                                                   (0.0104, 1e-3, 11), (0.0106, 1e-3, 12), (0.2, 0.1, 3)])
+def test_duration_gives_n_plus_one_samples(duration, dt, samples):
+    """``duration`` / dt rounded to N steps gives N + 1 samples, from t0 to t0 + N dt."""
+    res = run(duration=duration, settings=SimSettings(dt=dt))
+    assert res.outcome is Outcome.COMPLETED
+    assert len(res.series) == samples
+    np.testing.assert_allclose(res.series.t, dt * np.arange(samples), rtol=0, atol=1e-15)
+
+
+def test_t0_step_index_and_time_axis_are_logged():
+    """From t0 = 2.5 s the samples are at 2.5 + k dt; every row carries the step index given (7)."""
+    res = run(duration=0.01, t0=2.5, step_index=7)
+    s = res.series
+    assert len(s) == 11
+    np.testing.assert_allclose(s.t, 2.5 + 0.001 * np.arange(11), rtol=0, atol=1e-14)
+    assert s.t[0] == 2.5
+    np.testing.assert_array_equal(s.step, 7)
+    assert res.t_end == pytest.approx(2.51, abs=1e-14)
+    # the target path is asked at those times (it is held at its end after 1 s)
+    np.testing.assert_allclose(s.x_d, np.broadcast_to(PATH_START + PATH_RATE, (11, 3)), atol=1e-15)
+
+
+@pytest.mark.parametrize("root, flag", [("a", 0), ("b", 1)])
+def test_root_flag_is_logged(root, flag):
+    """``series.root`` is 0 while arm a supports, 1 while arm b does; the step index defaults to 0."""
+    res = run(root=root, duration=0.005)
+    assert len(res.series) == 6
+    np.testing.assert_array_equal(res.series.root, flag)
+    np.testing.assert_array_equal(res.series.step, 0)
+
+
+def test_controller_sees_the_sample_time_state_target_and_selection():
+    """The law gets, at every sample: its time, the logged joint rates and tip, the path's x_d and xd_d, and ``S T``.
+
+    Path: x_d(t) = (0.1, 0.2, 0.3) + t (0.05, -0.1, 0.2), xd_d = (0.05, -0.1, 0.2).
+    Normal axis on a surface at a = 0.3 rad: S T = (-sin a, cos a, 0).
+    """
+    law = ScriptedLaw(np.array([0.1, -0.2, 0.0, 0.0, 0.3, 0.0]))
+    res = run(law, duration=0.004, tangent_angle=0.3)
+    s = res.series
+    assert len(law.seen) == len(s) == 5
+    for k, inp in enumerate(law.seen):
+        assert inp.t == s.t[k] == pytest.approx(0.001 * k, abs=1e-15)
+        np.testing.assert_array_equal(inp.phid, s.v[k, NX:])
+        np.testing.assert_array_equal(inp.terms.x_h, s.x_h[k])
+        np.testing.assert_allclose(inp.x_d, PATH_START + 0.001 * k * PATH_RATE, rtol=0, atol=1e-15)
+        np.testing.assert_array_equal(inp.xd_d, PATH_RATE)
+        np.testing.assert_allclose(inp.S, [[-math.sin(0.3), math.cos(0.3), 0.0]], rtol=0, atol=1e-15)
+    # the command and the law's u, v, w are what is logged
+    np.testing.assert_array_equal(s.phid_d, np.broadcast_to([0.1, -0.2, 0.0, 0.0, 0.3, 0.0], (5, 6)))
+    np.testing.assert_array_equal(s.u, 0.5)
+    np.testing.assert_array_equal(s.v_m, 0.625)
+    np.testing.assert_array_equal(s.w, 0.75)
+    # the joints do move (the servo follows the command), so the rates seen change
+    assert np.max(np.abs(s.v[-1, NX:])) > 0.0
+
+
+class IntegerPath:
+    """A target path given as plain lists of integers: x_d = (0, 1, 2), xd_d = (0, 0, -1)."""
+
+    def desired(self, t):
+        return [0, 1, 2]
+
+    def desired_velocity(self, t):
+        return [0, 0, -1]
+
+
+def test_controller_gets_the_path_as_float_arrays():
+    """A path returning lists of ints reaches the law as float arrays (and is logged as such)."""
+    law = ScriptedLaw()
+    res = run(law, trajectory=IntegerPath(), duration=0.001)
+    for inp in law.seen:
+        assert isinstance(inp.x_d, np.ndarray) and inp.x_d.dtype == np.float64
+        assert isinstance(inp.xd_d, np.ndarray) and inp.xd_d.dtype == np.float64
+        np.testing.assert_array_equal(inp.x_d, [0.0, 1.0, 2.0])
+        np.testing.assert_array_equal(inp.xd_d, [0.0, 0.0, -1.0])
+    np.testing.assert_array_equal(res.series.x_d, [[0.0, 1.0, 2.0], [0.0, 1.0, 2.0]])
+
+
+def test_evaluate_gives_coupling_and_jacobian_at_displaced_joints():
+    """``inp.evaluate(dphi)`` is (H_sm, J_m) at the sample's joints plus dphi (root unchanged), state untouched."""
+    dphi = np.array([0.01, -0.02, 0.03, 0.0, 0.05, -0.04])
+    law = ScriptedLaw(np.array([0.2, 0.0, -0.1, 0.0, 0.0, 0.1]), probe=dphi)
+    res = run(law, grip="spring", duration=0.003)
+    chain = chain_for("a")[0]
+    data = chain.create_data()
+    assert len(law.evaluated) == len(res.series) == 4
+    for k, (H_sm, J_m) in enumerate(law.evaluated):
+        q = res.series.q[k]
+        want = dyn.coupling_and_jacobian(chain, data, np.concatenate([q[:NX], q[NX:] + dphi]))
+        np.testing.assert_allclose(H_sm, want[0], rtol=1e-13, atol=1e-16)
+        np.testing.assert_allclose(J_m, want[1], rtol=1e-13, atol=1e-16)
+        # displaced, not at the sample itself
+        assert np.max(np.abs(J_m - law.seen[k].terms.J_m)) > 1e-4
+    # the logged state is the plant's, not the displaced one
+    np.testing.assert_array_equal(res.series.q[0], Q0)
+
+
+def test_final_state_is_the_last_logged_sample():
+    """``res.q``, ``res.v``, ``res.t_end`` are the last logged row (the robot has moved from q0)."""
+    law = ScriptedLaw(np.array([0.2, -0.1, 0.1, 0.0, 0.0, 0.1]))
+    for grip in ("rigid", "spring"):
+        res = run(law, grip=grip, duration=0.01)
+        s = res.series
+        assert len(s) == 11
+        np.testing.assert_array_equal(res.q, s.q[-1])
+        np.testing.assert_array_equal(res.v, s.v[-1])
+        assert res.t_end == s.t[-1] == pytest.approx(0.01, abs=1e-15)
+        assert np.max(np.abs(res.q - Q0)) > 1e-5 and np.max(np.abs(s.q[-1] - s.q[-2])) > 1e-7
+        assert not np.array_equal(res.v, s.v[-2]) and not np.array_equal(res.v, s.v[1])
+
+
+def test_spring_anchor_defaults_to_the_initial_grip_pose():
+    """Anchor given as q0[:3]: bit-identical to none given; anchor shifted 1 mm along x: 3 N on a 3000 N/m spring."""
+    law = ScriptedLaw(np.array([0.1, 0.0, 0.0, 0.0, -0.1, 0.0]))
+    free = run(law, grip="spring", duration=0.005)
+    same = run(law, grip="spring", duration=0.005, anchor=Q0[:3].copy())
+    for name in TS_FIELDS:
+        assert np.array_equal(getattr(free.series, name), getattr(same.series, name)), name
+    np.testing.assert_array_equal(free.series.reaction_spring[0], 0.0)  # at rest on the anchor
+    shifted = run(law, grip="spring", duration=0.0, anchor=Q0[:3] + [0.001, 0.0, 0.0])
+    np.testing.assert_allclose(shifted.series.reaction_spring[0], [3.0, 0.0, 0.0], rtol=1e-12, atol=1e-15)
+
+
+def test_spring_force_acts_on_the_root_and_the_servo_compensates_it():
+    """A 3 N spring pull (1 mm shifted anchor) moves the whole robot, joints held: Newton on 1003.7 kg.
+
+    The joints are commanded to rest, so the servo's torque cancels the
+    spring's effect on them: the joints keep their rates (to within the hold
+    of one step, ~5e-8 rad/s; a torque without the spring term lets the
+    pull give them ~4e-5 rad/s) and the joint-motion reaction
+    ``H_sm phidd + c_s`` is zero at rest (~0.01 N without the spring term).
+    The root then takes the robot's whole mass (1000 kg gripper, 2 kg base,
+    four 0.3 kg links, the 0.5 kg idle gripper) to 3 N: after one step its
+    rate is ``3 / 1003.7 * 1 ms`` (the spring and damper barely change over
+    that step).
+    """
+    res = run(grip="spring", anchor=Q0[:3] + [0.001, 0.0, 0.0], duration=0.002)
+    s = res.series
+    assert res.outcome is Outcome.COMPLETED and len(s) == 3
+    np.testing.assert_allclose(s.reaction_rigid[0], 0.0, atol=1e-12)
+    assert s.v[1, 0] == pytest.approx(3.0 / 1003.7 * 1e-3, rel=1e-2)
+    assert np.max(np.abs(s.v[1, NX:])) < 1e-6
+
+
+def test_surface_frame_rotates_the_logged_reactions():
+    """On a surface at a = 0.3 rad the logged forces are the world ones in (tangential, normal, moment).
+
+    The scripted law moves the robot the same way whatever the surface, so the
+    rigid-grip reaction at a = 0.3 is ``T(a)`` times the one at a = 0, with
+    ``T = [[c, s, 0], [-s, c, 0], [0, 0, 1]]``; the spring force of a 1 mm
+    shift along world x is ``3 (cos a, -sin a, 0)`` N.
+    """
+    law = ScriptedLaw(np.array([0.3, 0.0, -0.2, 0.1, 0.0, 0.0]))
+    flat = run(law, duration=0.003)
+    tilted = run(law, duration=0.003, tangent_angle=0.3)
+    c, s = math.cos(0.3), math.sin(0.3)
+    T = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+    assert np.max(np.abs(flat.series.reaction_rigid[:, :2])) > 1e-3
+    np.testing.assert_allclose(tilted.series.reaction_rigid, flat.series.reaction_rigid @ T.T, rtol=1e-12, atol=1e-15)
+    shifted = run(law, grip="spring", duration=0.0, anchor=Q0[:3] + [0.001, 0.0, 0.0], tangent_angle=0.3)
+    np.testing.assert_allclose(shifted.series.reaction_spring[0], [3.0 * c, -3.0 * s, 0.0], rtol=1e-12, atol=1e-15)
+
+
+def test_axis_reaction_is_the_norm_along_the_axes_and_zero_without_one():
+    """``reaction_axis`` is ``|S F|`` (the norm over two axes) and 0 with no reactionless direction."""
+    law = ScriptedLaw(np.array([0.3, 0.0, -0.2, 0.1, 0.0, 0.0]))
+    both = run(law, duration=0.003, axis=["tangential", "normal"])
+    r = both.series.reaction_rigid
+    np.testing.assert_allclose(both.series.reaction_axis, np.hypot(r[:, 0], r[:, 1]), rtol=1e-14)
+    assert np.all(both.series.reaction_axis > 1e-3)
+    none = run(law, duration=0.003, axis=[])
+    np.testing.assert_array_equal(none.series.reaction_axis, 0.0)
+    assert np.max(np.abs(none.series.reaction_rigid)) > 1e-3
+
+
+# ---------------------------------------------------------------------------- simulate_phase: outcomes and reasons
+
+
+@pytest.mark.parametrize("t0, when", [(0.0, "0.000"), (1.25, "1.250")])
+def test_joint_rate_reason(t0, when):
+    """A measured joint rate |-0.123456| over the limit 0.1 ends at the first sample, reason with 3 digits."""
+    law = ScriptedLaw(w=1.23456e-5)
+    res = run(law, v0=joint_rates(j1=-0.123456), settings=SimSettings(max_joint_rate=0.1), t0=t0)
+    assert res.outcome is Outcome.DIVERGED
+    assert res.reason == f"joint rate 0.123 rad/s beyond the limit 0.1 at t = {when} s (w = 1.23e-05)"
+    assert len(res.series) == 1 and res.series.t[0] == t0 and res.t_end == t0
+    # the measured rate is checked before the commanded one
+    law = ScriptedLaw(np.full(6, 0.5), w=2.0)
+    res = run(law, v0=joint_rates(j6=0.25), settings=SimSettings(max_joint_rate=0.2))
+    assert res.reason == "joint rate 0.25 rad/s beyond the limit 0.2 at t = 0.000 s (w = 2)"
+
+
+def test_commanded_rate_reason():
+    """A commanded rate |-0.3456| over the limit 0.25 (joints at rest) ends the run, reason with 3 digits."""
+    law = ScriptedLaw(np.array([0.0, 0.0, -0.3456, 0.0, 0.0, 0.0]), w=0.75)
+    res = run(law, settings=SimSettings(max_joint_rate=0.25), t0=0.5)
+    assert res.outcome is Outcome.DIVERGED
+    assert res.reason == "commanded joint rate 0.346 rad/s beyond the limit 0.25 at t = 0.500 s (w = 0.75)"
+    assert len(res.series) == 1
+    np.testing.assert_array_equal(res.series.phid_d[0], [0.0, 0.0, -0.3456, 0.0, 0.0, 0.0])
+
+
+def test_rate_limits_are_strict():
+    """A measured or commanded rate exactly at the limit does not end the run; just above it does."""
+    at = SimSettings(max_joint_rate=0.5)
+    assert run(v0=joint_rates(j1=0.5), settings=at, duration=0.0).outcome is Outcome.COMPLETED
+    assert run(v0=joint_rates(j1=-0.5), settings=at, duration=0.0).outcome is Outcome.COMPLETED
+    assert run(ScriptedLaw(np.array([0.0, 0.5, 0.0, 0.0, 0.0, 0.0])), settings=at,
+               duration=0.0).outcome is Outcome.COMPLETED
+    assert run(ScriptedLaw(np.array([0.0, 0.0, 0.0, 0.0, 0.0, -0.5])), settings=at,
+               duration=0.0).outcome is Outcome.COMPLETED
+    above = SimSettings(max_joint_rate=0.4999999)
+    assert run(v0=joint_rates(j1=0.5), settings=above, duration=0.0).outcome is Outcome.DIVERGED
+    assert run(ScriptedLaw(np.array([0.0, 0.5, 0.0, 0.0, 0.0, 0.0])), settings=above,
+               duration=0.0).outcome is Outcome.DIVERGED
+
+
+def test_w_floor_reason_and_boundary():
+    """w = 0.75 under a floor of 0.8 ends the run with the reason; a floor of exactly 0.75 does not; w = 0 passes 0."""
+    res = run(ScriptedLaw(w=0.75), settings=SimSettings(min_w=0.8), t0=0.125)
+    assert res.outcome is Outcome.DIVERGED
+    assert res.reason == "w = 0.75 below the floor 0.8 at t = 0.125 s"
+    assert len(res.series) == 1
+    assert run(ScriptedLaw(w=0.75), settings=SimSettings(min_w=0.75)).outcome is Outcome.COMPLETED
+    res = run(ScriptedLaw(w=0.0))  # the default floor 0: a singular posture is not diverged
+    assert res.outcome is Outcome.COMPLETED and len(res.series) == 11
+
+
+def test_non_finite_command_reason():
+    """A law commanding NaN from t = 5 ms ends the run there with "non-finite control", 5 rows logged."""
+    law = ScriptedLaw(lambda t: np.full(6, np.nan) if t >= 0.005 - 1e-12 else np.zeros(6), w=0.75)
+    res = run(law, duration=0.02)
+    assert res.outcome is Outcome.DIVERGED
+    assert res.reason == "non-finite control at t = 0.005 s (w = 0.75)"
+    assert len(res.series) == 5 and res.t_end == pytest.approx(0.004, abs=1e-15)
+    assert_finite_log(res)
+
+
+@pytest.mark.parametrize("rates, accel", [(np.nan, 0.0), (0.0, np.nan)])
+def test_non_finite_command_or_torque_alone_ends_the_run(rates, accel):
+    """A NaN command with a finite torque, or a finite command with a NaN torque, each end the run."""
+    law = ScriptedLaw(np.full(6, rates), w=0.5)
+    res = run(law, servo=FixedAccelServo(accel=accel), duration=0.01)
+    assert res.outcome is Outcome.DIVERGED
+    assert res.reason == "non-finite control at t = 0.000 s (w = 0.5)"
+    assert len(res.series) == 0
+
+
+def test_nothing_logged_leaves_the_initial_state():
+    """A run that ends before its first sample is logged: empty series, q0, v0 and t0 back, a full grip margin."""
+    law = ScriptedLaw(np.full(6, np.nan), w=0.25)
+    settings = SimSettings(grip_limits=GripLimits(tangential=10.0))
+    v0 = joint_rates(j2=0.01)
+    res = run(law, grip="spring", v0=v0, t0=3.0, settings=settings, duration=0.01)
+    assert res.outcome is Outcome.DIVERGED and res.reason == "non-finite control at t = 3.000 s (w = 0.25)"
+    assert len(res.series) == 0 and res.series.q.shape == (0, 9)
+    np.testing.assert_array_equal(res.q, Q0)
+    np.testing.assert_array_equal(res.v, v0)
+    assert res.t_end == 3.0
+    assert res.reached is False
+    assert res.info == {"min_grip_margin": 1.0}
+
+
+@pytest.mark.parametrize("grip", ["rigid", "spring"])
+@pytest.mark.parametrize("part", ["q", "v"])
+def test_non_finite_state_reason(monkeypatch, grip, part):
+    """A step giving a non-finite position or rate (alone) ends the run before that state is logged.
+
+    The plant's step is replaced by one that returns the state with its first
+    position or last rate entry set to infinity.
+    """
+    def broken_step(f, y, dt):
+        z = np.array(y, dtype=float)
+        z[0 if part == "q" else -1] = np.inf
+        return z
+
+    monkeypatch.setattr(simulation, "rk4_step", broken_step)
+    res = run(grip=grip, duration=0.01)
+    assert res.outcome is Outcome.DIVERGED
+    assert res.reason == "non-finite state at t = 0.001 s"
+    assert len(res.series) == 1
+    np.testing.assert_array_equal(res.q, Q0)
+    assert_finite_log(res)
+
+
+def test_grip_margin_is_none_without_limits():
+    """Without grip limits ``info`` holds ``min_grip_margin = None``."""
+    res = run(ScriptedLaw(np.array([0.3, 0.0, -0.2, 0.1, 0.0, 0.0])), duration=0.003)
+    assert res.info == {"min_grip_margin": None}
+
+
+def test_grip_margin_is_the_smallest_over_the_run():
+    """With limits 100 N, 100 N, 100 N m the margin is min over samples of 1 - max(|F_t|, max(0, -F_n), |M|) / 100."""
+    law = ScriptedLaw(np.array([0.3, 0.0, -0.2, 0.1, 0.0, 0.0]))
+    res = run(law, duration=0.005, settings=SimSettings(grip_limits=GripLimits(100.0, 100.0, 100.0)))
+    assert res.outcome is Outcome.COMPLETED and len(res.series) == 6
+    F = res.series.reaction_rigid
+    loads = np.column_stack([np.abs(F[:, 0]), np.maximum(0.0, -F[:, 1]), np.abs(F[:, 2])]) / 100.0
+    margin = float(np.min(1.0 - np.max(loads, axis=1)))
+    assert margin < 1.0 - 1e-5
+    assert res.info["min_grip_margin"] == pytest.approx(margin, rel=1e-12)
+
+
+def test_spring_grip_detaches_on_its_spring_force():
+    """A 1 mm shifted anchor pulls 3 N tangentially: a 1 N limit detaches at once, margin 1 - 3 / 1 = -2.
+
+    With the spring the check is on the spring force, not on the rigid-grip
+    reaction (which is ~0 at rest); a 5 N limit keeps it attached.
+    """
+    anchor = Q0[:3] + [0.001, 0.0, 0.0]
+    res = run(grip="spring", anchor=anchor, settings=SimSettings(grip_limits=GripLimits(tangential=1.0)), t0=0.25)
+    assert res.outcome is Outcome.DETACHED
+    assert res.reason == "tangential reaction 3 N beyond the grip's 1 N at t = 0.250 s"
+    assert len(res.series) == 1
+    assert res.info["min_grip_margin"] == pytest.approx(-2.0, rel=1e-12)
+    kept = run(grip="spring", anchor=anchor, duration=0.0, settings=SimSettings(grip_limits=GripLimits(tangential=5.0)))
+    assert kept.outcome is Outcome.COMPLETED
+    assert kept.info["min_grip_margin"] == pytest.approx(1.0 - 3.0 / 5.0, rel=1e-12)
+
+
+def test_rigid_grip_detaches_on_its_reaction():
+    """With a rigid grip the rigid-grip reaction is checked: a 1 uN tangential limit detaches at the first sample."""
+    law = ScriptedLaw(np.array([0.3, 0.0, -0.2, 0.1, 0.0, 0.0]))
+    res = run(law, duration=0.01, settings=SimSettings(grip_limits=GripLimits(tangential=1e-6)))
+    assert res.outcome is Outcome.DETACHED
+    Ft = abs(res.series.reaction_rigid[0, 0])
+    assert Ft > 1e-3
+    assert res.reason == f"tangential reaction {Ft:.4g} N beyond the grip's 1e-06 N at t = 0.000 s"
+    assert len(res.series) == 1
+    assert res.info["min_grip_margin"] == pytest.approx(1.0 - Ft / 1e-6, rel=1e-12)
+
+
+def limited_chain(limits_deg):
+    """The 6-DOF robot with joint limits (degrees, chain order from a), rooted at a."""
+    robot = dataclasses.replace(preset("planar-6dof"), joint_limits=tuple(
+        (math.radians(lo), math.radians(hi)) for lo, hi in limits_deg))
+    return dyn.build_chain(robot, root="a", gripping=True)
+
+
+WIDE_DEG = (-170.0, 170.0)
+
+
+def test_joint_limits_inclusive_and_the_first_joint_outside_is_named():
+    """q0 (-15, -105, 30, 30, -105, -15 deg) on its limits is inside; beyond, the first joint out is named."""
+    on_limits = [WIDE_DEG] * 6
+    on_limits[1] = (-105.0, 0.0)  # joint 2 on its lower limit
+    on_limits[2] = (0.0, 30.0)  # joint 3 on its upper limit
+    assert run(chain=limited_chain(on_limits), duration=0.0).outcome is Outcome.COMPLETED
+    out = [WIDE_DEG] * 6
+    out[1] = (-100.0, 0.0)  # joint 2 below
+    out[4] = (-100.0, 0.0)  # joint 5 below too
+    res = run(chain=limited_chain(out), duration=0.01, t0=0.5)
+    assert res.outcome is Outcome.DIVERGED
+    assert res.reason == "joint 2 at -105.0 deg outside its limits at t = 0.500 s"
+    assert len(res.series) == 1
+    up = [WIDE_DEG] * 6
+    up[3] = (-90.0, 20.0)  # joint 4 above
+    res = run(chain=limited_chain(up), duration=0.01)
+    assert res.reason == "joint 4 at 30.0 deg outside its limits at t = 0.000 s"
+    # not checked when switched off
+    res = run(chain=limited_chain(out), duration=0.01, settings=SimSettings(check_joint_limits=False))
+    assert res.outcome is Outcome.COMPLETED and len(res.series) == 11
+
+
+# ---------------------------------------------------------------------------- simulate_phase: engine dispatch
+
+needs_fast = pytest.mark.skipif(not fast.available(), reason="compiled engine not built")
+
+
+@pytest.fixture
+def fake_fast(monkeypatch):
+    """Replace the compiled engine's entry point by a recorder returning a sentinel; yields the record."""
+    record: dict = {"calls": []}
+    sentinel = object()
+
+    def fake(chain, **kwargs):
+        record["calls"].append((chain, kwargs))
+        return sentinel
+
+    monkeypatch.setattr(fast, "simulate_phase_fast", fake)
+    record["sentinel"] = sentinel
+    return record
+
+
+@needs_fast
+def test_fast_engine_gets_every_argument(fake_fast):
+    """engine="fast", a built-in law and a swing ellipse: the phase goes, argument by argument, to the compiled loop.
+
+    S and T for the normal axis on a surface at 0.3 rad: ``S T = (-sin, cos, 0)``,
+    ``T = [[c, s, 0], [-s, c, 0], [0, 0, 1]]``; q0, v0 as float arrays (given as int lists).
+    """
+    chain, data = chain_for("a")
+    traj = arc_path(dyn.tip_pose(chain, data, Q0))
+    law, servo, grip = TaskPriorityRNS(K=[K, K, K]), ComputedTorqueServo(kv=20.0), SpringDamperGrip()
+    settings = SimSettings(dt=2e-3)
+    anchor = np.array([0.01, 0.02, 1.5])
+    reach = Reach(np.zeros(3), 1e-3, 1e-3, 0.5)
+    q0 = [0, 0, 2, 0, -2, 1, 1, -2, 0]
+    v0 = [0] * 9
+    res = simulate_phase(chain, q0=q0, v0=v0, trajectory=traj, controller=law, servo=servo, grip=grip, axis="normal",
+                         tangent_angle=0.3, duration=0.75, settings=settings, t0=1.5, anchor=anchor, reach=reach,
+                         step_index=4, engine="fast")
+    assert res is fake_fast["sentinel"]
+    [(got_chain, kw)] = fake_fast["calls"]
+    assert got_chain is chain
+    assert set(kw) == {"q0", "v0", "trajectory", "controller", "servo", "grip", "S", "T", "duration", "settings",
+                       "t0", "anchor", "reach", "step_index"}
+    assert kw["q0"].dtype == np.float64 and kw["v0"].dtype == np.float64
+    np.testing.assert_array_equal(kw["q0"], [0.0, 0.0, 2.0, 0.0, -2.0, 1.0, 1.0, -2.0, 0.0])
+    np.testing.assert_array_equal(kw["v0"], np.zeros(9))
+    assert kw["trajectory"] is traj and kw["controller"] is law and kw["servo"] is servo and kw["grip"] is grip
+    c, s = math.cos(0.3), math.sin(0.3)
+    np.testing.assert_allclose(kw["S"], [[-s, c, 0.0]], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(kw["T"], [[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]], rtol=0, atol=1e-15)
+    assert kw["duration"] == 0.75 and kw["settings"] is settings and kw["t0"] == 1.5
+    assert kw["anchor"] is anchor and kw["reach"] is reach and kw["step_index"] == 4
+
+
+@needs_fast
+def test_default_engine_is_fast(fake_fast):
+    """Without ``engine`` a supported phase goes to the compiled loop."""
+    chain, data = chain_for("a")
+    res = simulate_phase(chain, q0=Q0, v0=np.zeros(9), trajectory=arc_path(dyn.tip_pose(chain, data, Q0)),
+                         controller=NoReactionless(K=[K, K, K]), servo=ComputedTorqueServo(), grip=RigidGrip(),
+                         axis="tangential", tangent_angle=0.0, duration=0.01)
+    assert res is fake_fast["sentinel"] and len(fake_fast["calls"]) == 1
+
+
+@needs_fast
+def test_reference_engine_and_unsupported_phases_do_not_use_the_compiled_loop(fake_fast):
+    """engine="reference", a ``stop`` callable, a Python path or a Python law run the reference loop."""
+    chain, data = chain_for("a")
+    arc = arc_path(dyn.tip_pose(chain, data, Q0))
+    law = TaskPriorityRNS(K=[K, K, K])
+    common = dict(q0=Q0, v0=np.zeros(9), servo=ComputedTorqueServo(), grip=RigidGrip(), axis="normal",
+                  tangent_angle=0.0, duration=0.005)
+    res = simulate_phase(chain, trajectory=arc, controller=law, engine="reference", **common)
+    assert isinstance(res, simulation.PhaseResult) and len(res.series) == 6
+    res = simulate_phase(chain, trajectory=arc, controller=law, engine="fast", stop=lambda t, x: t > 0.0021, **common)
+    assert res.reached is True and len(res.series) == 4
+    res = simulate_phase(chain, trajectory=LinearTipPath(dyn.tip_pose(chain, data, Q0), STRIDE, RAMP), controller=law,
+                         engine="fast", **common)
+    assert res.outcome is Outcome.COMPLETED and len(res.series) == 6
+    res = simulate_phase(chain, trajectory=arc, controller=ScriptedLaw(), engine="fast", **common)
+    assert res.outcome is Outcome.COMPLETED and len(res.series) == 6
+    assert fake_fast["calls"] == []
+
+
+# ---------------------------------------------------------------------------- refused settings and phases
+
+
+@pytest.mark.parametrize(("field", "bad"), [("max_joint_rate", True), ("min_w", True), ("min_w", math.inf),
+                                            ("min_w", math.nan), ("max_joint_rate", math.nan)])
+def test_settings_refuse_booleans_and_an_endless_w_floor(field, bad):
+    """A boolean is not a rate or a floor, and an infinite w floor would end every run at its first sample."""
+    with pytest.raises(ConfigError, match=rf"^simulation\.{field}: expected a number "):
+        SimSettings(**{field: bad})
+
+
+def test_settings_take_numpy_numbers():
+    """numpy scalars are numbers too (a config computed with numpy must not be refused)."""
+    s = SimSettings(dt=np.float32(0.002), max_joint_rate=np.float64(3.0), min_w=np.int64(0))
+    assert s.dt == np.float32(0.002) and s.max_joint_rate == 3.0 and s.min_w == 0
+
+
+@pytest.mark.parametrize("engine", ["reference", "fast"])
+@pytest.mark.parametrize(("field", "bad"), [("duration", -0.001), ("duration", -0.005), ("duration", math.nan),
+                                            ("duration", math.inf), ("t0", math.nan), ("t0", "0")])
+def test_phase_refuses_a_negative_or_non_finite_time(engine, field, bad):
+    """A phase with a negative or non-finite duration, or a non-finite start time, is refused by name (both engines)."""
+    chain, data = chain_for("a")
+    q0, v0 = initial_state("a")
+    kwargs = {"duration": 0.01, "t0": 0.0, field: bad}
+    with pytest.raises(SimulationError, match=rf"^{field}: expected a finite time"):
+        simulate_phase(chain, q0=q0, v0=v0, trajectory=arc_path(dyn.tip_pose(chain, data, q0)),
+                       controller=TaskPriorityRNS(K=[K, K, K]), servo=ComputedTorqueServo(), grip=RigidGrip(),
+                       axis="normal", tangent_angle=0.0, engine=engine, **kwargs)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import enum
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -43,6 +44,11 @@ class Outcome(str, enum.Enum):
     DIVERGED = "diverged"
     TARGET_NOT_REACHED = "target_not_reached"
     DETACHED = "detached"
+
+
+def _is_number(value) -> bool:
+    """A real number (numpy's too), not a bool."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
 @dataclass(frozen=True)
@@ -73,11 +79,11 @@ class SimSettings:
     grip_limits: GripLimits = GripLimits()
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.dt, (int, float)) and math.isfinite(self.dt) and 0 < self.dt <= 0.1):
+        if not (_is_number(self.dt) and math.isfinite(self.dt) and 0 < self.dt <= 0.1):
             raise ConfigError(f"simulation.dt: expected a step in (0, 0.1] s, got {self.dt!r}")
-        if not (isinstance(self.max_joint_rate, (int, float)) and self.max_joint_rate > 0):
+        if not (_is_number(self.max_joint_rate) and self.max_joint_rate > 0):
             raise ConfigError(f"simulation.max_joint_rate: expected a number > 0, got {self.max_joint_rate!r}")
-        if not (isinstance(self.min_w, (int, float)) and self.min_w >= 0):
+        if not (_is_number(self.min_w) and math.isfinite(self.min_w) and self.min_w >= 0):
             raise ConfigError(f"simulation.min_w: expected a number >= 0, got {self.min_w!r}")
 
 
@@ -338,6 +344,10 @@ def simulate_phase(
             raise SimulationError(f"initial state: expected q0 and v0 of size {chain.nv}")
         if not (np.all(np.isfinite(q0)) and np.all(np.isfinite(v0))):
             raise SimulationError("initial state: not finite")
+        if not (_is_number(duration) and math.isfinite(duration) and duration >= 0):
+            raise SimulationError(f"duration: expected a finite time >= 0 s, got {duration!r}")
+        if not (_is_number(t0) and math.isfinite(t0)):
+            raise SimulationError(f"t0: expected a finite time [s], got {t0!r}")
         if isinstance(grip, RigidGrip) and np.any(v0[:NX] != 0.0):
             raise SimulationError("initial state: a rigidly held gripper cannot move (v0[:3] must be 0)")
         if engine not in ("fast", "reference"):
