@@ -84,7 +84,10 @@ def axis_rows(axis: str | Sequence) -> np.ndarray:
                 raise ConfigError(f"axis: unknown reactionless axis {item!r} (use {', '.join(AXES)} or a direction [t, n, m])")
             rows.append(AXES[item])
         else:
-            vec = np.asarray(item, dtype=float)
+            try:
+                vec = np.asarray(item, dtype=float)
+            except (TypeError, ValueError):
+                vec = np.zeros(0)
             if vec.shape != (3,) or not np.all(np.isfinite(vec)) or np.linalg.norm(vec) == 0.0:
                 raise ConfigError(f"axis: a direction must be 3 finite numbers (t, n, m), not all zero; got {item!r}")
             rows.append(vec / np.linalg.norm(vec))
