@@ -503,11 +503,14 @@ def test_target_offsets_nearest_first():
     assert gait._target_offsets(0.0) == [0.0]
     assert gait._target_offsets(0.001) == [0.0]
     assert gait._target_offsets(0.006, step=0.003) == pytest.approx([0.0, -0.003, 0.003, -0.006, 0.006], abs=1e-15)
+    # a search short of a multiple of the step by rounding only (1e-12 m) still reaches that multiple
+    assert gait._target_offsets(0.004 - 1e-12) == pytest.approx([0.0, -0.002, 0.002, -0.004, 0.004], abs=1e-15)
 
 
-# A straight slope (y = 0.05 x + 0.01) whose stretch 0.136..0.142 is cut into 1.5 mm pieces: no grip there.
-SLOPE_XS = np.array([-1.0, 0.136, 0.1375, 0.139, 0.1405, 0.142, 1.0])
-SLOPE = PolylineSurface(SLOPE_XS, 0.05 * SLOPE_XS + 0.01)
+# A straight slope (y = 0.05 x + 0.01) whose stretch 0.136..0.142 is cut into 1.5 mm pieces: no grip there;
+# flat beyond x = 0.5 (so that the last segment's slope is not the targets').
+SLOPE_XS = np.array([-1.0, 0.136, 0.1375, 0.139, 0.1405, 0.142, 0.5, 1.0])
+SLOPE = PolylineSurface(SLOPE_XS, np.minimum(0.05 * SLOPE_XS + 0.01, 0.035))
 # targets tried per tolerance level, from a start at x = 0.1 with a 40 mm stride (nominal 0.14, blocked):
 # offsets 0, -2, +2, -4, +4, -6, +6, -8, +8 mm move to 0.143, 0.135, (0.143), (0.135), 0.144, 0.134, 0.146,
 # 0.132, 0.148 -- the two in brackets repeat an earlier point and are skipped.
@@ -555,6 +558,24 @@ def test_plan_step_tries_targets_nearest_first_then_relaxed_tolerances(monkeypat
         np.testing.assert_array_equal(c["start_pose"], PLAN_START)
         assert c["depart_angle"] == pytest.approx(4.8 + math.pi, abs=1e-15)
         assert c["duration"] == 2.0 and c["surface"] is SLOPE and c["t0"] == 3.5 and c["clearance"] == 0.003
+
+
+def test_plan_step_tries_a_grip_point_only_once_to_the_nanometre(monkeypatch):
+    """A grip point within 1 nm of one already tried counts as the same point and is not tried again.
+
+    Here the blocked stretch ends 0.3 nm before 0.143, so the nominal target
+    moves to 0.1439999997, and the +4 mm offset's point (0.144, inside the
+    line) is the same to the nanometre.
+    """
+    end = 0.143 - 3e-10
+    xs = np.array([-1.0, 0.136, 0.1375, 0.139, 0.1405, 0.142, end, 1.0])
+    terrain = PolylineSurface(xs, np.zeros(xs.size))
+    calls = _recording_planner(monkeypatch, fail_first=10**6)
+    cfg = PLAN_CFG.replace(trajectory=TrajectoryConfig(relax_deg=(), target_search=0.008))
+    with pytest.raises(TrajectoryError):
+        gait._plan_step(cfg, terrain, PLAN_START, 0.0)
+    assert [c["target_pose"][0] for c in calls] == pytest.approx([end + 0.001, 0.135, 0.134, 0.146, 0.132, 0.148],
+                                                                 abs=1e-13)
 
 
 def test_plan_step_returns_the_first_target_an_ellipse_reaches(monkeypatch):
