@@ -359,8 +359,10 @@ class ComputedTorqueServo:
     Parameters
     ----------
     kv : float
-        Velocity-loop gain [1/s] (default 50: a 20 ms time constant, far
-        faster than the tip loop, K = 2-12 1/s).
+        Velocity-loop gain [1/s] (default 50: a 20 ms time constant). With
+        the tip loop the tip error follows ``e'' + kv e' + kv K e = 0``:
+        nearly separate loops for K = 2 1/s, coupled for K = 12 1/s (poles
+        at 20 and 30 1/s); see docs/inferences.md.
     km : float
         Momentum-drift gain [1/s] (default 10).
     project : bool
