@@ -668,6 +668,95 @@ def test_place_robot_checks_position_and_posture_separately(monkeypatch, drop, s
     assert f"{1000 * math.hypot(0.0, -drop - flat_tip[1]):.2f}" == expect_mm  # the worked residual
 
 
+def test_place_robot_checks_each_coordinate_of_the_position(monkeypatch):
+    """With the joints kept at phi0, an X-only residual (arm b's X moved off a 1 mm connector by 1.3 mm) and a
+    Y-only one (a level floor 0.5 mm lower) are each refused, with the residual in mm."""
+    robot, phi0, flat_tip = _flat_tip_and_phi0()
+    monkeypatch.setattr(gait, "least_squares", lambda fun, x0, **kw: SimpleNamespace(x=np.array(x0, dtype=float)))
+    x_f = float(flat_tip[0])
+    # a level floor with a 1 mm connector from x_f - 0.3 mm to x_f + 0.7 mm: the grip moves to x_f - 1.3 mm
+    connector = PolylineSurface(np.array([-1.0, x_f - 0.0003, x_f + 0.0007, 1.0]), np.zeros(4))
+    lower = PolylineSurface(np.array([-1.0, 0.1, 0.101, 1.0]), np.array([0.0, 0.0, -0.0005, -0.0005]))
+    for terrain, x_b, mm in ((connector, x_f - 0.0013, "1.30"), (lower, x_f, "0.50")):
+        with pytest.raises(SimulationError) as info:
+            place_robot(robot, terrain, start_x=0.0, phi0=phi0)
+        assert re.fullmatch(re.escape(f"initial placement: cannot put arm b's gripper on the terrain at x = {x_b:.3f} m "
+                                      f"(residual {mm} mm, ") + r"-?0\.00 deg\)", str(info.value)), str(info.value)
+
+
+def test_place_robot_keeps_the_joints_nearest_phi0():
+    """Of the postures that put arm b's gripper on its target, placement picks (to 2e-7 rad) the one nearest phi0:
+    checked against an independent constrained minimisation (SLSQP) of |phi - phi0|."""
+    from scipy.optimize import minimize
+
+    robot, phi0, _ = _flat_tip_and_phi0()
+    chain = dyn.build_chain(robot, root="a")
+    data = chain.create_data()
+    terrain = generate_terrain(TerrainParams(), terrain_rng(0, 0))
+    q = place_robot(robot, terrain, start_x=0.0, phi0=phi0)
+    root = q[:3]
+    x_b = dyn.tip_pose(chain, data, q)[0]  # on the terrain (tested above); its X is the target's
+    target = np.array([x_b, terrain.height(x_b), terrain.normal_angle(x_b) - math.pi])
+
+    def gap(phi):
+        tip = dyn.tip_pose(chain, data, np.concatenate([root, phi]))
+        return np.array([tip[0] - target[0], tip[1] - target[1], _wrapped(tip[2] - target[2])])
+
+    best = minimize(lambda phi: 0.5 * np.sum((phi - phi0) ** 2), phi0, jac=lambda phi: phi - phi0, method="SLSQP",
+                    constraints=[{"type": "eq", "fun": gap}], options={"ftol": 1e-15, "maxiter": 500})
+    assert best.success and np.max(np.abs(gap(best.x))) < 1e-10
+    np.testing.assert_allclose(q[3:], best.x, rtol=0, atol=2e-7)
+
+
+def test_walk_starts_from_the_configured_joints(monkeypatch):
+    """``joints_deg`` is the posture the placement starts from: on a flat floor arm b's tip (the first swing's start)
+    lands where that posture puts it, not where the robot's own initial posture would."""
+    _recording_planner(monkeypatch, fail_first=10**6)
+    robot = preset("planar-6dof")
+    joints = (-20.0, -105.0, 30.0, 30.0, -105.0, -15.0)
+    chain = dyn.build_chain(robot, root="a")
+    tip = dyn.tip_pose(chain, chain.create_data(), np.concatenate([[0.0, 0.0, 0.5 * math.pi], np.radians(joints)]))
+    _, _, own_tip = _flat_tip_and_phi0()
+    assert abs(tip[0] - own_tip[0]) > 0.005  # the two postures put the tip 5 mm apart
+    res = walk(SHORT.replace(joints_deg=joints), terrain=FLAT)
+    assert res.steps[0].start[0] == pytest.approx(tip[0], abs=2e-9)
+    assert res.steps[0].start[1] == pytest.approx(0.0, abs=2e-9)
+
+
+def test_walk_simulates_each_step_with_the_documented_inputs(fast_walk, monkeypatch):
+    """Each swing is simulated (``simulate_phase``) on the chain rooted at the supporting gripper, from the logged
+    start state at rest, with the surface tangent at that gripper, the configured axis and engine, for swing + settle
+    time from the step's start, reaching the step's target within the tolerances from the end of the swing on."""
+    from reactionless.simulation import simulate_phase as real
+
+    calls = []
+
+    def recorder(chain, **kwargs):
+        calls.append((chain, kwargs))
+        return real(chain, **kwargs)
+
+    monkeypatch.setattr(gait, "simulate_phase", recorder)
+    cfg = SHORT.with_engine("fast")
+    res = walk(cfg, seed=0, run=2)
+    assert res.record() == fast_walk.record()
+    s = res.series
+    assert len(calls) == 2
+    for k, (chain, kw) in enumerate(calls):
+        st = res.steps[k]
+        first = int(np.flatnonzero(s.step == k)[0])
+        assert chain is res.chains["ab"[k]] and chain.root == "ab"[k]
+        np.testing.assert_array_equal(kw["q0"], s.q[first])
+        np.testing.assert_array_equal(kw["v0"], np.zeros(chain.nv))
+        assert kw["tangent_angle"] == res.terrain.slope_angle(s.q[first, 0])
+        assert kw["axis"] == "normal" and kw["engine"] == "fast" and kw["step_index"] == k
+        assert kw["t0"] == st.t_start and kw["duration"] == cfg.step_time + cfg.settle_time
+        assert kw["settings"].dt == cfg.simulation.dt
+        reach = kw["reach"]
+        np.testing.assert_array_equal(reach.target, st.target)
+        assert (reach.pos_tol, reach.ang_tol) == (cfg.pos_tol, pytest.approx(math.radians(cfg.ang_tol_deg)))
+        assert reach.t_from == pytest.approx(st.t_start + cfg.step_time, abs=1e-12)
+
+
 def test_place_robot_solves_the_placement_exactly():
     """The least-squares placement puts arm b's tip on the terrain to 1e-9 m and its posture on the inward normal to
     1e-8 rad (far inside the 0.1 mm / 0.1 deg acceptance), with the joints within 0.5 rad of phi0."""
