@@ -156,15 +156,24 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _robot(args: argparse.Namespace) -> int:
-    from .robot import preset_names, resolve_robot, robot_to_dict
+    from .model import describe_tree, load_tree
+    from .robot import Robot, preset_names, resolve_robot, robot_to_dict
 
     if args.list:
-        print("\n".join(preset_names()))
+        for name in preset_names():
+            tree = load_tree(name)
+            kind = "planar" if tree.planar else "spatial"
+            print(f"{name:20s} {kind:8s} {tree.n_joints:2d} joints, grippers {', '.join(tree.gripper_names)}")
         return 0
     if not args.spec:
         raise ReactionlessError("robot: give a preset name or a TOML file (or --list)")
-    robot = resolve_robot(args.spec)
-    print(json.dumps(robot_to_dict(robot), indent=2))
+    tree = load_tree(args.spec)
+    if tree.source == "planar robot":  # the planar TOML format: print it in that format
+        robot = resolve_robot(args.spec)
+        assert isinstance(robot, Robot)
+        print(json.dumps(robot_to_dict(robot), indent=2))
+    else:
+        print(json.dumps(describe_tree(tree), indent=2))
     return 0
 
 
@@ -234,7 +243,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("robot", help="validate and print a robot description")
     p.add_argument("spec", nargs="?", metavar="NAME|FILE")
-    p.add_argument("--list", action="store_true", help="list the shipped presets")
+    p.add_argument("--list", action="store_true", help="list the shipped presets (planar and spatial)")
     p.set_defaults(func=_robot)
     return parser
 

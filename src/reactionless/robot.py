@@ -309,6 +309,9 @@ def robot_from_dict(data: Mapping[str, Any], *, source: str = "robot") -> Robot:
     RobotFileError
         With a message ``"<source>: <field>: <problem>"``.
     """
+    if isinstance(data, Mapping) and "urdf" in data:
+        raise RobotFileError(f"{source}: a spatial robot (URDF and sidecar); the scenarios run planar robots only "
+                             "so far: `reactionless robot` describes it, reactionless.model builds its dynamics")
     try:
         return _robot_from_dict(data)
     except RobotFileError as exc:
@@ -435,7 +438,7 @@ def load_robot(path: str | Path) -> Robot:
 
 
 def preset_names() -> tuple[str, ...]:
-    """Names of the shipped robot presets."""
+    """Names of the shipped robot presets: the planar TOML ones and the URDF + sidecar ones."""
     folder = resources.files("reactionless") / "presets"
     return tuple(sorted(p.name[: -len(".toml")] for p in folder.iterdir() if p.name.endswith(".toml")))
 

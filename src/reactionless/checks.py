@@ -1,0 +1,119 @@
+"""Public validators: each checks one kind of value and names the field when it is wrong.
+
+Every ``check_*`` takes the value and ``where`` (the field's name as the user
+wrote it: ``"links[3].inertia"``, ``"grip.mass"``) and returns the value
+converted (a ``float``, an array), or raises the given error class (a
+:class:`~reactionless.errors.ConfigError` by default) with a message that
+starts with ``where``. :func:`wrap_angle` is the one angle-wrap of the package.
+
+Pinocchio accepts any inertia silently (a negative moment, one that breaks the
+triangle inequality); :func:`check_inertia` is the gate that keeps them out.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .errors import ConfigError
+
+__all__ = [
+    "is_number",
+    "check_number",
+    "check_vector",
+    "check_inertia",
+    "check_rotation",
+    "check_axis",
+    "wrap_angle",
+]
+
+
+def is_number(value: Any) -> bool:
+    """True for a real number (Python or numpy), False for a bool or anything else."""
+    if isinstance(value, (bool, np.bool_)):
+        return False
+    return isinstance(value, (int, float, np.integer, np.floating))
+
+
+def check_number(value: Any, where: str, *, positive: bool = False, nonneg: bool = False,
+                 error: type[Exception] = ConfigError) -> float:
+    """``value`` as a finite float; ``positive``: > 0, ``nonneg``: >= 0."""
+    if not is_number(value):
+        raise error(f"{where}: expected a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise error(f"{where}: expected a finite number, got {value!r}")
+    if positive and value <= 0.0:
+        raise error(f"{where}: must be > 0, got {value!r}")
+    if nonneg and value < 0.0:
+        raise error(f"{where}: must be >= 0, got {value!r}")
+    return value
+
+
+def check_vector(value: Any, where: str, size: int, *, error: type[Exception] = ConfigError) -> np.ndarray:
+    """``value`` as a finite float array of shape ``(size,)``."""
+    try:
+        items = list(value)
+    except TypeError:
+        raise error(f"{where}: expected a list of {size} numbers, got {value!r}") from None
+    if len(items) != size:
+        raise error(f"{where}: expected {size} numbers, got {len(items)}")
+    return np.array([check_number(x, f"{where}[{k}]", error=error) for k, x in enumerate(items)])
+
+
+def check_inertia(value: Any, where: str, *, error: type[Exception] = ConfigError) -> np.ndarray:
+    """A rotational inertia about the centre of mass, as a (3, 3) array.
+
+    A scalar ``I`` means ``I * eye(3)``. The matrix must be symmetric (to
+    1e-9 relative), positive definite, and its principal moments must satisfy
+    the triangle inequality ``I1 + I2 >= I3`` (to 1e-9 relative), which every
+    real body does.
+    """
+    if is_number(value):
+        return check_number(value, where, positive=True, error=error) * np.eye(3)
+    try:
+        rows = [list(row) for row in value]
+    except TypeError:
+        raise error(f"{where}: expected a number or a 3x3 matrix, got {value!r}") from None
+    if len(rows) != 3 or any(len(row) != 3 for row in rows):
+        raise error(f"{where}: expected a number or a 3x3 matrix")
+    I = np.array([[check_number(x, f"{where}[{i}][{j}]", error=error) for j, x in enumerate(row)]
+                  for i, row in enumerate(rows)])
+    scale = float(np.max(np.abs(I)))
+    if scale == 0.0 or not np.allclose(I, I.T, rtol=0.0, atol=1e-9 * scale):
+        raise error(f"{where}: the inertia matrix must be symmetric and non-zero")
+    moments = np.linalg.eigvalsh(0.5 * (I + I.T))
+    if moments[0] <= 0.0:
+        raise error(f"{where}: the inertia matrix must be positive definite "
+                    f"(principal moments {', '.join(f'{m:.6g}' for m in moments)})")
+    if moments[0] + moments[1] < moments[2] * (1.0 - 1e-9):
+        raise error(f"{where}: the principal moments {', '.join(f'{m:.6g}' for m in moments)} "
+                    "break the triangle inequality (I1 + I2 >= I3): no rigid body has them")
+    return 0.5 * (I + I.T)
+
+
+def check_rotation(value: Any, where: str, *, error: type[Exception] = ConfigError) -> np.ndarray:
+    """A (3, 3) rotation matrix (orthonormal to 1e-9, determinant +1)."""
+    R = np.asarray(value, dtype=float)
+    if R.shape != (3, 3) or not np.all(np.isfinite(R)):
+        raise error(f"{where}: expected a finite 3x3 rotation matrix")
+    if not np.allclose(R.T @ R, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0.0:
+        raise error(f"{where}: not a rotation matrix (R^T R != I or det R < 0)")
+    return R
+
+
+def check_axis(value: Any, where: str, *, error: type[Exception] = ConfigError) -> np.ndarray:
+    """A joint axis: three numbers, non-zero, returned normalised."""
+    a = check_vector(value, where, 3, error=error)
+    norm = float(np.linalg.norm(a))
+    if norm < 1e-12:
+        raise error(f"{where}: the axis must be non-zero")
+    return a / norm
+
+
+def wrap_angle(angle):
+    """Angle(s) wrapped to ``[-pi, pi)``; a float for a float, an array for an array."""
+    wrapped = (np.asarray(angle, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
+    return float(wrapped) if np.ndim(wrapped) == 0 else wrapped
