@@ -37,6 +37,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 MODULES = ("reaction", "control", "dynamics", "simulation", "study", "gait", "surface", "trajectory")
 EQUIVALENTS = ROOT / "tools" / "mutation_equivalents.toml"
+MUTANTS = ROOT / "mutants" / "src" / "reactionless"  # mutmut's working copy and its verdicts (*.py.meta)
+KEPT = ROOT / "tools" / "mutation-results"  # the verdicts, kept in the repository between checkouts
 _LINE = re.compile(r"^\s*(reactionless\.(\w+)\.\S+): (.+)$")
 
 
@@ -50,6 +52,40 @@ def copy_engine() -> None:
     if spec is None or spec.origin is None:
         sys.exit("mutation: the compiled engine is not installed; run `pip install .` first")
     shutil.copy2(spec.origin, target_dir / Path(spec.origin).name)
+
+
+def _meta(module: str) -> Path:
+    return MUTANTS / f"{module}.py.meta"
+
+
+def saved_verdicts(module: str) -> dict:
+    """``mutant name -> exit code`` (None: not run yet) that mutmut holds for ``module`` now."""
+    path = _meta(module)
+    if not path.exists():
+        return {}
+    return json.loads(path.read_text(encoding="utf-8")).get("exit_code_by_key", {})
+
+
+def restore_results() -> None:
+    """Put the verdicts kept in ``tools/mutation-results/`` where mutmut looks for them.
+
+    mutmut keys each verdict by a hash of the mutated function, so a kept verdict
+    is reused only for a function that has not changed; a fresh checkout then
+    tests only what changed since the results were kept.
+    """
+    MUTANTS.mkdir(parents=True, exist_ok=True)
+    for kept in sorted(KEPT.glob("*.py.meta")):
+        target = MUTANTS / kept.name
+        if not target.exists():
+            shutil.copy2(kept, target)
+
+
+def save_results(module: str) -> None:
+    """Keep ``module``'s verdicts in ``tools/mutation-results/`` (committed with the scores)."""
+    if _meta(module).exists():
+        KEPT.mkdir(exist_ok=True)
+        data = json.loads(_meta(module).read_text(encoding="utf-8"))
+        (KEPT / _meta(module).name).write_text(json.dumps(data, indent=0, sort_keys=True) + "\n", encoding="utf-8")
 
 
 def results() -> dict[str, str]:
@@ -154,15 +190,18 @@ def main(argv=None) -> int:
     modules = args.modules or list(MODULES)
     if not args.report:
         copy_engine()
+        restore_results()
         for mod in modules:
             print(f"mutation: reactionless.{mod}", flush=True)
-            subprocess.run(["mutmut", "run", f"reactionless.{mod}.*"], cwd=ROOT, stdout=subprocess.DEVNULL)
             # mutmut keeps a survivor's verdict from an earlier run even when tests were
-            # added since; name the survivors to test them again against today's tests.
-            again = [k for k, v in results().items() if k.startswith(f"reactionless.{mod}.") and v != "killed"]
+            # added since; the survivors it already had are named again after the run.
+            earlier = [k for k, v in saved_verdicts(mod).items() if v not in (None, 1)]
+            subprocess.run(["mutmut", "run", f"reactionless.{mod}.*"], cwd=ROOT, stdout=subprocess.DEVNULL)
+            again = [k for k in earlier if results().get(k) not in ("killed", None)]
             if again:
                 print(f"mutation: reactionless.{mod}: {len(again)} earlier survivors again", flush=True)
                 subprocess.run(["mutmut", "run", *again], cwd=ROOT, stdout=subprocess.DEVNULL)
+            save_results(mod)
     rows, problems = report(modules)
     print_table(rows)
     for p in problems:
