@@ -1,0 +1,1 @@
+"""Planning: swing trajectories in space (and, later, step planning and gaits)."""
