@@ -28,7 +28,10 @@ from .errors import ConfigError
 
 __all__ = [
     "AXES",
+    "AXES_3D",
     "surface_rotation",
+    "wrench_selection",
+    "pose_error",
     "selection_matrix",
     "reaction_null_space",
     "manipulability",
@@ -61,42 +64,98 @@ def surface_rotation(tangent_angle: float) -> np.ndarray:
     return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def axis_rows(axis: str | Sequence) -> np.ndarray:
+#: Named reactionless directions in space, as rows in the surface frame
+#: (forces along t1, t2, n, then moments about t1, t2, n; SPEC section 9).
+#: A name may stand for several rows; names may be joined with commas.
+AXES_3D = {
+    "t1": ((1, 0, 0, 0, 0, 0),),
+    "t2": ((0, 1, 0, 0, 0, 0),),
+    "n": ((0, 0, 1, 0, 0, 0),),
+    "normal": ((0, 0, 1, 0, 0, 0),),
+    "m1": ((0, 0, 0, 1, 0, 0),),
+    "m2": ((0, 0, 0, 0, 1, 0),),
+    "mn": ((0, 0, 0, 0, 0, 1),),
+    "tangential": ((1, 0, 0, 0, 0, 0), (0, 1, 0, 0, 0, 0)),
+    "force": ((1, 0, 0, 0, 0, 0), (0, 1, 0, 0, 0, 0), (0, 0, 1, 0, 0, 0)),
+    "moment": ((0, 0, 0, 1, 0, 0), (0, 0, 0, 0, 1, 0), (0, 0, 0, 0, 0, 1)),
+    "all": tuple(tuple(float(i == j) for j in range(6)) for i in range(6)),
+}
+
+
+def axis_rows(axis: str | Sequence, nx: int = 3) -> np.ndarray:
     """Rows of ``S`` in the surface frame for an axis specification.
 
     Parameters
     ----------
-    axis : str, sequence of str, or array_like (k, 3)
-        ``"tangential"``, ``"normal"``, ``"moment"``, a list of these, or
-        ``k`` direction vectors (t, n, m) in the surface frame (each is
-        normalised). An empty list means no reactionless direction.
+    axis : str, sequence of str, or array_like (k, nx)
+        In the plane (``nx = 3``, components (t, n, m)): ``"tangential"``,
+        ``"normal"``, ``"moment"``. In space (``nx = 6``, components (t1, t2,
+        n, m1, m2, mn)): the names of :data:`AXES_3D`, e.g. ``"normal"``,
+        ``"t1,t2"``, ``"force"``. Or a list of names, or ``k`` direction
+        vectors in the surface frame (each is normalised). An empty list means
+        no reactionless direction.
+    nx : {3, 6}
 
     Returns
     -------
-    ndarray, shape (k, 3)
+    ndarray, shape (k, nx)
     """
+    if nx not in (3, 6):
+        raise ConfigError(f"axis: the supporting gripper has 3 (planar) or 6 coordinates, not {nx}")
+    names = AXES if nx == 3 else AXES_3D
+    labels = "t, n, m" if nx == 3 else "t1, t2, n, m1, m2, mn"
     if isinstance(axis, str):
-        axis = [axis]
+        axis = [part.strip() for part in axis.split(",")] if nx == 6 else [axis]
     rows = []
     for item in axis:
         if isinstance(item, str):
-            if item not in AXES:
-                raise ConfigError(f"axis: unknown reactionless axis {item!r} (use {', '.join(AXES)} or a direction [t, n, m])")
-            rows.append(AXES[item])
+            if item not in names:
+                raise ConfigError(f"axis: unknown reactionless axis {item!r} (use {', '.join(names)} "
+                                  f"or a direction [{labels}])")
+            rows.extend(names[item] if nx == 6 else [names[item]])
         else:
             try:
                 vec = np.asarray(item, dtype=float)
             except (TypeError, ValueError):
                 vec = np.zeros(0)
-            if vec.shape != (3,) or not np.all(np.isfinite(vec)) or np.linalg.norm(vec) == 0.0:
-                raise ConfigError(f"axis: a direction must be 3 finite numbers (t, n, m), not all zero; got {item!r}")
+            if vec.shape != (nx,) or not np.all(np.isfinite(vec)) or np.linalg.norm(vec) == 0.0:
+                raise ConfigError(f"axis: a direction must be {nx} finite numbers ({labels}), not all zero; got {item!r}")
             rows.append(vec / np.linalg.norm(vec))
-    S = np.array(rows, dtype=float).reshape(-1, 3)
-    if S.shape[0] > 3:
-        raise ConfigError(f"axis: at most 3 reactionless directions in the plane, got {S.shape[0]}")
+    S = np.array(rows, dtype=float).reshape(-1, nx)
+    if S.shape[0] > nx:
+        where = "in the plane" if nx == 3 else "in space"
+        raise ConfigError(f"axis: at most {nx} reactionless directions {where}, got {S.shape[0]}")
     if S.shape[0] and np.linalg.matrix_rank(S) < S.shape[0]:
         raise ConfigError("axis: the reactionless directions are linearly dependent")
     return S
+
+
+def wrench_selection(rows: np.ndarray, surface: np.ndarray, J_root: np.ndarray) -> np.ndarray:
+    """``S`` (k, 6) acting on the generalised force of a spatial root: the selected surface components.
+
+    ``rows`` (k, 6) select surface components (t1, t2, n, m1, m2, mn);
+    ``surface`` (3, 3) has the surface frame's axes (t1, t2, n) as columns;
+    ``J_root`` (6, 6) maps the root's coordinate rates to the grip point's
+    twist in world axes. A generalised force ``F`` on the root is the world
+    wrench ``W = J_root^-T F`` at the grip point, whose surface components are
+    ``blockdiag(R^T, R^T) W``; so ``S = rows blockdiag(R^T, R^T) J_root^-T``.
+    """
+    R6 = np.zeros((6, 6))
+    R6[:3, :3] = R6[3:, 3:] = np.asarray(surface, dtype=float).T
+    return np.asarray(rows, dtype=float) @ R6 @ np.linalg.inv(np.asarray(J_root, dtype=float)).T
+
+
+def pose_error(p_d: np.ndarray, R_d: np.ndarray, p_h: np.ndarray, R_h: np.ndarray) -> np.ndarray:
+    """``(p_d - p_h, log(R_d R_h^T))`` (6,): the spatial tip error in world axes.
+
+    The rotation part is the rotation vector that turns ``R_h`` into ``R_d``
+    (world axes), the spatial counterpart of the wrapped posture difference
+    of :func:`tip_error`.
+    """
+    from scipy.spatial.transform import Rotation
+
+    rot = Rotation.from_matrix(np.asarray(R_d, dtype=float) @ np.asarray(R_h, dtype=float).T).as_rotvec()
+    return np.concatenate([np.asarray(p_d, dtype=float) - np.asarray(p_h, dtype=float), rot])
 
 
 def selection_matrix(axis: str | Sequence, tangent_angle: float) -> np.ndarray:
@@ -184,7 +243,9 @@ class ControlInput:
     world components (``S T``); ``x_d``, ``xd_d``: desired tip pose and its
     rate (3,); ``phid``: current joint rates (n,); ``t``: time [s];
     ``evaluate``: optional ``evaluate(dphi) -> (H_sm, J_m)`` at the joints
-    displaced by ``dphi`` (for laws that need gradients).
+    displaced by ``dphi`` (for laws that need gradients); ``error``: the
+    tip error when the caller computes it (a spatial task: :func:`pose_error`
+    or its position rows), else ``tip_error(x_d, terms.x_h)``.
     """
 
     terms: DynamicTerms
@@ -194,6 +255,7 @@ class ControlInput:
     phid: np.ndarray
     t: float = 0.0
     evaluate: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
+    error: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -230,10 +292,11 @@ class Controller(Protocol):
 
 def _gain(K: Sequence[float] | np.ndarray) -> np.ndarray:
     K = np.asarray(K, dtype=float)
-    if K.shape == (3,):
+    if K.ndim == 1 and K.shape[0] in (3, 6):
         K = np.diag(K)
-    if K.shape != (3, 3) or not np.all(np.isfinite(K)):
-        raise ConfigError(f"gains: expected 3 numbers (diagonal of K) or a 3x3 matrix, got shape {K.shape}")
+    if K.shape not in ((3, 3), (6, 6)) or not np.all(np.isfinite(K)):
+        raise ConfigError(f"gains: expected 3 numbers (diagonal of K; 6 for a spatial pose task) or a 3x3 (6x6) "
+                          f"matrix, got shape {K.shape}")
     return K
 
 
@@ -252,7 +315,10 @@ class TipLaw:
         object.__setattr__(self, "K", _gain(self.K))
 
     def task_rate(self, inp: ControlInput) -> np.ndarray:
-        r = self.K @ tip_error(inp.x_d, inp.terms.x_h)
+        e = tip_error(inp.x_d, inp.terms.x_h) if inp.error is None else inp.error
+        if e.shape[0] != self.K.shape[0]:
+            raise ConfigError(f"gains: K is {self.K.shape[0]}x{self.K.shape[0]} but the tip task has {e.shape[0]} rows")
+        r = self.K @ e
         return r + inp.xd_d if self.feedforward else r
 
 

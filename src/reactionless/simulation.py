@@ -279,6 +279,34 @@ class _SpringPlant:
         return f
 
 
+def rate_verdict(t: float, phid: np.ndarray, phid_d: np.ndarray, w: float,
+                 settings: SimSettings) -> tuple[Outcome, str] | None:
+    """``(DIVERGED, reason)`` if a measured or commanded joint rate is beyond ``settings.max_joint_rate``."""
+    rate = float(np.max(np.abs(phid)))
+    cmd = float(np.max(np.abs(phid_d)))
+    if rate > settings.max_joint_rate:
+        return Outcome.DIVERGED, (
+            f"joint rate {rate:.3g} rad/s beyond the limit {settings.max_joint_rate:.3g} at t = {t:.3f} s (w = {w:.3g})")
+    if cmd > settings.max_joint_rate:
+        return Outcome.DIVERGED, (
+            f"commanded joint rate {cmd:.3g} rad/s beyond the limit {settings.max_joint_rate:.3g} "
+            f"at t = {t:.3f} s (w = {w:.3g})")
+    return None
+
+
+def posture_verdict(t: float, w: float, phi: np.ndarray, limits: np.ndarray | None,
+                    settings: SimSettings) -> tuple[Outcome, str] | None:
+    """``(DIVERGED, reason)`` if ``w`` is below ``settings.min_w`` or a joint is outside ``limits`` (n, 2)."""
+    if w < settings.min_w:
+        return Outcome.DIVERGED, f"w = {w:.3g} below the floor {settings.min_w:.3g} at t = {t:.3f} s"
+    if limits is not None:
+        bad = np.flatnonzero((phi < limits[:, 0]) | (phi > limits[:, 1]))
+        if bad.size:
+            j = int(bad[0])
+            return Outcome.DIVERGED, f"joint {j + 1} at {math.degrees(phi[j]):.1f} deg outside its limits at t = {t:.3f} s"
+    return None
+
+
 def simulate_phase(
     chain: ChainModel,
     *,
@@ -420,16 +448,9 @@ def simulate_phase(
             log.root[k], log.step[k] = root_flag, step_index
             k_logged = k + 1
             # outcome checks
-            rate = float(np.max(np.abs(v[NX:])))
-            cmd = float(np.max(np.abs(out.phid_d)))
-            if rate > settings.max_joint_rate:
-                outcome, reason = Outcome.DIVERGED, (
-                    f"joint rate {rate:.3g} rad/s beyond the limit {settings.max_joint_rate:.3g} at t = {t:.3f} s (w = {out.w:.3g})")
-                break
-            if cmd > settings.max_joint_rate:
-                outcome, reason = Outcome.DIVERGED, (
-                    f"commanded joint rate {cmd:.3g} rad/s beyond the limit {settings.max_joint_rate:.3g} "
-                    f"at t = {t:.3f} s (w = {out.w:.3g})")
+            verdict = rate_verdict(t, v[NX:], out.phid_d, out.w, settings)
+            if verdict:
+                outcome, reason = verdict
                 break
             if glim.limited:
                 F_grip = log.reaction_spring[k] if F_s is not None else log.reaction_rigid[k]
@@ -438,17 +459,10 @@ def simulate_phase(
                 if why:
                     outcome, reason = Outcome.DETACHED, f"{why} at t = {t:.3f} s"
                     break
-            if out.w < settings.min_w:
-                outcome, reason = Outcome.DIVERGED, f"w = {out.w:.3g} below the floor {settings.min_w:.3g} at t = {t:.3f} s"
+            verdict = posture_verdict(t, out.w, q[NX:], limits, settings)
+            if verdict:
+                outcome, reason = verdict
                 break
-            if limits is not None:
-                phi = q[NX:]
-                bad = np.flatnonzero((phi < limits[:, 0]) | (phi > limits[:, 1]))
-                if bad.size:
-                    j = int(bad[0])
-                    outcome, reason = Outcome.DIVERGED, (
-                        f"joint {j + 1} at {math.degrees(phi[j]):.1f} deg outside its limits at t = {t:.3f} s")
-                    break
             if stop is not None and stop(t, terms.x_h):
                 reached = True
                 break

@@ -107,13 +107,14 @@ class RootedModel:
     ----------
     tree, root : the description and the supporting gripper's name.
     gripping : the supporting gripper carries the virtual gripping inertia (else its real one).
-    nx : 3 (planar root) or 6 (spatial root).
+    nx : 3 (planar root), 6 (spatial root) or 0 (welded to the world: ``fixed``).
     model : the ``pinocchio.Model``.
     grip_frames : ``gripper name -> frame id`` of every grip point (the root's included).
     body_frames : ``body index -> frame id`` of every body's frame.
     order, sign : Pinocchio's joint coordinate ``k`` (after the root) is
         ``sign[k] * phi[order[k]]``.
     origin : the fixed frame the root coordinates are measured from.
+    planar : the robot moves in the plane: Jacobians keep the planar rows (v_x, v_y, w_z).
     """
 
     tree: RobotTree
@@ -126,6 +127,7 @@ class RootedModel:
     order: np.ndarray
     sign: np.ndarray
     origin: pin.SE3
+    planar: bool = False
 
     @property
     def n(self) -> int:
@@ -134,10 +136,6 @@ class RootedModel:
     @property
     def nv(self) -> int:
         return self.nx + self.n
-
-    @property
-    def planar(self) -> bool:
-        return self.nx == 3
 
     @property
     def tips(self) -> tuple[str, ...]:
@@ -204,7 +202,7 @@ def _neighbours(tree: RobotTree, b: int, visited: set) -> list[tuple[int, int, i
 
 
 def build_rooted(tree: RobotTree, root: str, *, gripping: bool = True, planar: bool | None = None,
-                 origin: pin.SE3 | None = None) -> RootedModel:
+                 origin: pin.SE3 | None = None, fixed: bool = False) -> RootedModel:
     """Build the model of ``tree`` rooted at the grip point of gripper ``root``.
 
     Parameters
@@ -220,6 +218,9 @@ def build_rooted(tree: RobotTree, root: str, *, gripping: bool = True, planar: b
         A planar root (needs a planar tree); default ``tree.planar``.
     origin : pinocchio.SE3, optional
         The fixed frame the root coordinates are measured from (default: the world).
+    fixed : bool
+        No root joint: the supporting gripper is welded to the world with its
+        grip frame at ``origin`` (``nx = 0``; a rigidly held gripper's plant).
     """
     grip = tree.gripper(root)
     planar = tree.planar if planar is None else bool(planar)
@@ -229,12 +230,15 @@ def build_rooted(tree: RobotTree, root: str, *, gripping: bool = True, planar: b
     model = pin.Model()
     model.name = f"{tree.name}@{root}"
     model.gravity = pin.Motion.Zero()  # microgravity: no gravity at all
-    jid = _root_joints(model, origin, planar)
-    root_fid = model.addJointFrame(jid, 0)
-
-    # P[b]: pose of body b's own frame in the frame of the joint that carries it here.
     start = grip.body
-    P = {start: _se3(grip.rotation, grip.translation).inverse()}
+    # P[b]: pose of body b's own frame in the frame of the joint that carries it here.
+    if fixed:
+        jid, root_fid = 0, 0
+        P = {start: origin * _se3(grip.rotation, grip.translation).inverse()}
+    else:
+        jid = _root_joints(model, origin, planar)
+        root_fid = model.addJointFrame(jid, 0)
+        P = {start: _se3(grip.rotation, grip.translation).inverse()}
     carrier = {start: jid}
     parent_frame = {start: root_fid}
     model.appendBodyToJoint(jid, P[start].act(_body_inertia(tree, start, virtual=gripping)), pin.SE3.Identity())
@@ -269,9 +273,9 @@ def build_rooted(tree: RobotTree, root: str, *, gripping: bool = True, planar: b
         placement = P[g.body] * _se3(g.rotation, g.translation)
         grip_frames[g.name] = model.addFrame(
             pin.Frame(f"grip_{g.name}", carrier[g.body], body_frames[g.body], placement, pin.FrameType.OP_FRAME), False)
-    return RootedModel(tree=tree, root=root, gripping=gripping, nx=3 if planar else 6, model=model,
+    return RootedModel(tree=tree, root=root, gripping=gripping, nx=0 if fixed else 3 if planar else 6, model=model,
                        grip_frames=grip_frames, body_frames=body_frames, order=np.array(order, dtype=int),
-                       sign=np.array(sign), origin=origin)
+                       sign=np.array(sign), origin=origin, planar=planar)
 
 
 @dataclass(frozen=True)

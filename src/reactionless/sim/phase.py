@@ -1,0 +1,298 @@
+"""One swing phase on the general core: any robot tree, any supporting gripper, in space or in the plane.
+
+The loop is the planar reference loop's (:func:`reactionless.simulation.simulate_phase`),
+stage for stage, on :mod:`reactionless.model.rooted`:
+
+1. the dynamics at the current state, from the tree rooted at the supporting
+   gripper with its virtual gripping inertia (paper eq. 1);
+2. the desired tip pose and twist from the swing;
+3. the tip error: position and rotation vector (``"pose"``, 6 rows), position
+   only (``"position"``, 3 rows), or the planar rows (x, y, gamma) for a planar
+   robot; the Jacobian ``J_m`` keeps the same rows;
+4. the law (eq. 13 or another of :mod:`reactionless.control`), the servo (eq. 2);
+5. the sample is logged; the outcome checks are the planar loop's own
+   (:func:`~reactionless.simulation.rate_verdict`, :func:`~reactionless.simulation.posture_verdict`);
+6. one RK4 step of the joints, the supporting gripper held rigidly (ABA on the
+   tree welded to the world at the grip).
+
+The reaction is the rigid-grip reaction ``F = H_sm phidd + c_s`` (the
+generalised force on the root), turned into the world wrench at the grip
+point ``W = J_root^-T F`` and into the surface frame (t1, t2, n, m1, m2, mn;
+in the plane t, n, m). ``S`` selects the reactionless components of that same
+wrench (:func:`reactionless.control.wrench_selection`).
+
+So far the supporting gripper is held rigidly here (the experiment's grip);
+the spring-damper of eq. 24 is the planar loop's.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from .._threads import single_threaded
+from ..control import ComputedTorqueServo, ControlInput, Controller, axis_rows, pose_error, wrench_selection
+from ..errors import ConfigError, SimulationError
+from ..model import rooted as R
+from ..simulation import Outcome, SimSettings, posture_verdict, rate_verdict, rk4_step
+
+__all__ = ["SpatialPhase", "SpatialSeries", "SpatialResult", "simulate_spatial_phase", "TASKS", "PlanarSwing",
+           "planar_surface"]
+
+#: Tip tasks: rows of the 6-D tip twist (v_x, v_y, v_z, w_x, w_y, w_z) that the law drives.
+TASKS = {"pose": (0, 1, 2, 3, 4, 5), "position": (0, 1, 2), "planar": (0, 1, 5)}
+
+
+@dataclass(frozen=True, eq=False)
+class SpatialPhase:
+    """Everything one swing needs, frozen (the loop takes nothing else).
+
+    Parameters
+    ----------
+    model : RootedModel
+        The tree rooted at the supporting gripper, gripping (virtual inertia).
+    tip : str
+        The swinging gripper.
+    trajectory
+        ``desired(t) -> (p, R)`` and ``desired_velocity(t) -> (6,)`` (world
+        axes), e.g. :class:`reactionless.plan.swing.SpatialSwing`.
+    controller, servo
+        The law and the joint servo.
+    axis
+        Reactionless components (:func:`reactionless.control.axis_rows`).
+    surface : (3, 3)
+        The surface frame at the grip, axes (t1, t2, n) as columns (in the
+        plane: (t, n, z) with t in the x-y plane).
+    x_s : (nx,)
+        The supporting gripper's root coordinates (held still).
+    phi0, phid0 : (n,)
+        Initial joint angles and rates (canonical order).
+    task : {"pose", "position"}
+        The tip task in space; a planar robot always has the planar one.
+    duration, t0, settings
+        Simulated time [s], start time [s], integrator and checks.
+    """
+
+    model: R.RootedModel
+    tip: str
+    trajectory: object
+    controller: Controller
+    servo: ComputedTorqueServo
+    axis: object
+    surface: np.ndarray
+    x_s: np.ndarray
+    phi0: np.ndarray
+    phid0: np.ndarray
+    task: str = "pose"
+    duration: float = 1.0
+    t0: float = 0.0
+    settings: SimSettings = field(default_factory=SimSettings)
+
+    @property
+    def rows(self) -> tuple[int, ...]:
+        return TASKS["planar"] if self.model.planar else TASKS[self.task]
+
+
+@dataclass
+class SpatialSeries:
+    """Samples of a spatial phase (one row per sample; canonical joint order)."""
+
+    t: np.ndarray
+    phi: np.ndarray
+    phid: np.ndarray
+    tau: np.ndarray
+    phid_d: np.ndarray
+    reaction: np.ndarray  # (N, nx) rigid-grip reaction, surface components
+    reaction_world: np.ndarray  # (N, 6) the same as a world wrench at the grip point (force, moment)
+    reaction_axis: np.ndarray  # (N,) |S F|: the reactionless components
+    tip_position: np.ndarray  # (N, 3)
+    tip_rotation: np.ndarray  # (N, 3, 3)
+    desired_position: np.ndarray
+    desired_rotation: np.ndarray
+    u: np.ndarray
+    v_m: np.ndarray
+    w: np.ndarray
+
+    @classmethod
+    def empty(cls, N: int, n: int, nx: int) -> "SpatialSeries":
+        z = np.zeros
+        return cls(t=z(N), phi=z((N, n)), phid=z((N, n)), tau=z((N, n)), phid_d=z((N, n)), reaction=z((N, nx)),
+                   reaction_world=z((N, 6)), reaction_axis=z(N), tip_position=z((N, 3)), tip_rotation=z((N, 3, 3)),
+                   desired_position=z((N, 3)), desired_rotation=z((N, 3, 3)), u=z(N), v_m=z(N), w=z(N))
+
+    def truncated(self, N: int) -> "SpatialSeries":
+        return SpatialSeries(**{k: v[:N].copy() for k, v in self.__dict__.items()})
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+
+@dataclass
+class SpatialResult:
+    outcome: Outcome
+    reason: str
+    series: SpatialSeries
+    t_end: float
+
+
+@dataclass(frozen=True, eq=False)
+class PlanarSwing:
+    """A planar swing (``desired(t) -> (x, y, gamma)``) as a pose in space: ``((x, y, 0), Rz(gamma))``."""
+
+    planar: object
+
+    def desired(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        x, y, gamma = self.planar.desired(t)
+        c, s = math.cos(gamma), math.sin(gamma)
+        return np.array([x, y, 0.0]), np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+    def desired_velocity(self, t: float) -> np.ndarray:
+        vx, vy, gd = self.planar.desired_velocity(t)
+        return np.array([vx, vy, 0.0, 0.0, 0.0, gd])
+
+
+def planar_surface(tangent_angle: float) -> np.ndarray:
+    """The surface frame in the plane as columns (t, n, z): tangent at ``tangent_angle``, outward normal to its left."""
+    c, s = math.cos(tangent_angle), math.sin(tangent_angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _root_jacobian(model: R.RootedModel, data, q: np.ndarray) -> np.ndarray:
+    """The grip point's twist (world axes) per root coordinate rate: (nx, nx); planar rows in the plane."""
+    J = R.frame_jacobian(model, data, q, model.root, full=True)
+    return J[:, : model.nx]
+
+
+def _world_wrench(model: R.RootedModel, J_root: np.ndarray, F: np.ndarray) -> np.ndarray:
+    W = np.linalg.solve(J_root.T, F)
+    if model.planar:  # (fx, fy, mz) -> a 6-D wrench
+        return np.array([W[0], W[1], 0.0, 0.0, 0.0, W[2]])
+    return W
+
+
+def surface_components(model: R.RootedModel, surface: np.ndarray, W: np.ndarray) -> np.ndarray:
+    """A world wrench (6,) in the surface frame: (t1, t2, n, m1, m2, mn), or (t, n, m) in the plane."""
+    f, m = surface.T @ W[:3], surface.T @ W[3:]
+    if model.planar:
+        return np.array([f[0], f[1], m[2]])
+    return np.concatenate([f, m])
+
+
+def simulate_spatial_phase(phase: SpatialPhase) -> SpatialResult:
+    """Run one swing (see the module's docstring)."""
+    with single_threaded():
+        return _simulate(phase)
+
+
+def _simulate(phase: SpatialPhase) -> SpatialResult:
+    model = phase.model
+    if not model.gripping or model.nx == 0:
+        raise ConfigError("simulate_spatial_phase: the model must be rooted at the gripper, gripping")
+    if phase.tip not in model.tips:
+        raise ConfigError(f"tip: {phase.tip!r} is not a swinging gripper of this model (tips: {', '.join(model.tips)})")
+    if phase.task not in ("pose", "position"):
+        raise ConfigError(f"task: expected 'pose' or 'position', got {phase.task!r}")
+    n, nx = model.n, model.nx
+    x_s = np.asarray(phase.x_s, dtype=float)
+    phi, phid = np.array(phase.phi0, dtype=float), np.array(phase.phid0, dtype=float)
+    if x_s.shape != (nx,) or phi.shape != (n,) or phid.shape != (n,):
+        raise SimulationError(f"initial state: expected x_s of size {nx} and phi, phid of size {n}")
+    if not (np.all(np.isfinite(x_s)) and np.all(np.isfinite(phi)) and np.all(np.isfinite(phid))):
+        raise SimulationError("initial state: not finite")
+    settings, dt = phase.settings, phase.settings.dt
+    data, data_eval = model.create_data(), model.create_data()
+    q_root = np.concatenate([x_s, np.zeros(n)])
+    J_root = _root_jacobian(model, data, q_root)
+    grip_pose = R.frame_pose(model, data, q_root, model.root)
+    fixed = R.build_rooted(model.tree, model.root, fixed=True, origin=grip_pose, planar=model.planar)
+    fdata = fixed.create_data()
+    rows6 = axis_rows(phase.axis, nx)
+    surface = np.asarray(phase.surface, dtype=float)
+    if model.planar:
+        R6 = np.zeros((3, 3))
+        R6[:2, :2], R6[2, 2] = surface[:2, :2].T, 1.0
+        S = rows6 @ R6 @ np.linalg.inv(J_root).T
+    else:
+        S = wrench_selection(rows6, surface, J_root)
+    rows = list(phase.rows)
+    limits = model.tree.joint_limits() if settings.check_joint_limits else None
+    N = int(round(phase.duration / dt))
+    log = SpatialSeries.empty(N + 1, n, nx)
+    outcome, reason, k_logged = Outcome.COMPLETED, "", 0
+    y = np.concatenate([phi, phid])
+
+    def accel(tau):
+        def f(y):
+            return np.concatenate([y[n:], R.forward_dynamics(fixed, fdata, y[:n], y[n:], tau)])
+        return f
+
+    for k in range(N + 1):
+        t = phase.t0 + k * dt
+        phi, phid = y[:n], y[n:]
+        if not (np.all(np.isfinite(phi)) and np.all(np.isfinite(phid))):
+            outcome, reason = Outcome.DIVERGED, f"non-finite state at t = {t:.3f} s"
+            break
+        q = np.concatenate([x_s, phi])
+        v = np.concatenate([np.zeros(nx), phid])
+        terms = R.compute_terms(model, data, q, v, phase.tip)
+        J_m = terms.J_m if model.planar else terms.J_m[rows]  # a planar model's Jacobians keep the planar rows
+        p_d, R_d = phase.trajectory.desired(t)
+        twist_d = np.asarray(phase.trajectory.desired_velocity(t), dtype=float)
+        e = pose_error(p_d, R_d, terms.tip.translation, terms.tip.rotation)[rows]
+        law_terms = _LawTerms(terms.H_s, terms.H_sm, terms.H_m, terms.c_s, terms.c_m, J_m)
+
+        def evaluate(dphi, q=q):
+            q_eval = q.copy()
+            q_eval[nx:] += dphi
+            t_eval = R.compute_terms(model, data_eval, q_eval, np.zeros(model.nv), phase.tip)
+            J_eval = t_eval.J_m if model.planar else t_eval.J_m[rows]
+            return t_eval.H_sm, J_eval
+
+        inp = ControlInput(terms=law_terms, S=S, x_d=None, xd_d=twist_d[rows], phid=phid, t=t, evaluate=evaluate,
+                           error=e)
+        out = phase.controller(inp)
+        phidd_c = phase.servo.acceleration(inp, out, reactionless=phase.controller.reactionless)
+        tau = phase.servo.torque(law_terms, phidd_c, None)
+        if not (np.all(np.isfinite(tau)) and np.all(np.isfinite(out.phid_d))):
+            outcome, reason = Outcome.DIVERGED, f"non-finite control at t = {t:.3f} s (w = {out.w:.3g})"
+            break
+        phidd = R.forward_dynamics(fixed, fdata, phi, phid, tau)
+        F = terms.H_sm @ phidd + terms.c_s
+        W = _world_wrench(model, J_root, F)
+        log.t[k], log.phi[k], log.phid[k], log.tau[k], log.phid_d[k] = t, phi, phid, tau, out.phid_d
+        log.reaction[k] = surface_components(model, surface, W)
+        log.reaction_world[k] = W
+        log.reaction_axis[k] = np.linalg.norm(S @ F) if S.shape[0] else 0.0
+        log.tip_position[k], log.tip_rotation[k] = terms.tip.translation, terms.tip.rotation
+        log.desired_position[k], log.desired_rotation[k] = p_d, R_d
+        log.u[k], log.v_m[k], log.w[k] = out.u, out.v, out.w
+        k_logged = k + 1
+        verdict = rate_verdict(t, phid, out.phid_d, out.w, settings) or posture_verdict(t, out.w, phi, limits, settings)
+        if verdict:
+            outcome, reason = verdict
+            break
+        if k == N:
+            break
+        y = rk4_step(accel(tau), y, dt)
+    series = log.truncated(k_logged)
+    return SpatialResult(outcome=outcome, reason=reason, series=series,
+                         t_end=float(series.t[-1]) if k_logged else phase.t0)
+
+
+@dataclass(frozen=True)
+class _LawTerms:
+    """The dynamics the laws and the servo read (``J_m`` with the task's rows)."""
+
+    H_s: np.ndarray
+    H_sm: np.ndarray
+    H_m: np.ndarray
+    c_s: np.ndarray
+    c_m: np.ndarray
+    J_m: np.ndarray
+
+    @property
+    def x_h(self):  # pragma: no cover - the error is handed to the laws
+        raise AttributeError("x_h: the spatial loop hands the laws the tip error instead")
