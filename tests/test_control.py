@@ -486,10 +486,11 @@ def test_gains_as_three_numbers_or_a_matrix():
     np.testing.assert_array_equal(law.K, np.diag([1.0, 2.0, 3.0]))
     M = [[1.0, 0.5, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, 3.0]]
     np.testing.assert_array_equal(NoReactionless(K=M).K, M)
+    np.testing.assert_array_equal(TaskPriorityRNS(K=[2.0] * 6).K, 2.0 * np.eye(6))  # a spatial pose task
     for bad, shape in (([1.0, 2.0], r"\(2,\)"), (np.eye(4), r"\(4, 4\)"), (np.ones((3, 4)), r"\(3, 4\)"),
                        (np.ones((4, 3)), r"\(4, 3\)"), (5.0, r"\(\)")):
-        with pytest.raises(ConfigError, match=rf"^gains: expected 3 numbers \(diagonal of K\) or a 3x3 matrix, got "
-                                              rf"shape {shape}$"):
+        with pytest.raises(ConfigError, match=rf"^gains: expected 3 numbers \(diagonal of K; 6 for a spatial pose "
+                                              rf"task\) or a 3x3 \(6x6\) matrix, got shape {shape}$"):
             TaskPriorityRNS(K=bad)
     for bad in ([1.0, math.nan, 1.0], [[math.inf, 0, 0], [0, 1, 0], [0, 0, 1]]):
         with pytest.raises(ConfigError, match=r"^gains: "):

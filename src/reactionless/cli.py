@@ -21,10 +21,51 @@ EXIT_BAD_INPUT = 2
 EXIT_RUN_FAILED = 3
 
 
+def _is_spatial(spec: str | None) -> bool:
+    if spec is None:
+        return False
+    from .model import load_tree
+
+    return not load_tree(spec).planar
+
+
+def _spatial_experiment(args: argparse.Namespace) -> int:
+    from .spatial_experiment import load_spatial_experiment_config, run_spatial_experiment
+
+    cfg = load_spatial_experiment_config(args.config).replace(robot=args.robot)
+    if args.no_rns:
+        cfg = cfg.with_control(controller="no-rns")
+    elif args.controller:
+        cfg = cfg.with_control(controller=args.controller)
+    if args.axis is not None:
+        cfg = cfg.with_control(axis=args.axis)
+    t0 = time.perf_counter()
+    result = run_spatial_experiment(cfg)
+    out = result.write(args.out, figures=not args.no_figures)
+    s = result.summary()
+    pk = s["peak_reaction"]
+    print(
+        f"experiment {s['robot']} ({'RNS' if s['reactionless'] else 'no RNS'}, axis {cfg.control.axis}): {s['outcome']}"
+        f"{' (' + s['reason'] + ')' if s['reason'] else ''} in {time.perf_counter() - t0:.1f} s wall "
+        f"({s['engine']} engine)\n"
+        f"  peak rigid-grip reaction: force (t1, t2, n) {pk['t1']:.3e}, {pk['t2']:.3e}, {pk['n']:.3e} N; "
+        f"moment {max(pk['m1'], pk['m2'], pk['mn']):.3e} N m; along the axis {s['peak_reaction_axis']:.3e}\n"
+        f"  final tip error {1000 * s['final_tip_error_m']:.3f} mm, rotation error {s['final_rotation_error_deg']:.3f} deg\n"
+        f"  wrote {out}/summary.json, timeseries.parquet{'' if args.no_figures else ' and figures'}"
+    )
+    if args.strict and s["outcome"] != "completed":
+        return EXIT_RUN_FAILED
+    return 0
+
+
 def _experiment(args: argparse.Namespace) -> int:
     from .experiment import load_experiment_config, run_experiment
 
+    if _is_spatial(args.robot):
+        return _spatial_experiment(args)
     cfg = load_experiment_config(args.config)
+    if args.axis is not None:
+        cfg = cfg.with_control(axis=args.axis)
     if args.no_rns and args.controller not in (None, "no-rns"):
         raise ReactionlessError(f"--no-rns contradicts --controller {args.controller}")
     if args.no_rns:
@@ -192,7 +233,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-rns", action="store_true", help="run without reactionless control (the baseline)")
     p.add_argument("--controller", choices=CONTROLLERS, help="control law (default: paper, eq. 13)")
     p.add_argument("--config", metavar="FILE", help="TOML configuration overriding the defaults")
-    p.add_argument("--robot", metavar="NAME|FILE", help="robot preset or TOML file (default: air-floating)")
+    p.add_argument("--robot", metavar="NAME|FILE", help="robot preset or TOML file, planar or spatial "
+                   "(default: air-floating; `reactionless robot --list`)")
+    p.add_argument("--axis", metavar="AXIS", help="reactionless components: planar tangential|normal|moment; "
+                   "spatial e.g. force, normal, t1,t2, moment, all (default: tangential / force)")
     p.add_argument("--engine", choices=["fast", "reference"], help="compiled (fast, default) or Python reference loop")
     p.add_argument("--out", metavar="DIR", default="out/experiment", help="output folder (default: %(default)s)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")

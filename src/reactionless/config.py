@@ -53,12 +53,12 @@ class ControlConfig:
     :mod:`reactionless.singular`, with ``sigma0``, ``lambda_max``, ``k_w``); ``axis`` a
     reactionless direction in the surface frame (``tangential``,
     ``normal``, ``moment``, a list of them, or [t, n, m]); ``gains`` the
-    diagonal of K; ``feedforward`` adds the desired tip rate (off in the paper).
+    diagonal of K (3 numbers; 6 for a spatial robot's pose task); ``feedforward`` adds the desired tip rate (off in the paper).
     """
 
     controller: str = "paper"
     axis: Any = "tangential"
-    gains: tuple[float, float, float] = (2.0, 2.0, 2.0)
+    gains: tuple[float, ...] = (2.0, 2.0, 2.0)
     feedforward: bool = False
     sigma0: float | None = None
     lambda_max: float | None = None
@@ -77,8 +77,9 @@ class ControlConfig:
             val = getattr(self, name)
             if val is not None:
                 _finite(val, f"control.{name}", nonneg=True)
-        if len(self.gains) != 3:
-            raise ConfigError(f"control.gains: expected 3 numbers (diagonal of K), got {len(self.gains)}")
+        if len(self.gains) not in (3, 6):
+            raise ConfigError(f"control.gains: expected 3 numbers (diagonal of K; 6 for a spatial pose task), "
+                              f"got {len(self.gains)}")
         for k, g in enumerate(self.gains):
             _finite(g, f"control.gains[{k}]", nonneg=True)
 

@@ -21,6 +21,9 @@ __all__ = [
     "plot_manipulability",
     "plot_surface",
     "experiment_figures",
+    "plot_spatial_motion",
+    "plot_spatial_reactions",
+    "spatial_experiment_figures",
 ]
 
 
@@ -343,3 +346,87 @@ def controller_comparison(walks: dict, path, *, title: str = "") -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return Path(path)
+
+
+# ---------------------------------------------------------------------------- spatial robots
+def _tree_segments(model, data, phi):
+    """Line segments (pairs of points) from each body's joint to its children's joints and grip points."""
+    q = np.concatenate([np.zeros(model.nx), phi])
+    import pinocchio as pin
+
+    pin.framesForwardKinematics(model.model, data, model.to_pinocchio(q))
+    origin = {b: data.oMf[f].translation.copy() for b, f in model.body_frames.items()}
+    tree = model.tree
+    segs = [(origin[j.parent], origin[j.child]) for j in tree.joints]
+    for g in tree.grippers:
+        segs.append((origin[g.body], data.oMf[model.grip_frames[g.name]].translation.copy()))
+    return segs
+
+
+def plot_spatial_motion(result, *, frames: int = 5, ax=None, title=None):
+    """3-D view: the robot at ``frames`` instants (light to dark), the desired and the actual tip path."""
+    plt = _plt()
+    if ax is None:
+        fig = plt.figure(figsize=(7, 6))
+        ax = fig.add_subplot(projection="3d")
+    s = result.series
+    model = result.model
+    data = model.create_data()
+    for i, k in enumerate(np.linspace(0, len(s) - 1, frames).astype(int)):
+        alpha = 0.25 + 0.75 * i / max(frames - 1, 1)
+        for a, b in _tree_segments(model, data, s.phi[k]):
+            ax.plot(*zip(a, b), color="C0", alpha=alpha, lw=2)
+    ax.plot(*s.desired_position.T, "--", color="C1", lw=1, label="desired tip path")
+    ax.plot(*s.tip_position.T, color="C3", lw=1.2, label="tip")
+    ax.scatter(*np.zeros(3), color="k", marker="s", label="supporting grip")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.view_init(elev=20, azim=-60)  # from the front left, above the ground: swing and base both in view
+    ax.set_aspect("equal")
+    from matplotlib.ticker import MaxNLocator
+
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.set_major_locator(MaxNLocator(4))
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_title(title or "Motion")
+    return ax
+
+
+def plot_spatial_reactions(result, *, title=None):
+    """Reaction on the supporting gripper in the surface frame: forces (t1, t2, n) and moments, two panels."""
+    plt = _plt()
+    fig, (af, am) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    s = result.series
+    for k, name in enumerate(("t1", "t2", "n")):
+        af.plot(s.t, s.reaction[:, k], label=f"F_{name}")
+        am.plot(s.t, s.reaction[:, 3 + k], label=f"M_{name}")
+    af.set_ylabel("force [N]")
+    am.set_ylabel("moment [N m]")
+    am.set_xlabel("t [s]")
+    for ax in (af, am):
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    af.set_title(title or "Rigid-grip reaction, surface frame")
+    return af
+
+
+def spatial_experiment_figures(result, out_dir) -> list[Path]:
+    """Write the spatial experiment's figures into ``out_dir``."""
+    out = Path(out_dir)
+    tag = f"{'RNS ' + str(result.config.control.axis) if result.reactionless else 'no RNS'}"
+    s = result.series
+    paths = [
+        _save(plot_spatial_motion(result, title=f"{result.tree.name}: swing, {tag}"), out / "motion_3d.png"),
+        _save(plot_spatial_reactions(result, title=f"Reaction on the supporting gripper, {tag}"), out / "reactions.png"),
+    ]
+    ax = _axes(None)
+    ax.semilogy(s.t, s.u, label="u")
+    ax.semilogy(s.t, s.v_m, label="v")
+    ax.semilogy(s.t, s.w, label="w")
+    ax.set_xlabel("t [s]")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(f"Manipulability, {tag}")
+    paths.append(_save(ax, out / "manipulability.png"))
+    return paths
