@@ -106,45 +106,10 @@ static void build_fixed(pin::Model &model, const std::vector<BodySpec> &bodies, 
 }
 
 // ------------------------------------------------------------------ numerics
-// pinv with numpy's rule: keep singular values > rcond * largest. Returns the
-// product of all singular values in *prod (sqrt det(A A^T) for a wide A).
-static Mat pinv_and_prod(const Mat &A, double rcond, double *prod) {
-  if (A.rows() == 0 || A.cols() == 0) {
-    if (prod) *prod = 1.0;
-    return Mat::Zero(A.cols(), A.rows());
-  }
-  if (A.rows() == 1) {  // a row: its singular value is its norm, its pinv A^T / |A|^2
-    const double s = A.norm();
-    if (prod) *prod = s;
-    if (!(s > 0.0)) return Mat::Zero(A.cols(), 1);
-    return A.transpose() / (s * s);
-  }
-  Eigen::JacobiSVD<Mat> svd(A, Eigen::ComputeThinU | Eigen::ComputeThinV);
-  const Vec &sv = svd.singularValues();
-  const double cutoff = rcond * sv[0];
-  Vec inv(sv.size());
-  double p = 1.0;
-  for (int i = 0; i < sv.size(); ++i) {
-    inv[i] = sv[i] > cutoff ? 1.0 / sv[i] : 0.0;
-    p *= sv[i];
-  }
-  if (prod) *prod = p;
-  return svd.matrixV() * inv.asDiagonal() * svd.matrixU().transpose();
-}
-
-static double prod_sv(const Mat &A) {
-  if (A.rows() == 0) return 1.0;
-  if (A.rows() == 1) return A.norm();  // the one singular value of a row
-  Eigen::JacobiSVD<Mat> svd(A);
-  return svd.singularValues().prod();
-}
-
-// sqrt(det(A A^T)) of a well-conditioned wide A (v = the tip's manipulability,
-// never near zero on a walk: ~0.05); same number as the product of singular values.
-static double sqrt_det_gram(const Mat &A) {
-  const double d = (A * A.transpose()).determinant();
-  return std::sqrt(std::max(d, 0.0));
-}
+#include "numerics.hpp"
+using reactionless::pinv_and_prod;
+using reactionless::prod_sv;
+using reactionless::sqrt_det_gram;
 
 // singular.damped_pinv: variable damping near the smallest singular value.
 static Mat damped_pinv(const Mat &J, double sigma0, double lambda_max, double *lam_out, double *prod) {
@@ -691,8 +656,13 @@ static double floor_us(const PhaseSpec &spec, int steps) {
   return e.floor_us(steps);
 }
 
+namespace reactionless {
+void bind_spatial(nb::module_ &m);  // spatial.cpp: the general core's loop and its stages
+}
+
 NB_MODULE(_engine, m) {
-  m.doc() = "Compiled simulation loop of reactionless (see reactionless.fast)";
+  m.doc() = "Compiled simulation loop of reactionless (see reactionless.fast and reactionless.sim.compiled)";
+  reactionless::bind_spatial(m);
   nb::class_<PhaseSpec>(m, "PhaseSpec")
       .def(nb::init<>())
       .def_rw("bodies", &PhaseSpec::bodies)

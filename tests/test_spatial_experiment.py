@@ -36,7 +36,7 @@ def test_force_reaction_is_below_a_thousandth_of_the_baseline_and_the_tip_arrive
     assert max(a["peak_reaction"][c] for c in ("t1", "t2", "n")) < 1e-3 * b["peak_reaction_axis"]
     for s in (a, b):
         assert s["final_tip_error_m"] < 1e-3 and s["final_rotation_error_deg"] < 1.0
-    assert a["engine"] == "reference" and a["axis"] == "force"
+    assert a["engine"] == "fast" and a["axis"] == "force"
 
 
 def test_parquet_holds_the_log_to_the_last_bit(runs, tmp_path):

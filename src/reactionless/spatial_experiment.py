@@ -17,9 +17,10 @@ components. It is the air-floating experiment's protocol on any robot tree:
 **Inferred** (the paper's experiment is planar): the placement, the target
 (4 cm forward, 2 cm sideways, turned 20 deg: a short step on the ground), the
 axis ``force`` (the three force components; ``--axis`` changes it) and K on
-the rotation rows. The compiled engine runs planar robots only so far: a
-spatial run takes the Python loop (:mod:`reactionless.sim.phase`), whatever
-``simulation.engine`` says, and the summary says so.
+the rotation rows. ``simulation.engine = "fast"`` (the default) runs the
+compiled general loop (:mod:`reactionless.sim.compiled`) for the laws it has
+(``paper``, ``no-rns``) and the Python loop (:mod:`reactionless.sim.phase`)
+otherwise; the summary says which.
 """
 
 from __future__ import annotations
@@ -275,6 +276,9 @@ def run_spatial_experiment(config: SpatialExperimentConfig | None = None, **over
                              axis=cfg.control.axis, surface=np.eye(3), x_s=np.zeros(6), phi0=phi0,
                              phid0=np.zeros(tree.n_joints), task=cfg.task, duration=cfg.measure_time,
                              settings=rt.settings)
-        result = simulate_spatial_phase(phase)
+        from .sim import compiled
+
+        engine = "fast" if cfg.simulation.engine == "fast" and compiled.supports(phase) else "reference"
+        result = compiled.simulate_compiled(phase) if engine == "fast" else simulate_spatial_phase(phase)
         return SpatialExperimentResult(config=cfg, tree=tree, model=model, phase=result, swing=swing, target=(p1, R1),
-                                       reactionless=rt.controller.reactionless)
+                                       reactionless=rt.controller.reactionless, engine=engine)

@@ -1,0 +1,151 @@
+"""The compiled engine for the general core: :class:`~reactionless.sim.phase.SpatialPhase` in C++.
+
+:func:`engine_for` hands the C++ engine (``cpp/spatial.cpp``) the Pinocchio
+models that :mod:`reactionless.model.rooted` built, as their joints, placements
+and inertias (:func:`model_spec`), with the selection ``S``, the swing's
+parameters and the law's settings computed here in Python, once. The engine's
+stages (terms, fixed-grip ABA, desired pose, law, servo, RK4 step) are bound
+one by one and tested against their Python counterparts; its ``run`` returns
+the samples and a code, and :func:`simulate_compiled` words the outcome with the
+Python loop's own checks (:func:`~reactionless.simulation.rate_verdict`,
+:func:`~reactionless.simulation.posture_verdict`).
+
+Supported: the laws ``paper`` and ``no-rns`` (others run in Python), a swing
+of :class:`reactionless.plan.swing.SpatialSwing`, the rigid grip.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from ..control import NoReactionless, TaskPriorityRNS, axis_rows, wrench_selection
+from ..errors import ConfigError
+from ..model import rooted as R
+from ..plan.swing import SpatialSwing
+from ..simulation import Outcome, posture_verdict, rate_verdict
+from .phase import SpatialPhase, SpatialResult, SpatialSeries
+
+__all__ = ["model_spec", "engine_for", "supports", "simulate_compiled"]
+
+_CODES = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2, "JointModelPX": 3, "JointModelPY": 4,
+          "JointModelPZ": 5, "JointModelRevoluteUnaligned": 6, "JointModelPrismaticUnaligned": 7}
+
+
+def _engine_module():
+    try:
+        from .. import _engine
+    except ImportError as exc:
+        raise ConfigError(f"engine 'fast': the compiled engine is not built ({exc}); reinstall the package with "
+                          "`pip install .` or use --engine reference") from None
+    return _engine
+
+
+def model_spec(model: pin.Model, frames: list[int]):
+    """The C++ ``ModelSpec`` of a Pinocchio model: every joint and body, and the frames ``frames``."""
+    eng = _engine_module()
+    spec = eng.ModelSpec()
+    J = model.njoints - 1
+    codes, axes, rot, trans, mass, com, inert = [], np.zeros((J, 3)), np.zeros((J, 9)), np.zeros((J, 3)), [], \
+        np.zeros((J, 3)), np.zeros((J, 9))
+    for k, j in enumerate(range(1, model.njoints)):
+        name = model.joints[j].shortname()
+        if name not in _CODES:
+            raise ConfigError(f"engine 'fast': joint type {name} is not supported by the compiled engine")
+        codes.append(_CODES[name])
+        if _CODES[name] >= 6:
+            axes[k] = np.asarray(model.joints[j].extract().axis, dtype=float)
+        M = model.jointPlacements[j]
+        rot[k], trans[k] = M.rotation.reshape(9), M.translation
+        I = model.inertias[j]
+        mass.append(I.mass)
+        com[k], inert[k] = I.lever, I.inertia.reshape(9)
+    spec.parents = [int(model.parents[j]) for j in range(1, model.njoints)]
+    spec.codes = codes
+    spec.axes, spec.rotations, spec.translations = axes, rot, trans
+    spec.masses, spec.coms, spec.inertias = np.array(mass), com, inert
+    spec.frame_joints = [int(model.frames[f].parentJoint) for f in frames]
+    spec.frame_rotations = np.array([model.frames[f].placement.rotation.reshape(9) for f in frames]).reshape(-1, 9)
+    spec.frame_translations = np.array([model.frames[f].placement.translation for f in frames]).reshape(-1, 3)
+    return spec
+
+
+def supports(phase: SpatialPhase) -> bool:
+    """True if the compiled engine runs ``phase`` (a built-in law it has, a :class:`SpatialSwing`)."""
+    return type(phase.controller) in (TaskPriorityRNS, NoReactionless) and isinstance(phase.trajectory, SpatialSwing)
+
+
+def engine_for(phase: SpatialPhase):
+    """The C++ ``SpatialEngine`` for ``phase`` (its stages are callable one by one)."""
+    eng = _engine_module()
+    model = phase.model
+    n, nx = model.n, model.nx
+    data = model.create_data()
+    q_root = np.concatenate([np.asarray(phase.x_s, dtype=float), np.zeros(n)])
+    grip_pose = R.frame_pose(model, data, q_root, model.root)
+    fixed = R.build_rooted(model.tree, model.root, fixed=True, origin=grip_pose, planar=model.planar)
+    if not (np.array_equal(fixed.order, model.order) and np.array_equal(fixed.sign, model.sign)):
+        raise AssertionError("engine_for: the welded tree's joint order differs from the rooted one's")
+    J_root = R.frame_jacobian(model, data, q_root, model.root, full=True)[:, :nx]
+    rows = axis_rows(phase.axis, nx)
+    surface = np.asarray(phase.surface, dtype=float)
+    if model.planar:
+        T = np.zeros((3, 3))
+        T[:2, :2], T[2, 2] = surface[:2, :2].T, 1.0
+        S = rows @ T @ np.linalg.inv(J_root).T
+    else:
+        S = wrench_selection(rows, surface, J_root)
+    spec = eng.SpatialSpec()
+    spec.model = model_spec(model.model, [model.grip_frames[model.root], model.grip_frames[phase.tip]])
+    spec.fixed = model_spec(fixed.model, [])
+    spec.nx, spec.order, spec.sign, spec.planar = nx, [int(k) for k in model.order], model.sign.astype(float), \
+        bool(model.planar)
+    spec.rows = list(phase.rows)
+    spec.S, spec.surface = S.reshape(-1, nx), surface
+    spec.x_s, spec.phi0, spec.phid0 = (np.asarray(x, dtype=float) for x in (phase.x_s, phase.phi0, phase.phid0))
+    sw = phase.trajectory
+    e = sw.planar.ellipse
+    spec.a, spec.b, spec.psi, spec.rx, spec.ry, spec.theta1, spec.theta2 = e.a, e.b, e.psi, e.rx, e.ry, e.theta1, \
+        e.theta2
+    spec.traj_t0, spec.traj_duration = sw.planar.t0, sw.planar.duration
+    spec.origin, spec.basis, spec.R0 = sw.origin, sw.basis, sw.R0
+    spec.rotvec = pin.log3(sw.R0.T @ sw.R1)
+    law = phase.controller
+    spec.reactionless, spec.feedforward, spec.K = bool(law.reactionless), bool(law.feedforward), law.K
+    spec.kv, spec.km, spec.project = float(phase.servo.kv), float(phase.servo.km), bool(phase.servo.project)
+    st = phase.settings
+    spec.dt, spec.t0, spec.max_joint_rate, spec.min_w = st.dt, float(phase.t0), st.max_joint_rate, st.min_w
+    spec.N = int(round(phase.duration / st.dt))
+    limits = model.tree.joint_limits() if st.check_joint_limits else None
+    spec.limits = np.zeros((0, 2)) if limits is None else limits
+    return eng.SpatialEngine(spec)
+
+
+def simulate_compiled(phase: SpatialPhase) -> SpatialResult:
+    """Run ``phase`` on the compiled engine; the same result as :func:`reactionless.sim.phase.simulate_spatial_phase`."""
+    if not supports(phase):
+        raise ConfigError("engine 'fast': the compiled engine runs the laws 'paper' and 'no-rns' on a spatial swing")
+    out = engine_for(phase).run()
+    N = out.samples
+    series = SpatialSeries(
+        t=out.t[:N, 0].copy(), phi=out.phi[:N].copy(), phid=out.phid[:N].copy(), tau=out.tau[:N].copy(),
+        phid_d=out.phid_d[:N].copy(), reaction=out.reaction[:N].copy(), reaction_world=out.reaction_world[:N].copy(),
+        reaction_axis=out.reaction_axis[:N, 0].copy(), tip_position=out.tip_position[:N].copy(),
+        tip_rotation=out.tip_rotation[:N].reshape(N, 3, 3).copy(), desired_position=out.desired_position[:N].copy(),
+        desired_rotation=out.desired_rotation[:N].reshape(N, 3, 3).copy(), u=out.u[:N, 0].copy(),
+        v_m=out.v_m[:N, 0].copy(), w=out.w[:N, 0].copy())
+    outcome, reason = Outcome.COMPLETED, ""
+    if out.code == 1:  # the state stopped being finite before sample N
+        outcome, reason = Outcome.DIVERGED, f"non-finite state at t = {out.t[N, 0]:.3f} s"
+    elif out.code == 2:
+        outcome, reason = Outcome.DIVERGED, f"non-finite control at t = {out.t[N, 0]:.3f} s (w = {out.w[N, 0]:.3g})"
+    elif out.code == 3:  # a check failed at the last logged sample: word it with the Python loop's checks
+        s, st = series, phase.settings
+        limits = phase.model.tree.joint_limits() if st.check_joint_limits else None
+        verdict = (rate_verdict(s.t[-1], s.phid[-1], s.phid_d[-1], s.w[-1], st)
+                   or posture_verdict(s.t[-1], s.w[-1], s.phi[-1], limits, st))
+        if verdict is None:
+            raise AssertionError("compiled engine: a check failed that the Python checks do not see")
+        outcome, reason = verdict
+    return SpatialResult(outcome=outcome, reason=reason, series=series,
+                         t_end=float(series.t[-1]) if N else float(phase.t0))
