@@ -109,7 +109,6 @@ static void build_fixed(pin::Model &model, const std::vector<BodySpec> &bodies, 
 #include "numerics.hpp"
 using reactionless::pinv_and_prod;
 using reactionless::prod_sv;
-using reactionless::sqrt_det_gram;
 
 // singular.damped_pinv: variable damping near the smallest singular value.
 static Mat damped_pinv(const Mat &J, double sigma0, double lambda_max, double *lam_out, double *prod) {
@@ -314,7 +313,7 @@ class Engine {
     o.Hhat = sp.S * t.H_sm;
     reaction_null_space(o.Hhat, o.R, o.Hpinv);
     o.u = prod_sv(o.Hhat);
-    o.v = sqrt_det_gram(t.J_m);
+    o.v = prod_sv(t.J_m);  // as control._sqrt_det_gram: the product of the singular values
     const Mat &R = o.R;
     const Vec3 r = task_rate(x_d, xd_d, t);
     switch (sp.controller) {

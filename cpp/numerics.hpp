@@ -45,11 +45,5 @@ inline double prod_sv(const Mat &A) {
   return svd.singularValues().prod();
 }
 
-// sqrt(det(A A^T)) of a well-conditioned wide A (v = the tip's manipulability,
-// never near zero on a walk: ~0.05); same number as the product of singular values.
-inline double sqrt_det_gram(const Mat &A) {
-  const double d = (A * A.transpose()).determinant();
-  return std::sqrt(std::max(d, 0.0));
-}
 
 }  // namespace reactionless

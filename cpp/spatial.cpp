@@ -22,6 +22,7 @@
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 
+#include <chrono>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -390,6 +391,26 @@ class SpatialEngine {
     return out;
   }
 
+  // The floor: Pinocchio's own calls that one step needs (CRBA, bias, the tip Jacobian, four ABA of the held
+  // plant) and nothing else, in microseconds per step.
+  double floor_us(int steps) {
+    const Vec q = to_pin(full(sp.x_s, sp.phi0)), v = to_pin(full(Vec::Zero(nx), sp.phid0));
+    Vec qf(n), vf(n), tf = Vec::Constant(n, 1e-3);
+    for (int k = 0; k < n; ++k) {
+      qf[k] = sp.sign[k] * sp.phi0[sp.order[k]];
+      vf[k] = sp.sign[k] * sp.phid0[sp.order[k]];
+    }
+    const auto t0 = std::chrono::steady_clock::now();
+    for (int i = 0; i < steps; ++i) {
+      pin::crba(model, data, q, pin::Convention::LOCAL);
+      pin::nonLinearEffects(model, data, q, v);
+      pin::computeFrameJacobian(model, data, q, frames[1], pin::LOCAL_WORLD_ALIGNED, J6);
+      for (int s = 0; s < 4; ++s) pin::aba(fixed, fdata, qf, vf, tf, pin::Convention::LOCAL);
+    }
+    const double us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
+    return us / steps;
+  }
+
   SpatialSpec sp;
   pin::Model model, fixed;
   pin::Data data, data_root, fdata;
@@ -498,7 +519,9 @@ void bind_spatial(nb::module_ &m) {
       }, nb::arg("q"), nb::arg("v"), nb::arg("H_sm"), nb::arg("J_m"), nb::arg("error"), nb::arg("xd_d"),
            "Stage: (phidd, tau) of the servo after the law at (q, v).")
       .def("step", &SpatialEngine::step, nb::arg("y"), nb::arg("tau"), "Stage: one RK4 step of [phi, phid].")
-      .def("run", &SpatialEngine::run, "The whole phase.");
+      .def("run", &SpatialEngine::run, "The whole phase.")
+      .def("floor_us", &SpatialEngine::floor_us, nb::arg("steps"),
+           "Microseconds per step of Pinocchio's own calls for one step (the floor).");
 }
 
 }  // namespace reactionless

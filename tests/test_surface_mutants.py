@@ -73,11 +73,29 @@ def test_normal_just_above_the_sin_limit_is_accepted():
     assert s.height(0.14) == pytest.approx(0.025)
 
 
-@pytest.mark.parametrize("extension", [0.0, -0.1, -1e-300, math.inf, -math.inf, math.nan])
-def test_extension_must_be_positive_and_finite(extension):
-    """extension <= 0 (0 included) or non-finite is refused with a message naming it."""
+@pytest.mark.parametrize("extension", [0.0, -0.1, -1e-300])
+def test_extension_must_be_positive(extension):
+    """extension <= 0 (0 included) is refused with a message naming it."""
     with pytest.raises(ConfigError, match=r"^extension: must be positive, got "):
         PolylineSurface.from_tip_poses(**_good_args(extension=extension))
+
+
+@pytest.mark.parametrize("extension", [math.inf, -math.inf, math.nan, "0.5", None, True])
+def test_extension_must_be_a_finite_number(extension):
+    """Not a finite number (a string, None, a bool, inf, nan): one ConfigError naming extension."""
+    with pytest.raises(ConfigError, match=r"^extension: expected a (finite )?number, got "):
+        PolylineSurface.from_tip_poses(**_good_args(extension=extension))
+
+
+@pytest.mark.parametrize("field", ["start_normal_angle", "target_normal_angle"])
+def test_a_normal_angle_that_is_not_a_number_names_its_field(field):
+    with pytest.raises(ConfigError, match=rf"^{field}: expected a number, got 'up'"):
+        PolylineSurface.from_tip_poses(**_good_args(**{field: "up"}))
+
+
+def test_flat_refuses_a_height_that_is_not_finite_naming_y0():
+    with pytest.raises(ConfigError, match=r"^y0: expected a finite number"):
+        PolylineSurface.flat(math.nan)
 
 
 @pytest.mark.parametrize(

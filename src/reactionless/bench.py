@@ -35,7 +35,7 @@ from .robot import preset
 from .simulation import SimSettings, simulate_phase
 from .surface import generate_terrain
 
-__all__ = ["run_bench"]
+__all__ = ["run_bench", "run_general_bench", "general_case"]
 
 
 def _swing_case():
@@ -77,12 +77,88 @@ def machine() -> dict[str, Any]:
     return info
 
 
+def general_case(name: str):
+    """A swing of preset ``name`` on the general core (8 s at 1 kHz), as a :class:`~reactionless.sim.phase.SpatialPhase`.
+
+    A spatial robot: the spatial experiment's swing. A planar one: the
+    air-floating experiment's swing (its paper settings), the tree rooted at
+    gripper ``a`` with a planar root.
+    """
+    import math
+
+    import pinocchio as pin
+
+    from .model import load_tree
+    from .model import rooted as R
+
+    tree = load_tree(name)
+    if not tree.planar:
+        from .spatial_experiment import SpatialExperimentConfig, spatial_experiment_phase
+
+        return spatial_experiment_phase(SpatialExperimentConfig(robot=name, control_time=8.0, measure_time=8.0))[0]
+    from .config import build_runtime
+    from .experiment import ExperimentConfig, plan_experiment
+    from .plan.swing import SpatialSwing
+    from .sim.phase import SpatialPhase, planar_surface
+
+    cfg = ExperimentConfig(robot=name, control_time=8.0, measure_time=8.0)
+    robot, chain, q0, start, target, surface, trajectory = plan_experiment(cfg)
+    rt = build_runtime(cfg)
+    swing = SpatialSwing(planar=trajectory, origin=np.zeros(3), basis=np.eye(3),
+                         R0=pin.utils.rotate("z", trajectory.gamma0), R1=pin.utils.rotate("z", trajectory.gamma_f))
+    return SpatialPhase(model=R.build_rooted(tree, "a"), tip="b", trajectory=swing, controller=rt.controller,
+                        servo=rt.servo, axis=cfg.control.axis, surface=planar_surface(math.radians(cfg.support_tangent_deg)),
+                        x_s=np.array([q0[0], q0[1], q0[2] + math.pi]), phi0=q0[3:], phid0=np.zeros(robot.n_joints),
+                        duration=8.0, settings=rt.settings)
+
+
+def run_general_bench(name: str, *, repeats: int = 5, log=print) -> dict[str, Any]:
+    """``us_per_step`` {reference, fast, floor} of preset ``name`` on the general core's engines."""
+    import dataclasses
+
+    from .sim.compiled import engine_for, simulate_compiled
+    from .sim.phase import simulate_spatial_phase
+
+    phase = general_case(name)
+    short = dataclasses.replace(phase, duration=1.0)
+    with single_threaded():
+        ref, fst, floor = [], [], []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            res = simulate_spatial_phase(short)
+            ref.append((time.perf_counter() - t0) / len(res.series) * 1e6)
+        log(f"{name} reference: {statistics.median(ref):.1f} us/step (median of {repeats} x 1000 steps)")
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            res = simulate_compiled(phase)
+            fst.append((time.perf_counter() - t0) / len(res.series) * 1e6)
+        log(f"{name} fast:      {statistics.median(fst):.2f} us/step (median of {repeats} x {len(res.series)} steps)")
+        engine = engine_for(phase)
+        floor = [engine.floor_us(5000) for _ in range(repeats)]
+        log(f"{name} floor:     {statistics.median(floor):.2f} us/step (Pinocchio calls only)")
+    return {
+        "robot": name, "engine": "general core (reactionless.sim)",
+        "us_per_step": {"reference": statistics.median(ref), "fast": statistics.median(fst),
+                        "floor": statistics.median(floor)},
+        "samples_us_per_step": {"reference": ref, "fast": fst, "floor": floor},
+        "ratios": {"reference_over_fast": statistics.median(ref) / statistics.median(fst),
+                   "fast_over_floor": statistics.median(fst) / statistics.median(floor)},
+        "machine": machine(),
+    }
+
+
 def run_bench(*, repeats: int = 5, runs: int = 50, studies: bool = True, workers: int | None = None,
-              log=print) -> dict[str, Any]:
-    """Run the benchmark; returns the JSON-ready result."""
+              log=print, robot: str | None = None) -> dict[str, Any]:
+    """Run the benchmark; returns the JSON-ready result.
+
+    ``robot`` None or ``planar-6dof``: the planar engines on the walk's swing (and the
+    studies); any other preset: :func:`run_general_bench`.
+    """
     from . import fast
 
     fast.require()
+    if robot not in (None, "planar-6dof"):
+        return run_general_bench(robot, repeats=repeats, log=log)
     chain, kwargs = _swing_case()
     ref = _time_engine(chain, kwargs, "reference", 1.0, repeats)
     log(f"reference: {statistics.median(ref):.1f} us/step (median of {repeats} x 1000 steps)")

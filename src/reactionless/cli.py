@@ -179,7 +179,12 @@ def _bench(args: argparse.Namespace) -> int:
 
     if args.repeats < 1 or args.runs < 1:
         raise ReactionlessError("--repeats and --runs must be >= 1")
-    result = run_bench(repeats=args.repeats, runs=args.runs, studies=not args.no_studies, workers=args.workers)
+    if args.robot is not None:
+        from .model import load_tree
+
+        load_tree(args.robot)  # a bad name or file: one line, exit 2
+    result = run_bench(repeats=args.repeats, runs=args.runs, studies=not args.no_studies, workers=args.workers,
+                       robot=args.robot)
     if args.json:
         write_json(result, args.json)
         print(f"bench: wrote {args.json}")
@@ -275,6 +280,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--runs", type=int, default=50, help="terrains per study (default: %(default)s)")
     p.add_argument("--no-studies", action="store_true", help="skip the two 50-terrain studies")
     p.add_argument("--workers", type=int, help="Dask worker processes for the studies (default: one per CPU)")
+    p.add_argument("--robot", metavar="NAME|FILE", help="any other preset than planar-6dof: its experiment swing on "
+                   "the general core's engines (no studies)")
     p.set_defaults(func=_bench)
 
     p = sub.add_parser("compare", help="every controller, both axes, the same terrains (singularity study)")

@@ -55,7 +55,7 @@ from .simulation import Outcome, PhaseResult, TimeSeries, simulate_phase
 from .surface import PolylineSurface
 from .trajectory import SwingTrajectory, plan_swing
 
-__all__ = ["ExperimentConfig", "ExperimentResult", "run_experiment", "load_experiment_config"]
+__all__ = ["ExperimentConfig", "ExperimentResult", "run_experiment", "plan_experiment", "load_experiment_config"]
 
 
 @dataclass(frozen=True)
@@ -193,24 +193,12 @@ class ExperimentResult:
         return out
 
 
-def run_experiment(config: ExperimentConfig | None = None, **overrides) -> ExperimentResult:
-    """Run the air-floating experiment.
+def plan_experiment(cfg: ExperimentConfig):
+    """The experiment before it runs: ``(robot, chain, q0, start, target, surface, trajectory)``.
 
-    Parameters
-    ----------
-    config : ExperimentConfig, optional
-        Defaults to the paper's settings.
-    **overrides
-        Fields of :class:`ExperimentConfig` to replace.
-
-    Returns
-    -------
-    ExperimentResult
+    Places the robot, checks that the target is in reach, and plans the swing.
     """
     with single_threaded():
-        cfg = config or ExperimentConfig()
-        if overrides:
-            cfg = cfg.replace(**overrides)
         robot = resolve_robot(cfg.robot)
         chain = dyn.build_chain(robot, root="a", gripping=True)
         data = chain.create_data()
@@ -243,6 +231,28 @@ def run_experiment(config: ExperimentConfig | None = None, **overrides) -> Exper
             duration=cfg.control_time, surface=surface, eps0=math.radians(tcfg.eps0_deg),
             epsd=math.radians(tcfg.epsd_deg), clearance=tcfg.clearance,
         )
+        return robot, chain, q0, start, target, surface, trajectory
+
+
+def run_experiment(config: ExperimentConfig | None = None, **overrides) -> ExperimentResult:
+    """Run the air-floating experiment.
+
+    Parameters
+    ----------
+    config : ExperimentConfig, optional
+        Defaults to the paper's settings.
+    **overrides
+        Fields of :class:`ExperimentConfig` to replace.
+
+    Returns
+    -------
+    ExperimentResult
+    """
+    with single_threaded():
+        cfg = config or ExperimentConfig()
+        if overrides:
+            cfg = cfg.replace(**overrides)
+        robot, chain, q0, start, target, surface, trajectory = plan_experiment(cfg)
         rt = build_runtime(cfg)
         phase = simulate_phase(
             chain, q0=q0, v0=np.zeros(chain.nv), trajectory=trajectory, controller=rt.controller, servo=rt.servo,

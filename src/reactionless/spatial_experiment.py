@@ -45,7 +45,7 @@ from .model.tree import RobotTree
 from .plan.swing import SpatialSwing, plan_spatial_swing
 from .sim.phase import SpatialPhase, SpatialResult, simulate_spatial_phase
 
-__all__ = ["SpatialExperimentConfig", "SpatialExperimentResult", "run_spatial_experiment",
+__all__ = ["SpatialExperimentConfig", "SpatialExperimentResult", "run_spatial_experiment", "spatial_experiment_phase",
            "load_spatial_experiment_config", "COMPONENTS"]
 
 COMPONENTS = ("t1", "t2", "n", "m1", "m2", "mn")
@@ -240,6 +240,18 @@ def run_spatial_experiment(config: SpatialExperimentConfig | None = None, **over
         cfg = config or SpatialExperimentConfig()
         if overrides:
             cfg = cfg.replace(**overrides)
+        phase, tree, model, swing, target, rt = spatial_experiment_phase(cfg)
+        from .sim import compiled
+
+        engine = "fast" if cfg.simulation.engine == "fast" and compiled.supports(phase) else "reference"
+        result = compiled.simulate_compiled(phase) if engine == "fast" else simulate_spatial_phase(phase)
+        return SpatialExperimentResult(config=cfg, tree=tree, model=model, phase=result, swing=swing, target=target,
+                                       reactionless=rt.controller.reactionless, engine=engine)
+
+
+def spatial_experiment_phase(cfg: SpatialExperimentConfig):
+    """The experiment's swing, planned and ready to simulate: ``(phase, tree, model, swing, target, runtime)``."""
+    with single_threaded():
         tree = load_tree(cfg.robot)
         if tree.planar:
             raise ConfigError(f"robot {tree.name!r} is planar: `reactionless experiment` runs the planar experiment")
@@ -276,9 +288,4 @@ def run_spatial_experiment(config: SpatialExperimentConfig | None = None, **over
                              axis=cfg.control.axis, surface=np.eye(3), x_s=np.zeros(6), phi0=phi0,
                              phid0=np.zeros(tree.n_joints), task=cfg.task, duration=cfg.measure_time,
                              settings=rt.settings)
-        from .sim import compiled
-
-        engine = "fast" if cfg.simulation.engine == "fast" and compiled.supports(phase) else "reference"
-        result = compiled.simulate_compiled(phase) if engine == "fast" else simulate_spatial_phase(phase)
-        return SpatialExperimentResult(config=cfg, tree=tree, model=model, phase=result, swing=swing, target=(p1, R1),
-                                       reactionless=rt.controller.reactionless, engine=engine)
+        return phase, tree, model, swing, (p1, R1), rt

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from reactionless.checks import check_number
 from reactionless.errors import ConfigError
 
 __all__ = [
@@ -180,6 +181,7 @@ class PolylineSurface:
     @classmethod
     def flat(cls, y0: float = 0.0, *, x_range: tuple[float, float] = (-1.0, 1.0)) -> "PolylineSurface":
         """Horizontal floor ``y = y0`` (two vertices spanning ``x_range``)."""
+        y0 = check_number(y0, "y0")
         x_lo, x_hi = (float(v) for v in x_range)
         if not x_hi > x_lo:
             raise ConfigError(f"x_range: need x_range[1] > x_range[0], got {x_range}")
@@ -199,14 +201,14 @@ class PolylineSurface:
 
         Each tip sits on a line perpendicular to its outward normal (normal
         angle measured from +X, e.g. ``pi/2`` for a horizontal floor; the
-        normal must point upwards, ``sin(angle) > 0``). The surface consists
+        normal must point upwards, ``sin(angle) > 1e-12``). The surface consists
         of the start line and the target line joined at their intersection,
         each extended ``extension`` metres in X beyond its point.
 
         Parameters
         ----------
         start_xy, target_xy : array_like, shape (2,)
-            Tip positions [m]; their X coordinates must differ.
+            Tip positions [m]; their X coordinates must differ (by 1e-12 m at least).
         start_normal_angle, target_normal_angle : float
             Outward normal directions [rad].
         extension : float, optional
@@ -228,11 +230,13 @@ class PolylineSurface:
         """
         p0 = _as_point(start_xy, "start_xy")
         p1 = _as_point(target_xy, "target_xy")
-        n0, n1 = float(start_normal_angle), float(target_normal_angle)
+        n0 = check_number(start_normal_angle, "start_normal_angle")
+        n1 = check_number(target_normal_angle, "target_normal_angle")
         for name, ang in (("start_normal_angle", n0), ("target_normal_angle", n1)):
-            if not math.isfinite(ang) or math.sin(ang) <= 1e-12:
-                raise ConfigError(f"{name}: outward normal must point upwards (sin > 0), got {ang!r}")
-        if not (math.isfinite(extension) and extension > 0.0):
+            if math.sin(ang) <= 1e-12:
+                raise ConfigError(f"{name}: outward normal must point upwards (sin > 1e-12), got {ang!r}")
+        extension = check_number(extension, "extension")
+        if not extension > 0.0:
             raise ConfigError(f"extension: must be positive, got {extension!r}")
         s0 = -math.cos(n0) / math.sin(n0)
         s1 = -math.cos(n1) / math.sin(n1)
