@@ -159,3 +159,57 @@ def test_rigid_grip_reaction_against_rnea_on_the_free_floating_model():
     J_root = R.frame_jacobian(rm, data, q, "a", full=True)[:, :6]
     W = np.linalg.solve(J_root.T, F)
     np.testing.assert_allclose(s.reaction_world[k], W, atol=1e-9 * np.abs(W).max())
+
+
+def test_general_loop_spring_grip_equals_the_planar_reference_loop():
+    """The walk's first swing (planar-6dof, spring-damper grip, normal axis), 1 s: general = planar core."""
+    from reactionless.bench import _swing_case
+    from reactionless.simulation import simulate_phase
+
+    chain, kw = _swing_case()
+    ref = simulate_phase(chain, duration=1.0, engine="reference", **kw)
+    q0 = kw["q0"]
+    phase = SpatialPhase(model=R.build_rooted(tree_from_planar(chain.robot), "a"), tip="b",
+                         trajectory=PlanarSwing(kw["trajectory"]), controller=kw["controller"], servo=kw["servo"],
+                         axis=kw["axis"], surface=planar_surface(kw["tangent_angle"]),
+                         x_s=np.r_[q0[:2], q0[2] + math.pi], phi0=q0[3:], phid0=np.zeros(6), duration=1.0,
+                         settings=kw["settings"], grip=kw["grip"])
+    got = simulate_spatial_phase(phase)
+    s = ref.series
+    assert got.outcome == ref.outcome and len(got.series) == len(s) == 1001
+    np.testing.assert_allclose(got.series.phi, s.q[:, 3:], atol=1e-11)
+    np.testing.assert_allclose(got.series.x_s[:, :2], s.q[:, :2], atol=1e-15)
+    np.testing.assert_allclose(got.series.x_s[:, 2] - math.pi, s.q[:, 2], atol=1e-11)
+    np.testing.assert_allclose(got.series.tau, s.tau, atol=1e-11)
+    np.testing.assert_allclose(got.series.reaction, s.reaction_rigid, atol=1e-10)
+    # the spring's moment is k_p = 3000 times a root angle that differs by rounding (theta vs theta + pi)
+    np.testing.assert_allclose(got.series.reaction_spring, s.reaction_spring, atol=1e-8)
+    np.testing.assert_allclose(got.series.reaction_axis, s.reaction_axis, atol=1e-12)
+
+
+def test_spatial_spring_grip_obeys_newton():
+    """Dual arm on the spring-damper: the robot's momentum changes at the rate of the spring's force (world)."""
+    from reactionless.reaction import SpringDamperGrip
+
+    # without reactionless control, so that the spring force (~1e-3 N) stands well above the
+    # integrator's error in the momentum (with it, the force is ~1e-8 N: RK4's own error shows)
+    phase, _ = _dual_arm_phase(NoReactionless(K=np.full(6, 2.0)), duration=0.4)
+    phase = dataclasses.replace(phase, grip=SpringDamperGrip())
+    res = simulate_spatial_phase(phase)
+    assert res.outcome.value == "completed"
+    s, rm = res.series, phase.model
+    data = rm.create_data()
+    assert 0 < np.abs(s.x_s).max() < 1e-4  # the gripper floats, a little (10 um)
+    dt = phase.settings.dt
+    kp = kc = 3000.0
+    for k in (100, 250, 380):
+        def momentum(i):
+            return R.centroidal_momentum(rm, data, np.concatenate([s.x_s[i], s.phi[i]]),
+                                         np.concatenate([s.xd_s[i], s.phid[i]]))[:3]
+        # over one step (torque held, so the motion is smooth in it): the change of momentum is the
+        # spring force integrated, the trapezoid of its two ends to O(dt^3)
+        dP = (momentum(k + 1) - momentum(k)) / dt
+        F_gen = -kp * 0.5 * (s.x_s[k] + s.x_s[k + 1]) - kc * 0.5 * (s.xd_s[k] + s.xd_s[k + 1])
+        F_world = DOWN.rotation @ F_gen[:3]  # the root's prismatic coordinates run along the anchor frame's axes
+        assert np.abs(F_world).max() > 1e-6
+        np.testing.assert_allclose(dP, F_world, atol=1e-4 * np.abs(F_world).max())  # trapezoid: O(dt^2)

@@ -23,6 +23,7 @@ from ..control import NoReactionless, TaskPriorityRNS, axis_rows, wrench_selecti
 from ..errors import ConfigError
 from ..model import rooted as R
 from ..plan.swing import SpatialSwing
+from ..reaction import RigidGrip
 from ..simulation import Outcome, posture_verdict, rate_verdict
 from .phase import SpatialPhase, SpatialResult, SpatialSeries
 
@@ -72,7 +73,8 @@ def model_spec(model: pin.Model, frames: list[int]):
 
 def supports(phase: SpatialPhase) -> bool:
     """True if the compiled engine runs ``phase`` (a built-in law it has, a :class:`SpatialSwing`)."""
-    return type(phase.controller) in (TaskPriorityRNS, NoReactionless) and isinstance(phase.trajectory, SpatialSwing)
+    return (type(phase.controller) in (TaskPriorityRNS, NoReactionless) and isinstance(phase.trajectory, SpatialSwing)
+            and isinstance(phase.grip, RigidGrip) and not phase.settings.grip_limits.limited)
 
 
 def engine_for(phase: SpatialPhase):
@@ -124,12 +126,15 @@ def engine_for(phase: SpatialPhase):
 def simulate_compiled(phase: SpatialPhase) -> SpatialResult:
     """Run ``phase`` on the compiled engine; the same result as :func:`reactionless.sim.phase.simulate_spatial_phase`."""
     if not supports(phase):
-        raise ConfigError("engine 'fast': the compiled engine runs the laws 'paper' and 'no-rns' on a spatial swing")
+        raise ConfigError("engine 'fast': the compiled engine runs the laws 'paper' and 'no-rns' on a spatial swing, "
+                          "the gripper held rigidly, no grip limit")
     out = engine_for(phase).run()
     N = out.samples
     series = SpatialSeries(
         t=out.t[:N, 0].copy(), phi=out.phi[:N].copy(), phid=out.phid[:N].copy(), tau=out.tau[:N].copy(),
-        phid_d=out.phid_d[:N].copy(), reaction=out.reaction[:N].copy(), reaction_world=out.reaction_world[:N].copy(),
+        phid_d=out.phid_d[:N].copy(), x_s=np.tile(np.asarray(phase.x_s, dtype=float), (N, 1)),
+        xd_s=np.zeros((N, phase.model.nx)), reaction=out.reaction[:N].copy(),
+        reaction_spring=np.zeros((N, phase.model.nx)), reaction_world=out.reaction_world[:N].copy(),
         reaction_axis=out.reaction_axis[:N, 0].copy(), tip_position=out.tip_position[:N].copy(),
         tip_rotation=out.tip_rotation[:N].reshape(N, 3, 3).copy(), desired_position=out.desired_position[:N].copy(),
         desired_rotation=out.desired_rotation[:N].reshape(N, 3, 3).copy(), u=out.u[:N, 0].copy(),

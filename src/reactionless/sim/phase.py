@@ -21,8 +21,10 @@ point ``W = J_root^-T F`` and into the surface frame (t1, t2, n, m1, m2, mn;
 in the plane t, n, m). ``S`` selects the reactionless components of that same
 wrench (:func:`reactionless.control.wrench_selection`).
 
-So far the supporting gripper is held rigidly here (the experiment's grip);
-the spring-damper of eq. 24 is the planar loop's.
+The supporting gripper is held rigidly (the experiment's grip: the joints
+alone are integrated, ABA on the tree welded at the grip) or floats on the
+spring-damper of eq. 24 (the whole tree is integrated, ABA with the spring's
+generalised force on the root), as in the planar loop.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ from .._threads import single_threaded
 from ..control import ComputedTorqueServo, ControlInput, Controller, axis_rows, pose_error, wrench_selection
 from ..errors import ConfigError, SimulationError
 from ..model import rooted as R
+from ..reaction import RigidGrip, SpringDamperGrip
 from ..simulation import Outcome, SimSettings, posture_verdict, rate_verdict, rk4_step
 
 __all__ = ["SpatialPhase", "SpatialSeries", "SpatialResult", "simulate_spatial_phase", "TASKS", "PlanarSwing",
@@ -74,6 +77,13 @@ class SpatialPhase:
         The tip task in space; a planar robot always has the planar one.
     duration, t0, settings
         Simulated time [s], start time [s], integrator and checks.
+    grip : RigidGrip or SpringDamperGrip
+        Held rigidly (``x_s`` fixed), or on the spring-damper of eq. 24 acting
+        on each root coordinate: ``F_s = -k_p (x_s - anchor) - k_c xd_s`` (in
+        space the same ``k_p``, ``k_c`` on all six, **inferred**: the paper's
+        eq. 24 is planar).
+    xd_s0, anchor : (nx,), optional
+        The spring plant's initial root rates (default 0) and anchor (default ``x_s``).
     """
 
     model: R.RootedModel
@@ -90,6 +100,9 @@ class SpatialPhase:
     duration: float = 1.0
     t0: float = 0.0
     settings: SimSettings = field(default_factory=SimSettings)
+    grip: RigidGrip | SpringDamperGrip = field(default_factory=RigidGrip)
+    xd_s0: np.ndarray | None = None
+    anchor: np.ndarray | None = None
 
     @property
     def rows(self) -> tuple[int, ...]:
@@ -105,7 +118,10 @@ class SpatialSeries:
     phid: np.ndarray
     tau: np.ndarray
     phid_d: np.ndarray
+    x_s: np.ndarray  # (N, nx) the supporting gripper's root coordinates
+    xd_s: np.ndarray  # (N, nx) and their rates
     reaction: np.ndarray  # (N, nx) rigid-grip reaction, surface components
+    reaction_spring: np.ndarray  # (N, nx) the spring-damper's force (zero for a rigid grip), surface components
     reaction_world: np.ndarray  # (N, 6) the same as a world wrench at the grip point (force, moment)
     reaction_axis: np.ndarray  # (N,) |S F|: the reactionless components
     tip_position: np.ndarray  # (N, 3)
@@ -119,7 +135,8 @@ class SpatialSeries:
     @classmethod
     def empty(cls, N: int, n: int, nx: int) -> "SpatialSeries":
         z = np.zeros
-        return cls(t=z(N), phi=z((N, n)), phid=z((N, n)), tau=z((N, n)), phid_d=z((N, n)), reaction=z((N, nx)),
+        return cls(t=z(N), phi=z((N, n)), phid=z((N, n)), tau=z((N, n)), phid_d=z((N, n)), x_s=z((N, nx)),
+                   xd_s=z((N, nx)), reaction=z((N, nx)), reaction_spring=z((N, nx)),
                    reaction_world=z((N, 6)), reaction_axis=z(N), tip_position=z((N, 3)), tip_rotation=z((N, 3, 3)),
                    desired_position=z((N, 3)), desired_rotation=z((N, 3, 3)), u=z(N), v_m=z(N), w=z(N))
 
@@ -187,6 +204,14 @@ def simulate_spatial_phase(phase: SpatialPhase) -> SpatialResult:
         return _simulate(phase)
 
 
+def _spring_gains(grip: SpringDamperGrip, nx: int) -> tuple[np.ndarray, np.ndarray]:
+    if nx == 3:
+        return grip.kp, grip.kc
+    if np.ptp(grip.kp) or np.ptp(grip.kc):
+        raise ConfigError("grip: in space the spring-damper takes one k_p and one k_c for all six root coordinates")
+    return np.full(6, grip.kp[0]), np.full(6, grip.kc[0])
+
+
 def _simulate(phase: SpatialPhase) -> SpatialResult:
     model = phase.model
     if not model.gripping or model.nx == 0:
@@ -195,20 +220,34 @@ def _simulate(phase: SpatialPhase) -> SpatialResult:
         raise ConfigError(f"tip: {phase.tip!r} is not a swinging gripper of this model (tips: {', '.join(model.tips)})")
     if phase.task not in ("pose", "position"):
         raise ConfigError(f"task: expected 'pose' or 'position', got {phase.task!r}")
-    n, nx = model.n, model.nx
+    if not isinstance(phase.grip, (RigidGrip, SpringDamperGrip)):
+        raise ConfigError(f"grip: expected RigidGrip or SpringDamperGrip, got {type(phase.grip).__name__}")
+    n, nx, nv = model.n, model.nx, model.nv
+    spring = isinstance(phase.grip, SpringDamperGrip)
     x_s = np.asarray(phase.x_s, dtype=float)
+    xd_s = np.zeros(nx) if phase.xd_s0 is None else np.asarray(phase.xd_s0, dtype=float)
+    anchor = x_s.copy() if phase.anchor is None else np.asarray(phase.anchor, dtype=float)
     phi, phid = np.array(phase.phi0, dtype=float), np.array(phase.phid0, dtype=float)
-    if x_s.shape != (nx,) or phi.shape != (n,) or phid.shape != (n,):
-        raise SimulationError(f"initial state: expected x_s of size {nx} and phi, phid of size {n}")
-    if not (np.all(np.isfinite(x_s)) and np.all(np.isfinite(phi)) and np.all(np.isfinite(phid))):
+    if x_s.shape != (nx,) or xd_s.shape != (nx,) or anchor.shape != (nx,) or phi.shape != (n,) or phid.shape != (n,):
+        raise SimulationError(f"initial state: expected x_s, xd_s0, anchor of size {nx} and phi, phid of size {n}")
+    if not all(np.all(np.isfinite(a)) for a in (x_s, xd_s, anchor, phi, phid)):
         raise SimulationError("initial state: not finite")
+    if not spring and np.any(xd_s != 0.0):
+        raise SimulationError("initial state: a rigidly held gripper cannot move (xd_s0 must be 0)")
     settings, dt = phase.settings, phase.settings.dt
-    data, data_eval = model.create_data(), model.create_data()
+    glim = settings.grip_limits
+    if glim.limited and not model.planar:
+        raise ConfigError("grip limits: the spatial loop checks no grip limit yet")
+    data, data_eval, data_plant = model.create_data(), model.create_data(), model.create_data()
     q_root = np.concatenate([x_s, np.zeros(n)])
     J_root = _root_jacobian(model, data, q_root)
-    grip_pose = R.frame_pose(model, data, q_root, model.root)
-    fixed = R.build_rooted(model.tree, model.root, fixed=True, origin=grip_pose, planar=model.planar)
-    fdata = fixed.create_data()
+    fixed = fdata = None
+    if not spring:
+        grip_pose = R.frame_pose(model, data, q_root, model.root)
+        fixed = R.build_rooted(model.tree, model.root, fixed=True, origin=grip_pose, planar=model.planar)
+        fdata = fixed.create_data()
+    else:
+        kp, kc = _spring_gains(phase.grip, nx)
     rows6 = axis_rows(phase.axis, nx)
     surface = np.asarray(phase.surface, dtype=float)
     if model.planar:
@@ -222,21 +261,37 @@ def _simulate(phase: SpatialPhase) -> SpatialResult:
     N = int(round(phase.duration / dt))
     log = SpatialSeries.empty(N + 1, n, nx)
     outcome, reason, k_logged = Outcome.COMPLETED, "", 0
-    y = np.concatenate([phi, phid])
+    min_margin = 1.0
+    # the plant's state: [phi, phid] held, or [x_s, phi, xd_s, phid] on the spring
+    y = np.concatenate([x_s, phi, xd_s, phid]) if spring else np.concatenate([phi, phid])
 
-    def accel(tau):
-        def f(y):
-            return np.concatenate([y[n:], R.forward_dynamics(fixed, fdata, y[:n], y[n:], tau)])
+    def split(y):
+        if spring:
+            return y[:nx], y[nx:nv], y[nv:nv + nx], y[nv + nx:]
+        return x_s, y[:n], np.zeros(nx), y[n:]
+
+    def spring_force(xs, xsd):
+        return -kp * (xs - anchor) - kc * xsd
+
+    def derivative(tau):
+        if spring:
+            def f(y):
+                q, v = y[:nv], y[nv:]
+                return np.concatenate([v, R.forward_dynamics(model, data_plant, q, v, tau,
+                                                             spring_force(q[:nx], v[:nx]))])
+        else:
+            def f(y):
+                return np.concatenate([y[n:], R.forward_dynamics(fixed, fdata, y[:n], y[n:], tau)])
         return f
 
     for k in range(N + 1):
         t = phase.t0 + k * dt
-        phi, phid = y[:n], y[n:]
-        if not (np.all(np.isfinite(phi)) and np.all(np.isfinite(phid))):
+        xs, phi, xsd, phid = split(y)
+        if not np.all(np.isfinite(y)):
             outcome, reason = Outcome.DIVERGED, f"non-finite state at t = {t:.3f} s"
             break
-        q = np.concatenate([x_s, phi])
-        v = np.concatenate([np.zeros(nx), phid])
+        q = np.concatenate([xs, phi])
+        v = np.concatenate([xsd, phid])
         terms = R.compute_terms(model, data, q, v, phase.tip)
         J_m = terms.J_m if model.planar else terms.J_m[rows]  # a planar model's Jacobians keep the planar rows
         p_d, R_d = phase.trajectory.desired(t)
@@ -254,29 +309,47 @@ def _simulate(phase: SpatialPhase) -> SpatialResult:
         inp = ControlInput(terms=law_terms, S=S, x_d=None, xd_d=twist_d[rows], phid=phid, t=t, evaluate=evaluate,
                            error=e)
         out = phase.controller(inp)
+        F_s = spring_force(xs, xsd) if spring else None
         phidd_c = phase.servo.acceleration(inp, out, reactionless=phase.controller.reactionless)
-        tau = phase.servo.torque(law_terms, phidd_c, None)
+        tau = phase.servo.torque(law_terms, phidd_c, F_s)
         if not (np.all(np.isfinite(tau)) and np.all(np.isfinite(out.phid_d))):
             outcome, reason = Outcome.DIVERGED, f"non-finite control at t = {t:.3f} s (w = {out.w:.3g})"
             break
-        phidd = R.forward_dynamics(fixed, fdata, phi, phid, tau)
+        if spring:
+            phidd = R.forward_dynamics(model, data_plant, q, v, tau, F_s)[nx:]
+        else:
+            phidd = R.forward_dynamics(fixed, fdata, phi, phid, tau)
         F = terms.H_sm @ phidd + terms.c_s
         W = _world_wrench(model, J_root, F)
         log.t[k], log.phi[k], log.phid[k], log.tau[k], log.phid_d[k] = t, phi, phid, tau, out.phid_d
+        log.x_s[k], log.xd_s[k] = xs, xsd
         log.reaction[k] = surface_components(model, surface, W)
+        if spring:
+            log.reaction_spring[k] = surface_components(model, surface, _world_wrench(model, J_root, F_s))
         log.reaction_world[k] = W
         log.reaction_axis[k] = np.linalg.norm(S @ F) if S.shape[0] else 0.0
         log.tip_position[k], log.tip_rotation[k] = terms.tip.translation, terms.tip.rotation
         log.desired_position[k], log.desired_rotation[k] = p_d, R_d
         log.u[k], log.v_m[k], log.w[k] = out.u, out.v, out.w
         k_logged = k + 1
-        verdict = rate_verdict(t, phid, out.phid_d, out.w, settings) or posture_verdict(t, out.w, phi, limits, settings)
+        verdict = rate_verdict(t, phid, out.phid_d, out.w, settings)
+        if verdict:
+            outcome, reason = verdict
+            break
+        if glim.limited:
+            F_grip = log.reaction_spring[k] if spring else log.reaction[k]
+            min_margin = min(min_margin, glim.margin(F_grip))
+            why = glim.exceeded(F_grip)
+            if why:
+                outcome, reason = Outcome.DETACHED, f"{why} at t = {t:.3f} s"
+                break
+        verdict = posture_verdict(t, out.w, phi, limits, settings)
         if verdict:
             outcome, reason = verdict
             break
         if k == N:
             break
-        y = rk4_step(accel(tau), y, dt)
+        y = rk4_step(derivative(tau), y, dt)
     series = log.truncated(k_logged)
     return SpatialResult(outcome=outcome, reason=reason, series=series,
                          t_end=float(series.t[-1]) if k_logged else phase.t0)
