@@ -165,7 +165,8 @@ def _cli(*args, cwd=None):
         (["experiment", "--config", "/nonexistent/x.toml"], "not found"),
         (["experiment", "--robot", "/nonexistent/robot.toml"], "robot"),
         (["experiment", "--bogus-flag"], "unrecognized"),
-        (["walk", "--axis", "sideways"], "invalid choice"),
+        (["walk", "--axis", "sideways"], "unknown reactionless axis 'sideways'"),
+        (["walk", "--robot", "spatial-dual-arm", "--axis", "sideways"], "unknown reactionless axis 'sideways'"),
     ],
 )
 def test_cli_bad_input_is_one_clear_line(args, needle, tmp_path):

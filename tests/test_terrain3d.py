@@ -121,3 +121,15 @@ def test_flat_terrain_and_bad_parameters():
         terrain_3d_from_seed(-1)
     with pytest.raises(ConfigError, match="rng"):
         generate_terrain_3d(SMALL, 3)
+
+
+def test_grip_point_is_on_a_facet_away_from_its_edges():
+    terrain = terrain_3d_from_seed(1, SMALL)
+    for x, y in [(0.0095, 0.0045), (0.0091, 0.0099), (0.05, 0.02), (-0.5, 2.0)]:
+        gx, gy = terrain.grip_point(x, y)
+        for u, starts in ((gx, terrain.x0), (gy, terrain.y0)):
+            inside = (starts + 0.001 <= u + 1e-15) & (u <= starts + terrain.size - 0.001 + 1e-15)
+            assert inside.any()
+        if 0.0 <= x <= 0.1 and 0.0 <= y <= 0.05:  # inside the grid: at most half a gap plus the margin away
+            assert abs(gx - x) <= 0.0015 + 1e-12 and abs(gy - y) <= 0.0015 + 1e-12
+    assert terrain.grip_point(0.0045, 0.0045) == (0.0045, 0.0045)  # a facet's centre stays

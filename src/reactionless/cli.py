@@ -98,6 +98,8 @@ def _walk_config(args: argparse.Namespace):
     from .gait import load_walk_config
 
     cfg = load_walk_config(args.config)
+    if args.robot:
+        cfg = cfg.replace(robot=args.robot)
     changes = {}
     if args.axis is not None:
         changes["axis"] = args.axis
@@ -111,12 +113,52 @@ def _walk_config(args: argparse.Namespace):
         if args.cycles < 1:
             raise ReactionlessError(f"--cycles: must be >= 1, got {args.cycles}")
         cfg = cfg.replace(cycles=args.cycles)
+    from .control import axis_rows
+
+    axis_rows(cfg.control.axis, 3)  # a bad axis: one line before anything runs
+    return cfg
+
+
+def _spatial_walk_config(args: argparse.Namespace):
+    from .spatial_walk import load_spatial_walk_config
+
+    cfg = load_spatial_walk_config(args.config).replace(robot=args.robot)
+    changes = {}
+    if args.axis is not None:
+        changes["axis"] = args.axis
+    if args.controller is not None:
+        changes["controller"] = args.controller
+    if changes:
+        cfg = cfg.with_control(**changes)
+    if args.engine:
+        cfg = cfg.with_engine(args.engine)
+    if args.cycles is not None:
+        if args.cycles < 1:
+            raise ReactionlessError(f"--cycles: must be >= 1, got {args.cycles}")
+        cfg = cfg.replace(cycles=args.cycles)
+    from .control import axis_rows
+
+    axis_rows(cfg.control.axis, 6)  # a bad axis: one line before anything runs
     return cfg
 
 
 def _walk(args: argparse.Namespace) -> int:
     from .gait import walk
 
+    if _is_spatial(args.robot):
+        from .spatial_walk import spatial_walk
+
+        cfg = _spatial_walk_config(args)
+        t0 = time.perf_counter()
+        result = spatial_walk(cfg, seed=args.seed)
+        out = result.write(args.out)
+        rec = result.record()
+        print(f"walk {rec['robot']} (axis {rec['axis']}, seed {args.seed}): {rec['outcome']}"
+              f"{' (' + rec['reason'] + ')' if rec['reason'] else ''}; {rec['steps_completed']} of "
+              f"{rec['steps_planned']} steps in {time.perf_counter() - t0:.1f} s wall ({rec['engine']} engine)\n"
+              f"  min w {rec['min_w']:.3g}; peak reaction along the axis {rec['peak_reaction_axis']:.3g}\n"
+              f"  wrote {out}/summary.json, timeseries.parquet")
+        return EXIT_RUN_FAILED if args.strict and rec["outcome"] != "completed" else 0
     cfg = _walk_config(args)
     t0 = time.perf_counter()
     result = walk(cfg, seed=args.seed)
@@ -138,7 +180,7 @@ def _walk(args: argparse.Namespace) -> int:
 def _montecarlo(args: argparse.Namespace) -> int:
     from .study import run_study
 
-    cfg = _walk_config(args)
+    cfg = _spatial_walk_config(args) if _is_spatial(args.robot) else _walk_config(args)
     if args.runs < 1:
         raise ReactionlessError(f"--runs: must be >= 1, got {args.runs}")
     if args.workers is not None and args.workers < 0:
@@ -154,7 +196,10 @@ def _montecarlo(args: argparse.Namespace) -> int:
 
 
 def _add_walk_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--axis", choices=["tangential", "normal", "moment"], help="reactionless axis (default: tangential)")
+    p.add_argument("--robot", metavar="NAME|FILE", help="planar-6dof (default) or a spatial robot (its walk over "
+                   "3-D terrain)")
+    p.add_argument("--axis", metavar="AXIS", help="reactionless axis: planar tangential|normal|moment (default: "
+                   "tangential); spatial e.g. normal (default), force, t1,t2")
     p.add_argument("--controller", choices=CONTROLLERS, help="control law (default: paper, eq. 13)")
     p.add_argument("--seed", type=int, default=0, help="terrain seed (default: %(default)s)")
     p.add_argument("--cycles", type=int, help="motion cycles, one step of each arm (default: 8)")

@@ -34,7 +34,14 @@ __all__ = ["StudyResult", "run_study", "run_one", "study_key"]
 
 
 def run_one(config: WalkConfig, seed: int, run: int) -> dict[str, Any]:
-    """Walk terrain ``run`` of the study ``seed`` and return its table row."""
+    """Walk terrain ``run`` of the study ``seed`` and return its table row.
+
+    A :class:`~reactionless.spatial_walk.SpatialWalkConfig` walks a spatial robot over 3-D terrain.
+    """
+    from .spatial_walk import SpatialWalkConfig, spatial_walk
+
+    if isinstance(config, SpatialWalkConfig):
+        return spatial_walk(config, seed=seed, run=run).record()
     return walk(config, seed=seed, run=run).record()
 
 

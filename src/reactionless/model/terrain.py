@@ -147,6 +147,19 @@ class FacetTerrain:
         """The surface point above/below ``(x, y)``."""
         return np.array([x, y, self.height(x, y)])
 
+    def grip_point(self, x: float, y: float, *, margin: float = 0.001) -> tuple[float, float]:
+        """Where a gripper aiming at ``(x, y)`` grips: on the nearest facet, at least ``margin`` from its edges.
+
+        The gaps between facets are steps up to ~85 deg steep; a gripper does not
+        grip those (the planar walk's rule, ``reactionless.gait.grip_x``, in 2-D).
+        """
+        def snap(starts: np.ndarray, u: float) -> float:
+            lo, hi = starts + margin, starts + self.size - margin
+            cand = np.clip(u, lo, hi)
+            return float(cand[np.argmin(np.abs(cand - u))])
+
+        return snap(self.x0, float(x)), snap(self.y0, float(y))
+
     @classmethod
     def flat(cls, z0: float = 0.0) -> "FacetTerrain":
         """A level plane ``z = z0``."""

@@ -1,0 +1,315 @@
+"""A spatial robot's walk over rough 3-D terrain (paper section 5, in space), on the general core.
+
+Each step swings the idling gripper ``stride`` metres along +x to the terrain
+point there, arriving along the inward normal, with reactionless control over
+the chosen reaction components; then it grips, the other lets go, and the roles
+swap (the tree is re-rooted at the new supporting gripper). A cycle is one step
+of each gripper (the paper's motion cycle).
+
+Choices (**inferred**; the paper's walk is planar):
+
+* the terrain is :mod:`reactionless.model.terrain`'s facet terrain from the seed;
+* gripper ``a`` first holds the terrain at ``(start_x, 0)``, its approach axis
+  along the inward normal; the robot starts at rest near its sidecar posture,
+  with gripper ``b`` put on the terrain under it (:func:`place_second_gripper`);
+* a target keeps the tip's heading (its yaw about the vertical) and tilts its
+  approach axis onto the inward normal there; grippers grip facets, not the
+  steep gaps between them (:meth:`FacetTerrain.grip_point`, 1 mm from the edges);
+* the supporting gripper is held rigidly during a step (the compiled engine's
+  grip; ``grip.model = "spring"`` runs the spring-damper of eq. 24 on the Python
+  loop); at a swap the joint rates carry over and the new supporting gripper is
+  held still where the tip arrived;
+* a step that ends more than ``pos_tol``/``ang_tol_deg`` from its target after
+  ``step_time + settle_time`` ends the walk as ``target_not_reached``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from ._threads import single_threaded
+from .config import (ControlConfig, GripConfig, Scenario, ServoConfig, SimulationConfig, TrajectoryConfig,
+                     build_runtime, from_mapping, read_toml, to_dict)
+from .errors import ConfigError, TrajectoryError
+from .model import load_tree
+from .model import rooted as R
+from .model.terrain import FacetTerrain, TerrainParams3D, surface_frame
+from .model.tree import RobotTree
+from .plan.swing import plan_spatial_swing
+from .sim.phase import SpatialPhase, SpatialResult, simulate_spatial_phase
+from .simulation import Outcome
+
+__all__ = ["SpatialWalkConfig", "SpatialWalkResult", "spatial_walk", "load_spatial_walk_config"]
+
+
+@dataclass(frozen=True)
+class SpatialWalkConfig(Scenario):
+    """Settings of a spatial walk (TOML sections in brackets); see the module's docstring."""
+
+    robot: str = "spatial-dual-arm"
+    stride: float = 0.04
+    step_time: float = 8.0
+    settle_time: float = 2.0
+    cycles: int = 2
+    pos_tol: float = 1e-3
+    ang_tol_deg: float = 1.0
+    start_x: float = 0.0
+    task: str = "pose"
+    control: ControlConfig = field(default_factory=lambda: ControlConfig(axis="normal", gains=(12.0,) * 6))
+    servo: ServoConfig = field(default_factory=ServoConfig)
+    grip: GripConfig = field(default_factory=GripConfig)
+    simulation: SimulationConfig = field(default_factory=SimulationConfig)
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+    terrain: TerrainParams3D = field(default_factory=TerrainParams3D)
+
+    def __post_init__(self) -> None:
+        for name in ("stride", "step_time", "pos_tol", "ang_tol_deg"):
+            val = getattr(self, name)
+            if not (math.isfinite(val) and val > 0):
+                raise ConfigError(f"{name}: must be a number > 0, got {val!r}")
+        if not (math.isfinite(self.settle_time) and self.settle_time >= 0):
+            raise ConfigError(f"settle_time: must be >= 0, got {self.settle_time!r}")
+        if isinstance(self.cycles, bool) or not isinstance(self.cycles, int) or self.cycles < 1:
+            raise ConfigError(f"cycles: must be a whole number >= 1, got {self.cycles!r}")
+        rows = 6 if self.task == "pose" else 3
+        if self.task not in ("pose", "position"):
+            raise ConfigError(f"task: expected 'pose' or 'position', got {self.task!r}")
+        if len(self.control.gains) != rows:
+            raise ConfigError(f"control.gains: the {self.task} task has {rows} rows; give {rows} gains")
+
+
+def load_spatial_walk_config(path: str | Path | None = None) -> SpatialWalkConfig:
+    data: dict[str, Any] = read_toml(path) if path is not None else {}
+    return from_mapping(SpatialWalkConfig, data, "config" if path is None else str(path))
+
+
+def _tilt(R_level: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """``R_level`` (approach axis z pointing straight down) turned so that its z points along ``-normal``."""
+    down = np.array([0.0, 0.0, -1.0])
+    target = -np.asarray(normal, dtype=float) / np.linalg.norm(normal)
+    axis = np.cross(down, target)
+    s, c = np.linalg.norm(axis), float(down @ target)
+    if s < 1e-15:
+        return R_level.copy()
+    return pin.exp3(axis / s * math.atan2(s, c)) @ R_level
+
+
+def _level(R: np.ndarray) -> np.ndarray:
+    """The frame with the same heading as ``R`` (its x projected on the ground) and z pointing down."""
+    x = np.array([R[0, 0], R[1, 0], 0.0])
+    if np.linalg.norm(x) < 1e-9:  # x vertical: take y's heading
+        x = np.cross(np.array([R[0, 1], R[1, 1], 0.0]), [0.0, 0.0, -1.0])
+    x /= np.linalg.norm(x)
+    z = np.array([0.0, 0.0, -1.0])
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+@dataclass
+class SpatialWalkResult:
+    config: SpatialWalkConfig
+    tree: RobotTree
+    seed: int
+    terrain: FacetTerrain
+    steps: list[dict]
+    phases: list[SpatialResult]
+    outcome: Outcome
+    reason: str
+    engine: str
+    run: int | None = None
+
+    def record(self) -> dict[str, Any]:
+        """The walk's one-row summary (the Monte Carlo table's row)."""
+        w = [float(np.min(p.series.w)) for p in self.phases if len(p.series)]
+        axis = [float(np.max(p.series.reaction_axis)) for p in self.phases if len(p.series)]
+        return {
+            "robot": self.tree.name, "seed": self.seed, "axis": self.config.control.axis,
+            "controller": self.config.control.controller, "engine": self.engine,
+            "outcome": self.outcome.value, "reason": self.reason,
+            "steps_completed": sum(1 for s in self.steps if s["outcome"] == "completed"),
+            "steps_planned": 2 * self.config.cycles,
+            "run": self.run, "peak_reaction_axis": max(axis) if axis else 0.0,
+            "min_w": min(w) if w else float("nan"),
+            "max_final_tip_error_m": max((st.get("final_tip_error_m", 0.0) for st in self.steps
+                                          if st["outcome"] == "completed"), default=0.0),
+        }
+
+    def write(self, out_dir: str | Path) -> Path:
+        """``summary.json`` and ``timeseries.parquet`` (every step, with its index and supporting gripper)."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        summary = self.record() | {"steps": self.steps, "config": to_dict(self.config)}
+        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+        cols: dict[str, list] = {}
+        names = self.tree.joint_names
+        for i, (step, phase) in enumerate(zip(self.steps, self.phases)):
+            s = phase.series
+            part = {"t": s.t, "step": np.full(len(s), i), "support": np.full(len(s), step["support"])}
+            for j, name in enumerate(names):
+                part[f"phi_{name}"], part[f"phid_{name}"], part[f"tau_{name}"] = s.phi[:, j], s.phid[:, j], s.tau[:, j]
+            for k, name in enumerate(("fx", "fy", "fz", "mx", "my", "mz")):
+                part[f"reaction_world_{name}"] = s.reaction_world[:, k]
+            for k, name in enumerate(("t1", "t2", "n", "m1", "m2", "mn")):
+                part[f"reaction_{name}"] = s.reaction[:, k]
+            part["reaction_axis"] = s.reaction_axis
+            for k, name in enumerate("xyz"):
+                part[f"tip_{name}"], part[f"desired_{name}"] = s.tip_position[:, k], s.desired_position[:, k]
+            part["u"], part["v"], part["w"] = s.u, s.v_m, s.w
+            for key, val in part.items():
+                cols.setdefault(key, []).append(np.asarray(val))
+        table = pa.table({k: np.concatenate(v) for k, v in cols.items()} if cols else {})
+        pq.write_table(table, out / "timeseries.parquet")
+        return out
+
+
+def _plan_step(cfg: SpatialWalkConfig, terrain: FacetTerrain, start: pin.SE3, t: float):
+    """The step's swing and target, as the planar walk plans (``reactionless.gait``): the point ``stride``
+    ahead; failing that, points up to ``trajectory.target_search`` before or after it (1 mm apart); then the
+    same with the tangent tolerances relaxed to each of ``trajectory.relax_deg``."""
+    tcfg = cfg.trajectory
+    # the planner is not continuous at rounding level: plan from the start rounded to 1 nm (as the planar walk)
+    p0 = np.round(start.translation, 9)
+    n0 = terrain.normal(*p0[:2])
+    ladder = [(tcfg.eps0_deg, tcfg.epsd_deg)] + [(max(e, tcfg.eps0_deg), max(e, tcfg.epsd_deg))
+                                                   for e in tcfg.relax_deg]
+    offsets = sorted(np.arange(-round(tcfg.target_search, 6), tcfg.target_search + 1e-12, 1e-3), key=abs)
+    first = None
+    for eps0_deg, epsd_deg in ladder:
+        for off in offsets:
+            xy = terrain.grip_point(*(p0[:2] + [cfg.stride + off, 0.0]))
+            p1, n1 = terrain.point(*xy), terrain.normal(*xy)
+            R1 = _tilt(_level(start.rotation), n1)
+            try:
+                swing = plan_spatial_swing(start=(p0, start.rotation), target=(p1, R1), start_normal=n0,
+                                           target_normal=n1, duration=cfg.step_time, t0=t, terrain=terrain,
+                                           eps0=math.radians(eps0_deg), epsd=math.radians(epsd_deg),
+                                           clearance=tcfg.clearance)
+                return swing, p1, R1
+            except TrajectoryError as exc:
+                first = first or exc
+    raise TrajectoryError(f"{first} (also at every target within {1000 * tcfg.target_search:g} mm, with tolerances "
+                          f"up to {max([tcfg.eps0_deg, *tcfg.relax_deg]):g} deg)")
+
+
+def place_second_gripper(tree: RobotTree, support: str, tip: str, origin: pin.SE3, terrain: FacetTerrain) -> np.ndarray:
+    """Joint angles near the sidecar posture that put ``tip`` on the terrain, along its inward normal.
+
+    ``support`` holds at ``origin``. Least squares (scipy) on the tip's pose error
+    at the terrain point under where the sidecar posture puts the tip, with a
+    small pull (1e-3) towards the sidecar posture, within the joint limits; raises
+    if the tip cannot get within 0.1 mm and 0.1 deg.
+    """
+    from scipy.optimize import least_squares
+
+    model = R.build_rooted(tree, support, origin=origin)
+    data = model.create_data()
+    phi0 = np.array(tree.initial_joints)
+    start = R.frame_pose(model, data, np.concatenate([np.zeros(6), phi0]), tip)
+    xy = terrain.grip_point(*start.translation[:2])
+    target = pin.SE3(_tilt(_level(start.rotation), terrain.normal(*xy)), terrain.point(*xy))
+
+    def residual(phi):
+        pose = R.frame_pose(model, data, np.concatenate([np.zeros(6), phi]), tip)
+        err = pin.log6(target.actInv(pose)).vector
+        return np.concatenate([err, 1e-3 * (phi - phi0)])
+
+    lim = tree.joint_limits()
+    bounds = (-np.inf, np.inf) if lim is None else (lim[:, 0], lim[:, 1])
+    sol = least_squares(residual, np.clip(phi0, *bounds) if lim is not None else phi0, bounds=bounds,
+                        xtol=1e-15, ftol=1e-15, gtol=1e-15)
+    pose = R.frame_pose(model, data, np.concatenate([np.zeros(6), sol.x]), tip)
+    e = pin.log6(target.actInv(pose)).vector
+    if np.linalg.norm(e[:3]) > 1e-4 or math.degrees(np.linalg.norm(e[3:])) > 0.1:
+        raise ConfigError(f"walk: gripper {tip!r} cannot reach the terrain at ({xy[0]:.3f}, {xy[1]:.3f}) m from the "
+                          "starting posture")
+    return sol.x
+
+
+def spatial_walk(config: SpatialWalkConfig | None = None, *, seed: int = 0, run: int | None = None) -> SpatialWalkResult:
+    """Walk ``config.cycles`` cycles over terrain ``run`` of ``seed`` (see the module's docstring).
+
+    The terrain's generator is :func:`reactionless.gait.terrain_rng` ``(seed, run)``,
+    as for the planar walk: ``run=None`` is run 0 of the study with ``seed``.
+    """
+    from .gait import terrain_rng
+    from .model.terrain import generate_terrain_3d
+    from .sim import compiled
+
+    with single_threaded():
+        cfg = config or SpatialWalkConfig()
+        tree = load_tree(cfg.robot)
+        if tree.planar:
+            raise ConfigError(f"robot {tree.name!r} is planar: `reactionless walk` walks the planar robots")
+        if len(tree.grippers) != 2:
+            raise ConfigError(f"robot {tree.name!r} has {len(tree.grippers)} grippers; the spatial walk steps with "
+                              "two (several grippers holding at once is the next step of the package)")
+        if tree.initial_joints is None:
+            raise ConfigError(f"robot {tree.name!r} has no initial posture")
+        terrain = generate_terrain_3d(cfg.terrain, terrain_rng(seed, run))
+        rt = build_runtime(cfg)
+        support, tip = tree.gripper_names
+        xy0 = terrain.grip_point(cfg.start_x, 0.0)
+        p0 = terrain.point(*xy0)
+        n0 = terrain.normal(*xy0)
+        level = np.column_stack([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])  # heading +x, z down
+        origin = pin.SE3(_tilt(level, n0), p0)
+        phi = place_second_gripper(tree, support, tip, origin, terrain)
+        phid = np.zeros(tree.n_joints)
+        steps, phases = [], []
+        outcome, reason = Outcome.COMPLETED, ""
+        engine = "reference"
+        t = 0.0
+        for i in range(2 * cfg.cycles):
+            model = R.build_rooted(tree, support, origin=origin)
+            data = model.create_data()
+            q = np.concatenate([np.zeros(6), phi])
+            start = R.frame_pose(model, data, q, tip)
+            try:
+                swing, p1, R1 = _plan_step(cfg, terrain, start, t)
+            except TrajectoryError as exc:
+                reason = f"step {i + 1}: no swing trajectory: {exc}"
+                outcome = Outcome.TARGET_NOT_REACHED
+                steps.append({"index": i, "support": support, "tip": tip, "outcome": outcome.value, "reason": reason,
+                              "t_end": t})
+                break
+            surface = surface_frame(terrain.normal(*origin.translation[:2]))
+            phase = SpatialPhase(model=model, tip=tip, trajectory=swing, controller=rt.controller, servo=rt.servo,
+                                 axis=cfg.control.axis, surface=surface, x_s=np.zeros(6), phi0=phi, phid0=phid,
+                                 task=cfg.task, duration=cfg.step_time + cfg.settle_time, t0=t, settings=rt.settings,
+                                 grip=rt.grip)
+            fast = cfg.simulation.engine == "fast" and compiled.supports(phase)
+            engine = "fast" if fast else "reference"
+            res = compiled.simulate_compiled(phase) if fast else simulate_spatial_phase(phase)
+            phases.append(res)
+            s = res.series
+            err = float(np.linalg.norm(s.tip_position[-1] - p1)) if len(s) else math.inf
+            ang = float(np.linalg.norm(pin.log3(R1 @ s.tip_rotation[-1].T))) if len(s) else math.inf
+            step_outcome, step_reason = res.outcome, res.reason
+            if step_outcome == Outcome.COMPLETED and (err > cfg.pos_tol or math.degrees(ang) > cfg.ang_tol_deg):
+                step_outcome = Outcome.TARGET_NOT_REACHED
+                step_reason = (f"step {i + 1}: the tip ended {1000 * err:.2f} mm and {math.degrees(ang):.2f} deg from "
+                               f"its target (tolerance {1000 * cfg.pos_tol:g} mm, {cfg.ang_tol_deg:g} deg)")
+            steps.append({"index": i, "support": support, "tip": tip, "outcome": step_outcome.value,
+                          "reason": step_reason, "t_end": res.t_end, "final_tip_error_m": err,
+                          "final_rotation_error_deg": math.degrees(ang),
+                          "peak_reaction_axis": float(np.max(s.reaction_axis)) if len(s) else 0.0,
+                          "min_w": float(np.min(s.w)) if len(s) else None, "target": p1.tolist()})
+            if step_outcome != Outcome.COMPLETED:
+                outcome, reason = step_outcome, step_reason
+                break
+            # swap: the tip grips where it arrived, the support lets go; joint rates carry over
+            phi, phid = s.phi[-1].copy(), s.phid[-1].copy()
+            origin = R.frame_pose(model, data, np.concatenate([np.zeros(6), phi]), tip)
+            support, tip = tip, support
+            t = res.t_end + rt.settings.dt
+        return SpatialWalkResult(config=cfg, tree=tree, seed=seed, terrain=terrain, steps=steps, phases=phases,
+                                 outcome=outcome, reason=reason, engine=engine, run=run)

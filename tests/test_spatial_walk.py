@@ -1,0 +1,100 @@
+"""The spatial walk over 3-D terrain (:mod:`reactionless.spatial_walk`) and its Monte Carlo study, short.
+
+Checked: the second gripper is put on the terrain along its inward normal (to
+the tolerance, within the joint limits); a one-cycle walk on the fast engine
+completes on a terrain where it can, each step ending on its target, re-rooted
+at the gripper that arrived, with the reaction along the normal axis far below
+the baseline's; the same walk on the Python loop gives the same record (the
+engines agree); determinism; a study through the Dask machinery resumes
+without recomputing; the command line walks and reports.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from conftest import count_computed_runs, run_cli
+from reactionless.gait import terrain_rng
+from reactionless.model import load_tree
+from reactionless.model import rooted as R
+from reactionless.model.terrain import generate_terrain_3d
+from reactionless.spatial_walk import SpatialWalkConfig, place_second_gripper, spatial_walk
+
+SHORT = SpatialWalkConfig(cycles=1, step_time=4.0, settle_time=1.0)
+SEED = 1  # a terrain the dual arm walks (seeds 1, 6, 7 of the 8 first; the others hit the elbow's limit)
+
+
+def test_second_gripper_is_put_on_the_terrain():
+    tree = load_tree("spatial-dual-arm")
+    terrain = generate_terrain_3d(SHORT.terrain, terrain_rng(SEED))
+    p0 = terrain.point(0.0, 0.0)
+    origin = pin.SE3(pin.utils.rotate("x", math.pi), p0)
+    phi = place_second_gripper(tree, "a", "b", origin, terrain)
+    rm = R.build_rooted(tree, "a", origin=origin)
+    data = rm.create_data()
+    before = R.frame_pose(rm, data, np.concatenate([np.zeros(6), tree.initial_joints]), "b").translation
+    pose = R.frame_pose(rm, data, np.concatenate([np.zeros(6), phi]), "b")
+    x, y, z = pose.translation
+    assert np.linalg.norm(pose.translation - terrain.point(*terrain.grip_point(*before[:2]))) < 1e-4  # on a facet
+    approach = pose.rotation[:, 2]  # out of the gripper: along the inward normal
+    assert math.degrees(math.acos(np.clip(-approach @ terrain.normal(x, y), -1, 1))) < 0.1
+    lim = tree.joint_limits()
+    assert np.all(phi >= lim[:, 0]) and np.all(phi <= lim[:, 1])
+
+
+@pytest.fixture(scope="module")
+def walk_fast():
+    return spatial_walk(SHORT, seed=SEED)
+
+
+def test_one_cycle_completes_on_its_targets_with_a_small_normal_reaction(walk_fast):
+    rec = walk_fast.record()
+    assert rec["outcome"] == "completed" and rec["steps_completed"] == 2 and rec["engine"] == "fast"
+    assert [s["support"] for s in walk_fast.steps] == ["a", "b"]  # re-rooted at the gripper that arrived
+    for step in walk_fast.steps:
+        assert step["final_tip_error_m"] < 1e-3 and step["final_rotation_error_deg"] < 1.0
+    base = spatial_walk(SHORT.with_control(controller="no-rns"), seed=SEED).record()
+    assert rec["peak_reaction_axis"] < 1e-2 * base["peak_reaction_axis"]
+    # the second step starts where the first left the robot: time runs on
+    assert walk_fast.phases[1].series.t[0] > walk_fast.phases[0].series.t[-1]
+
+
+def test_python_loop_gives_the_same_walk(walk_fast):
+    ref = spatial_walk(SHORT.with_engine("reference"), seed=SEED)
+    a, b = walk_fast.record(), ref.record()
+    assert b["engine"] == "reference" and a["outcome"] == b["outcome"]
+    assert b["peak_reaction_axis"] == pytest.approx(a["peak_reaction_axis"], rel=1e-6)
+    np.testing.assert_allclose(ref.phases[-1].series.phi[-1], walk_fast.phases[-1].series.phi[-1], atol=1e-9)
+
+
+def test_same_seed_same_bits(walk_fast):
+    again = spatial_walk(SHORT, seed=SEED)
+    np.testing.assert_array_equal(again.phases[-1].series.phi, walk_fast.phases[-1].series.phi)
+
+
+def test_study_of_spatial_walks_resumes(tmp_path, monkeypatch):
+    from reactionless.study import run_study
+
+    cfg = SpatialWalkConfig(cycles=1, step_time=2.0, settle_time=0.5)
+    first = run_study(cfg, runs=2, seed=0, out=tmp_path, workers=0, progress=False)
+    assert sum(first.outcomes().values()) == 2 and all("robot" in r for r in first.rows)
+    computed = count_computed_runs(monkeypatch)
+    again = run_study(cfg, runs=3, seed=0, out=tmp_path, workers=0, progress=False)
+    assert computed == [2] and again.rows[:2] == first.rows
+
+
+def test_cli_walks_a_spatial_robot(tmp_path):
+    config = tmp_path / "short.toml"
+    config.write_text("step_time = 2.0\nsettle_time = 0.5\n")
+    proc = run_cli("walk", "--robot", "spatial-dual-arm", "--seed", str(SEED), "--cycles", "1", "--config",
+                   str(config), "--out", str(tmp_path / "out"))
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["robot"] == "spatial-dual-arm" and len(summary["steps"]) >= 1
+    assert (tmp_path / "out" / "timeseries.parquet").stat().st_size > 1000
+    assert "fast engine" in proc.stdout
