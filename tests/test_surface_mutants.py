@@ -208,3 +208,53 @@ def test_terrain_lengths_zero_is_refused(field):
     """line_length, connector_length and length must be > 0: the value 0 is refused."""
     with pytest.raises(ConfigError, match=rf"^{field}: must be positive, got 0\.0$"):
         TerrainParams(**{field: 0.0})
+
+
+# ---------------------------------------------------------------------------- the surface's own contract
+def test_vertex_arrays_are_read_only_float_copies():
+    """xs, ys and the slopes are converted to float, copied and made read-only (a surface cannot change)."""
+    xs, ys = [0, 1, 3], [0, 2, 2]
+    s = PolylineSurface(xs, ys)
+    for arr in (s.xs, s.ys):
+        assert isinstance(arr, np.ndarray) and arr.dtype == np.float64
+        with pytest.raises(ValueError):
+            arr[0] = 5.0
+    assert s.ys.tolist() == [0.0, 2.0, 2.0] and ys == [0, 2, 2]
+    slopes = [v for v in vars(s).values() if isinstance(v, np.ndarray) and v is not s.xs and v is not s.ys]
+    assert slopes, "the segment slopes are kept"
+    for arr in slopes:
+        with pytest.raises(ValueError):
+            arr[0] = 5.0
+
+
+def test_vertex_errors_name_xs_and_ys():
+    with pytest.raises(ConfigError, match=r"^xs: must be strictly increasing$"):
+        PolylineSurface([0.0, 0.0, 1.0], [0.0, 1.0, 2.0])
+    with pytest.raises(ConfigError, match=r"^ys: "):
+        PolylineSurface([0.0, 1.0], [0.0, "a"])
+    with pytest.raises(ConfigError, match=r"^xs: "):
+        PolylineSurface([0.0, math.nan], [0.0, 1.0])
+
+
+def test_generate_terrain_names_the_wrong_type():
+    from reactionless.surface import TerrainParams, generate_terrain
+
+    with pytest.raises(ConfigError, match=r"^params: expected TerrainParams, got dict$"):
+        generate_terrain({}, np.random.default_rng(0))
+    with pytest.raises(ConfigError, match=r"^rng: expected numpy.random.Generator, got int$"):
+        generate_terrain(TerrainParams(), 3)
+
+
+def test_scalar_queries_return_floats_and_arrays_return_arrays():
+    """Each query gives a Python float for a scalar x and an array of the same shape for an array x."""
+    s = PolylineSurface([0.0, 1.0, 2.0], [0.0, 1.0, 0.5])
+    for query in (s.height, s.slope, s.slope_angle, s.normal_angle):
+        assert type(query(0.5)) is float
+        out = query(np.array([0.5, 1.5]))
+        assert isinstance(out, np.ndarray) and out.shape == (2,)
+    assert s.normal_angle(0.5) == pytest.approx(math.atan(1.0) + math.pi / 2)
+    assert s.height(1) == 1.0 and s.height([0, 2]).tolist() == [0.0, 0.5]  # ints are fine
+    d = s.height_above([0.5, 2.0])
+    assert type(d) is float and d == pytest.approx(1.5)
+    with pytest.raises(ValueError, match=r"^points must have shape \(k, 2\), got \(3,\)$"):
+        s.height_above([1.0, 2.0, 3.0])
