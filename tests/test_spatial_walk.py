@@ -98,3 +98,16 @@ def test_cli_walks_a_spatial_robot(tmp_path):
     assert summary["robot"] == "spatial-dual-arm" and len(summary["steps"]) >= 1
     assert (tmp_path / "out" / "timeseries.parquet").stat().st_size > 1000
     assert "fast engine" in proc.stdout
+
+
+def test_a_spatial_study_run_is_the_walk_of_its_own_terrain():
+    """Run i of a study with seed S is spatial_walk(config, seed=S, run=i): its config, its seed, its terrain."""
+    from reactionless.study import run_study
+
+    cfg = SpatialWalkConfig(cycles=1, step_time=2.0, settle_time=0.5)
+    rows = run_study(cfg, runs=2, seed=3, workers=0, progress=False).rows
+    for i, row in enumerate(rows):
+        alone = spatial_walk(cfg, seed=3, run=i).record()
+        assert row == alone
+        assert row["run"] == i and row["seed"] == 3 and row["steps_planned"] == 2
+    assert rows[0]["peak_reaction_axis"] != rows[1]["peak_reaction_axis"]  # two terrains, two walks

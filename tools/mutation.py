@@ -176,6 +176,8 @@ def main(argv=None) -> int:
     ap.add_argument("--report", action="store_true", help="only tabulate the results of the last runs")
     ap.add_argument("--survivors", action="store_true", help="also print each surviving, non-equivalent mutant's diff")
     ap.add_argument("--json", metavar="FILE", help="write the table as JSON")
+    ap.add_argument("--recheck-equivalents", action="store_true",
+                    help="also run the survivors recorded as equivalent again (by default they are not re-run)")
     ap.add_argument("--equivalent", metavar="NAME", help="record mutant NAME as equivalent (with --reason)")
     ap.add_argument("--reason", help="why the --equivalent mutant cannot change behaviour")
     args = ap.parse_args(argv)
@@ -194,8 +196,10 @@ def main(argv=None) -> int:
         for mod in modules:
             print(f"mutation: reactionless.{mod}", flush=True)
             # mutmut keeps a survivor's verdict from an earlier run even when tests were
-            # added since; the survivors it already had are named again after the run.
-            earlier = [k for k, v in saved_verdicts(mod).items() if v not in (None, 1)]
+            # added since; the survivors it already had are named again after the run
+            # (not those recorded as equivalent: each costs every test that covers it).
+            known = set() if args.recheck_equivalents else set(equivalents())
+            earlier = [k for k, v in saved_verdicts(mod).items() if v not in (None, 1) and k not in known]
             subprocess.run(["mutmut", "run", f"reactionless.{mod}.*"], cwd=ROOT, stdout=subprocess.DEVNULL)
             again = [k for k in earlier if results().get(k) not in ("killed", None)]
             if again:
