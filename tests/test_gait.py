@@ -545,7 +545,7 @@ def test_plan_step_tries_targets_nearest_first_then_relaxed_tolerances(monkeypat
     is raised with the search distance and the largest tolerance."""
     calls = _recording_planner(monkeypatch, fail_first=10**6)
     with pytest.raises(TrajectoryError) as info:
-        gait._plan_step(PLAN_CFG, SLOPE, PLAN_START, 3.5)
+        gait.plan_step(PLAN_CFG, SLOPE, PLAN_START, 3.5)
     assert str(info.value) == "fail 0 (also at every target within 8 mm, with tolerances up to 10 deg)"
     assert len(calls) == 3 * len(SLOPE_TARGETS)
     assert [c["target_pose"][0] for c in calls] == pytest.approx(SLOPE_TARGETS * 3, abs=1e-12)
@@ -573,7 +573,7 @@ def test_plan_step_tries_a_grip_point_only_once_to_the_nanometre(monkeypatch):
     calls = _recording_planner(monkeypatch, fail_first=10**6)
     cfg = PLAN_CFG.replace(trajectory=TrajectoryConfig(relax_deg=(), target_search=0.008))
     with pytest.raises(TrajectoryError):
-        gait._plan_step(cfg, terrain, PLAN_START, 0.0)
+        gait.plan_step(cfg, terrain, PLAN_START, 0.0)
     assert [c["target_pose"][0] for c in calls] == pytest.approx([end + 0.001, 0.135, 0.134, 0.146, 0.132, 0.148],
                                                                  abs=1e-13)
 
@@ -581,7 +581,7 @@ def test_plan_step_tries_a_grip_point_only_once_to_the_nanometre(monkeypatch):
 def test_plan_step_returns_the_first_target_an_ellipse_reaches(monkeypatch):
     """After eight failures the ninth try (second target of the second level) succeeds: its swing and target."""
     calls = _recording_planner(monkeypatch, fail_first=8)
-    traj, target = gait._plan_step(PLAN_CFG, SLOPE, PLAN_START, 0.0)
+    traj, target = gait.plan_step(PLAN_CFG, SLOPE, PLAN_START, 0.0)
     assert traj == "TRAJ" and len(calls) == 9
     np.testing.assert_allclose(target, _expected_target(0.135), rtol=0, atol=1e-12)
     assert (calls[-1]["eps0"], calls[-1]["epsd"]) == pytest.approx((math.radians(6.0), math.radians(5.0)))
@@ -591,7 +591,7 @@ def test_plan_step_nominal_target_first_and_error_wording(monkeypatch):
     """On a clear terrain the first try is the nominal target a stride ahead with the configured tolerances; the
     error names the search in mm and the largest of eps0 and relax_deg."""
     calls = _recording_planner(monkeypatch, fail_first=0)
-    traj, target = gait._plan_step(SHORT, FLAT, np.array([0.2, 0.0, -0.5 * math.pi]), 1.0)
+    traj, target = gait.plan_step(SHORT, FLAT, np.array([0.2, 0.0, -0.5 * math.pi]), 1.0)
     assert traj == "TRAJ" and len(calls) == 1
     np.testing.assert_allclose(target, [0.24, 0.0, -0.5 * math.pi], rtol=0, atol=1e-12)
     assert (calls[0]["eps0"], calls[0]["epsd"]) == pytest.approx((math.radians(2.0), math.radians(2.0)))
@@ -599,7 +599,7 @@ def test_plan_step_nominal_target_first_and_error_wording(monkeypatch):
     cfg = SHORT.replace(trajectory=TrajectoryConfig(eps0_deg=30.0, relax_deg=(5.0,), target_search=0.0025))
     with pytest.raises(TrajectoryError, match=r"^fail 0 \(also at every target within 2\.5 mm, with tolerances up "
                                               r"to 30 deg\)$"):
-        gait._plan_step(cfg, FLAT, np.array([0.2, 0.0, -0.5 * math.pi]), 1.0)
+        gait.plan_step(cfg, FLAT, np.array([0.2, 0.0, -0.5 * math.pi]), 1.0)
     assert [c["target_pose"][0] for c in calls] == pytest.approx([0.24, 0.238, 0.242] * 2, abs=1e-12)
 
 

@@ -29,7 +29,7 @@ import numpy as np
 from . import dynamics as dyn
 from ._threads import single_threaded
 from .control import ComputedTorqueServo, TaskPriorityRNS
-from .gait import WalkConfig, _plan_step, place_robot, terrain_rng
+from .gait import WalkConfig, plan_step, place_robot, terrain_rng
 from .reaction import SpringDamperGrip
 from .robot import preset
 from .simulation import SimSettings, simulate_phase
@@ -45,7 +45,7 @@ def _swing_case():
     q0 = place_robot(robot, terrain, start_x=0.0, phi0=np.array(robot.initial_joints))
     chain = dyn.build_chain(robot, root="a")
     start = np.round(dyn.tip_pose(chain, chain.create_data(), q0), 9)
-    traj, _ = _plan_step(cfg, terrain, start, 0.0)  # the walk's first swing
+    traj, _ = plan_step(cfg, terrain, start, 0.0)  # the walk's first swing
     kwargs = dict(q0=q0, v0=np.zeros(chain.nv), trajectory=traj, controller=TaskPriorityRNS(K=[12.0, 12.0, 12.0]),
                   servo=ComputedTorqueServo(), grip=SpringDamperGrip(), axis="normal",
                   tangent_angle=float(terrain.slope_angle(q0[0])), settings=SimSettings())

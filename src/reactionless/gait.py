@@ -65,7 +65,7 @@ from .simulation import Outcome, Reach, TimeSeries, simulate_phase
 from .surface import PolylineSurface, TerrainParams, generate_terrain
 from .trajectory import plan_swing
 
-__all__ = ["WalkConfig", "StepRecord", "WalkResult", "walk", "place_robot", "terrain_rng", "load_walk_config"]
+__all__ = ["WalkConfig", "StepRecord", "WalkResult", "walk", "place_robot", "plan_step", "terrain_rng", "load_walk_config"]
 
 
 @dataclass(frozen=True)
@@ -323,7 +323,7 @@ def walk(config: WalkConfig | None = None, *, seed: int = 0, run: int | None = N
             # the two engines (equal to ~1e-12) plan the same swings.
             start = np.round(dyn.tip_pose(chain, data, q), 9)
             try:
-                traj, target = _plan_step(cfg, terrain, start, t)
+                traj, target = plan_step(cfg, terrain, start, t)
             except TrajectoryError as exc:
                 target = np.array([start[0] + cfg.stride, float(terrain.height(start[0] + cfg.stride)), start[2]])
                 outcome, reason = Outcome.TARGET_NOT_REACHED, f"step {k}: no swing trajectory: {exc}"
@@ -370,7 +370,7 @@ def _target_offsets(search: float, step: float = 0.002) -> list[float]:
     return out
 
 
-def _plan_step(cfg: WalkConfig, terrain: PolylineSurface, start: np.ndarray, t: float):
+def plan_step(cfg: WalkConfig, terrain: PolylineSurface, start: np.ndarray, t: float):
     """Target and swing of one step: the nominal target, or the nearest one an ellipse reaches.
 
     Our rule: when no ellipse reaches the nominal target within the tangent

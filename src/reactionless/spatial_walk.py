@@ -171,7 +171,7 @@ class SpatialWalkResult:
         return out
 
 
-def _plan_step(cfg: SpatialWalkConfig, terrain: FacetTerrain, start: pin.SE3, t: float):
+def plan_step(cfg: SpatialWalkConfig, terrain: FacetTerrain, start: pin.SE3, t: float):
     """The step's swing and target, as the planar walk plans (``reactionless.gait``): the point ``stride``
     ahead; failing that, points up to ``trajectory.target_search`` before or after it (1 mm apart); then the
     same with the tangent tolerances relaxed to each of ``trajectory.relax_deg``."""
@@ -274,7 +274,7 @@ def spatial_walk(config: SpatialWalkConfig | None = None, *, seed: int = 0, run:
             q = np.concatenate([np.zeros(6), phi])
             start = R.frame_pose(model, data, q, tip)
             try:
-                swing, p1, R1 = _plan_step(cfg, terrain, start, t)
+                swing, p1, R1 = plan_step(cfg, terrain, start, t)
             except TrajectoryError as exc:
                 reason = f"step {i + 1}: no swing trajectory: {exc}"
                 outcome = Outcome.TARGET_NOT_REACHED
