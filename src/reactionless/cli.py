@@ -94,10 +94,15 @@ def _experiment(args: argparse.Namespace) -> int:
     return 0
 
 
-def _walk_config(args: argparse.Namespace):
-    from .gait import load_walk_config
+def _walk_config(args: argparse.Namespace, *, spatial: bool = False):
+    """The walk's configuration (planar, or spatial over 3-D terrain) from the file and the flags."""
+    from .control import axis_rows
 
-    cfg = load_walk_config(args.config)
+    if spatial:
+        from .spatial_walk import load_spatial_walk_config as load
+    else:
+        from .gait import load_walk_config as load
+    cfg = load(args.config)
     if args.robot:
         cfg = cfg.replace(robot=args.robot)
     changes = {}
@@ -113,32 +118,7 @@ def _walk_config(args: argparse.Namespace):
         if args.cycles < 1:
             raise ReactionlessError(f"--cycles: must be >= 1, got {args.cycles}")
         cfg = cfg.replace(cycles=args.cycles)
-    from .control import axis_rows
-
-    axis_rows(cfg.control.axis, 3)  # a bad axis: one line before anything runs
-    return cfg
-
-
-def _spatial_walk_config(args: argparse.Namespace):
-    from .spatial_walk import load_spatial_walk_config
-
-    cfg = load_spatial_walk_config(args.config).replace(robot=args.robot)
-    changes = {}
-    if args.axis is not None:
-        changes["axis"] = args.axis
-    if args.controller is not None:
-        changes["controller"] = args.controller
-    if changes:
-        cfg = cfg.with_control(**changes)
-    if args.engine:
-        cfg = cfg.with_engine(args.engine)
-    if args.cycles is not None:
-        if args.cycles < 1:
-            raise ReactionlessError(f"--cycles: must be >= 1, got {args.cycles}")
-        cfg = cfg.replace(cycles=args.cycles)
-    from .control import axis_rows
-
-    axis_rows(cfg.control.axis, 6)  # a bad axis: one line before anything runs
+    axis_rows(cfg.control.axis, 6 if spatial else 3)  # a bad axis: one line before anything runs
     return cfg
 
 
@@ -148,7 +128,7 @@ def _walk(args: argparse.Namespace) -> int:
     if _is_spatial(args.robot):
         from .spatial_walk import spatial_walk
 
-        cfg = _spatial_walk_config(args)
+        cfg = _walk_config(args, spatial=True)
         t0 = time.perf_counter()
         result = spatial_walk(cfg, seed=args.seed)
         out = result.write(args.out)
@@ -180,7 +160,7 @@ def _walk(args: argparse.Namespace) -> int:
 def _montecarlo(args: argparse.Namespace) -> int:
     from .study import run_study
 
-    cfg = _spatial_walk_config(args) if _is_spatial(args.robot) else _walk_config(args)
+    cfg = _walk_config(args, spatial=True) if _is_spatial(args.robot) else _walk_config(args)
     if args.runs < 1:
         raise ReactionlessError(f"--runs: must be >= 1, got {args.runs}")
     if args.workers is not None and args.workers < 0:

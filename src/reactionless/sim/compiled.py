@@ -19,13 +19,13 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ..control import NoReactionless, TaskPriorityRNS, axis_rows, wrench_selection
+from ..control import NoReactionless, TaskPriorityRNS
 from ..errors import ConfigError
 from ..model import rooted as R
 from ..plan.swing import SpatialSwing
 from ..reaction import RigidGrip
 from ..simulation import Outcome, posture_verdict, rate_verdict
-from .phase import SpatialPhase, SpatialResult, SpatialSeries
+from .phase import SpatialPhase, SpatialResult, SpatialSeries, root_jacobian, selection
 
 __all__ = ["model_spec", "engine_for", "supports", "simulate_compiled"]
 
@@ -88,15 +88,8 @@ def engine_for(phase: SpatialPhase):
     fixed = R.build_rooted(model.tree, model.root, fixed=True, origin=grip_pose, planar=model.planar)
     if not (np.array_equal(fixed.order, model.order) and np.array_equal(fixed.sign, model.sign)):
         raise AssertionError("engine_for: the welded tree's joint order differs from the rooted one's")
-    J_root = R.frame_jacobian(model, data, q_root, model.root, full=True)[:, :nx]
-    rows = axis_rows(phase.axis, nx)
     surface = np.asarray(phase.surface, dtype=float)
-    if model.planar:
-        T = np.zeros((3, 3))
-        T[:2, :2], T[2, 2] = surface[:2, :2].T, 1.0
-        S = rows @ T @ np.linalg.inv(J_root).T
-    else:
-        S = wrench_selection(rows, surface, J_root)
+    S = selection(model, phase.axis, surface, root_jacobian(model, data, q_root))
     spec = eng.SpatialSpec()
     spec.model = model_spec(model.model, [model.grip_frames[model.root], model.grip_frames[phase.tip]])
     spec.fixed = model_spec(fixed.model, [])

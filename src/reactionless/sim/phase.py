@@ -29,6 +29,7 @@ generalised force on the root), as in the planar loop.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -42,7 +43,7 @@ from ..model import rooted as R
 from ..reaction import RigidGrip, SpringDamperGrip
 from ..simulation import Outcome, SimSettings, posture_verdict, rate_verdict, rk4_step
 
-__all__ = ["SpatialPhase", "SpatialSeries", "SpatialResult", "simulate_spatial_phase", "TASKS", "PlanarSwing",
+__all__ = ["selection", "root_jacobian", "SpatialPhase", "SpatialSeries", "SpatialResult", "simulate_spatial_phase", "TASKS", "PlanarSwing",
            "planar_surface"]
 
 #: Tip tasks: rows of the 6-D tip twist (v_x, v_y, v_z, w_x, w_y, w_z) that the law drives.
@@ -177,7 +178,22 @@ def planar_surface(tangent_angle: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def _root_jacobian(model: R.RootedModel, data, q: np.ndarray) -> np.ndarray:
+def selection(model: R.RootedModel, axis, surface: np.ndarray, J_root: np.ndarray) -> np.ndarray:
+    """``S`` (k, nx) on the root's generalised force: the reactionless surface components of the grip wrench.
+
+    In space :func:`reactionless.control.wrench_selection`; in the plane the same with the planar
+    surface rotation (t, n, m).
+    """
+    rows = axis_rows(axis, model.nx)
+    surface = np.asarray(surface, dtype=float)
+    if model.planar:
+        T = np.zeros((3, 3))
+        T[:2, :2], T[2, 2] = surface[:2, :2].T, 1.0
+        return rows @ T @ np.linalg.inv(J_root).T
+    return wrench_selection(rows, surface, J_root)
+
+
+def root_jacobian(model: R.RootedModel, data, q: np.ndarray) -> np.ndarray:
     """The grip point's twist (world axes) per root coordinate rate: (nx, nx); planar rows in the plane."""
     J = R.frame_jacobian(model, data, q, model.root, full=True)
     return J[:, : model.nx]
@@ -240,7 +256,7 @@ def _simulate(phase: SpatialPhase) -> SpatialResult:
         raise ConfigError("grip limits: the spatial loop checks no grip limit yet")
     data, data_eval, data_plant = model.create_data(), model.create_data(), model.create_data()
     q_root = np.concatenate([x_s, np.zeros(n)])
-    J_root = _root_jacobian(model, data, q_root)
+    J_root = root_jacobian(model, data, q_root)
     fixed = fdata = None
     if not spring:
         grip_pose = R.frame_pose(model, data, q_root, model.root)
@@ -248,14 +264,8 @@ def _simulate(phase: SpatialPhase) -> SpatialResult:
         fdata = fixed.create_data()
     else:
         kp, kc = _spring_gains(phase.grip, nx)
-    rows6 = axis_rows(phase.axis, nx)
     surface = np.asarray(phase.surface, dtype=float)
-    if model.planar:
-        R6 = np.zeros((3, 3))
-        R6[:2, :2], R6[2, 2] = surface[:2, :2].T, 1.0
-        S = rows6 @ R6 @ np.linalg.inv(J_root).T
-    else:
-        S = wrench_selection(rows6, surface, J_root)
+    S = selection(model, phase.axis, surface, J_root)
     rows = list(phase.rows)
     limits = model.tree.joint_limits() if settings.check_joint_limits else None
     N = int(round(phase.duration / dt))
@@ -297,7 +307,7 @@ def _simulate(phase: SpatialPhase) -> SpatialResult:
         p_d, R_d = phase.trajectory.desired(t)
         twist_d = np.asarray(phase.trajectory.desired_velocity(t), dtype=float)
         e = pose_error(p_d, R_d, terms.tip.translation, terms.tip.rotation)[rows]
-        law_terms = _LawTerms(terms.H_s, terms.H_sm, terms.H_m, terms.c_s, terms.c_m, J_m)
+        law_terms = dataclasses.replace(terms, J_m=J_m)  # the laws and the servo read the task's rows
 
         def evaluate(dphi, q=q):
             q_eval = q.copy()
@@ -353,19 +363,3 @@ def _simulate(phase: SpatialPhase) -> SpatialResult:
     series = log.truncated(k_logged)
     return SpatialResult(outcome=outcome, reason=reason, series=series,
                          t_end=float(series.t[-1]) if k_logged else phase.t0)
-
-
-@dataclass(frozen=True)
-class _LawTerms:
-    """The dynamics the laws and the servo read (``J_m`` with the task's rows)."""
-
-    H_s: np.ndarray
-    H_sm: np.ndarray
-    H_m: np.ndarray
-    c_s: np.ndarray
-    c_m: np.ndarray
-    J_m: np.ndarray
-
-    @property
-    def x_h(self):  # pragma: no cover - the error is handed to the laws
-        raise AttributeError("x_h: the spatial loop hands the laws the tip error instead")
