@@ -334,13 +334,13 @@ def test_servo_rejects_bad_gains():
 
 @pytest.mark.parametrize("name", ["paper", "no-rns", "dls", "sr-tp", "w-gradient"])
 def test_make_controller_passes_every_setting_to_the_law(name):
-    """``make_controller`` builds the named law with exactly the settings given, and its defaults otherwise.
+    """``laws.make`` builds the named law with exactly the settings given, and its defaults otherwise.
 
     K as three numbers becomes diag(K); ``feedforward`` reaches the law; the damped
     laws get ``sigma0`` and ``lambda_max``, the gradient law also ``k_w``.
     """
     from reactionless import singular
-    from reactionless.control import make_controller
+    from reactionless.laws import make as make_controller
 
     kinds = {"paper": TaskPriorityRNS, "no-rns": NoReactionless, "dls": singular.DampedRNS,
              "sr-tp": singular.SingularityRobustTP, "w-gradient": singular.GradientRNS}
@@ -361,10 +361,10 @@ def test_make_controller_passes_every_setting_to_the_law(name):
 
 def test_make_controller_unknown_name():
     """An unknown law is refused, naming it and listing the built-in ones."""
-    from reactionless.control import make_controller
+    from reactionless.laws import make as make_controller
 
-    with pytest.raises(ConfigError, match=r"^controller: unknown controller 'pid' \(available: paper, no-rns, dls, "
-                                          r"sr-tp, w-gradient\)$"):
+    with pytest.raises(ConfigError, match=r"^controller: unknown controller 'pid' \(available: paper, dls, sr-tp, "
+                                          r"w-gradient, no-rns\)$"):
         make_controller("pid", K=[1.0, 1.0, 1.0])
 
 
@@ -396,18 +396,18 @@ def test_pinv_cuts_singular_values_relative_to_the_largest(rng):
     whose smallest singular value lies just below or above it; a zero matrix
     gives a zero pseudo-inverse and w = 0, an empty one an empty inverse and w = 1.
     """
-    from reactionless.control import _pinv_and_w
+    from reactionless.control import pinv_and_w
 
     for values in ([1e3, 2.0, 1e-13], [1e3, 2.0, 1e-11], [1e-3, 1e-3, 1e-3], [5.0, 0.0, 0.0]):
         A = _with_singular_values(rng, 3, 5, values)
-        pinv, w = _pinv_and_w(A)
+        pinv, w = pinv_and_w(A)
         ref = np.linalg.pinv(A, rcond=1e-15)
         np.testing.assert_allclose(pinv, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
         assert w == pytest.approx(np.prod(np.linalg.svd(A, compute_uv=False)), rel=1e-9, abs=1e-300)
-    pinv, w = _pinv_and_w(np.zeros((3, 4)))
+    pinv, w = pinv_and_w(np.zeros((3, 4)))
     np.testing.assert_array_equal(pinv, np.zeros((4, 3)))
     assert w == 0.0
-    pinv, w = _pinv_and_w(np.zeros((0, 4)))
+    pinv, w = pinv_and_w(np.zeros((0, 4)))
     assert pinv.shape == (4, 0) and w == 1.0
 
 
@@ -533,3 +533,38 @@ def test_servo_gains_must_be_numbers_at_least_zero(field, bad):
     with pytest.raises(ConfigError, match=rf"^servo\.{field}: expected a number >= 0, got "):
         ComputedTorqueServo(**{field: bad})
     assert getattr(ComputedTorqueServo(**{field: 0}), field) == 0
+
+
+def test_the_registry_is_the_one_source_of_law_names():
+    """Every registered law's key is its class's own ``name``; the CLI, the config and the comparison read it.
+
+    The planar engine's codes are distinct (a copied code would run the wrong law
+    there); a user's subclass of a built-in law is not taken for it.
+    """
+    from reactionless import cli, compare, laws, singular
+    from reactionless.config import ControlConfig
+
+    assert laws.NAMES == ("paper", "dls", "sr-tp", "w-gradient", "no-rns")
+    for name, law in laws.LAWS.items():
+        assert law.cls.name == name and law.name == name
+        assert laws.law_of(law.cls()) is law
+    assert len({law.planar_code for law in laws.LAWS.values()}) == len(laws.LAWS)
+    assert {n for n, law in laws.LAWS.items() if law.general} == {"paper", "no-rns"}
+    assert compare.LAWS == laws.NAMES
+
+    class MyDLS(singular.DampedRNS):
+        pass
+
+    assert laws.law_of(MyDLS()) is None and laws.planar_code(MyDLS()) is None
+    assert not laws.runs_on_general_engine(MyDLS()) and laws.runs_on_general_engine(TaskPriorityRNS())
+    assert laws.planar_code(object()) is None
+    parser = cli.build_parser()
+    args = parser.parse_args(["walk", "--controller", "sr-tp"])
+    assert args.controller == "sr-tp"
+    with pytest.raises(SystemExit):
+        parser.parse_args(["walk", "--controller", "pid"])
+    assert ControlConfig(controller="w-gradient").controller == "w-gradient"
+    with pytest.raises(ConfigError, match=r"control.controller: unknown 'pid' \(available: paper, dls"):
+        ControlConfig(controller="pid")
+    with pytest.raises(ConfigError, match="unknown controller"):
+        laws.get(["paper"])

@@ -20,7 +20,7 @@ from reactionless.gait import WalkConfig, walk
 pytestmark = pytest.mark.skipif(not fast.available(), reason="compiled engine not built")
 
 FIELDS = ("t", "q", "v", "tau", "phid_d", "reaction_rigid", "reaction_spring", "reaction_axis", "x_h", "x_d",
-          "p_base", "u", "v_m", "w", "root", "step")
+          "p_base", "u", "v_m", "w", "support", "step")
 
 
 # reaction_axis is the rigid-grip reaction along the reactionless axis: what is

@@ -84,7 +84,7 @@ def test_rerooting_at_the_grip_keeps_geometry(short_walk):
     s = res.series
     i_end = int(np.flatnonzero(s.step == 0)[-1])
     i_new = i_end + 1
-    assert s.root[i_end] == 0 and s.root[i_new] == 1
+    assert s.support[i_end] == 0 and s.support[i_new] == 1
     ca, cb = res.chains["a"], res.chains["b"]
     pa = dyn.body_positions(ca, ca.create_data(), s.q[i_end])
     pb = dyn.body_positions(cb, cb.create_data(), s.q[i_new])

@@ -206,7 +206,7 @@ def test_run_rooted_at_b_checks_the_mapped_limit(engine):
     assert res.outcome == Outcome.DIVERGED and len(res.series) == k + 1
     assert res.reason.startswith("joint 4 at ")
     assert res.series.q[-1, NX + 3] > math.radians(45.0) >= res.series.q[-2, NX + 3]
-    assert np.all(res.series.root == 1)
+    assert np.all(res.series.support == 1)
     # the same robot rooted at a: joint 1 (35 -> ~27 deg) stays inside [-45, 170]
     assert _phase(robot, engine, root="a").outcome == Outcome.COMPLETED
 

@@ -591,14 +591,14 @@ def logged_walk(grip: str, axis: str, engine: str):
     assert res.outcome == Outcome.COMPLETED, res.reason
     # arm b swings first (arm a supports: root flag 0), then arm a (arm b supports: 1)
     assert [st.arm for st in res.steps] == ["b", "a"]
-    np.testing.assert_array_equal(res.series.root, res.series.step % 2)
+    np.testing.assert_array_equal(res.series.support, res.series.step % 2)
     return res
 
 
 def step_data(res, idx):
     """Per step: supporting arm, our body list, logged q, v, tau, and the terrain frame at the grip point."""
     s = res.series
-    root = "a" if s.root[idx[0]] == 0 else "b"
+    root = "a" if s.support[idx[0]] == 0 else "b"
     bodies = walked_bodies(ASYM_6DOF, root, gripping=True)  # the robot we gave the walk, walked by hand
     Q, V, tau = s.q[idx], s.v[idx], s.tau[idx]
     np.testing.assert_allclose(np.diff(s.t[idx]), DT, rtol=0, atol=1e-9)

@@ -704,7 +704,7 @@ def test_reach_waits_for_t_from_with_a_1e_12_slack():
 # ---------------------------------------------------------------------------- TimeSeries
 
 TS_FIELDS = ("t", "q", "v", "tau", "phid_d", "reaction_rigid", "reaction_spring", "reaction_axis", "x_h", "x_d",
-             "p_base", "u", "v_m", "w", "root", "step")
+             "p_base", "u", "v_m", "w", "support", "step")
 
 
 def coded_series(N: int, n: int) -> TimeSeries:
@@ -721,7 +721,7 @@ def coded_series(N: int, n: int) -> TimeSeries:
             arrays[name] = 1000.0 * f + 10.0 * r
         else:
             arrays[name] = 1000.0 * f + 10.0 * r[:, None] + np.arange(widths[name])[None, :]
-    arrays["root"] = np.arange(N) % 2
+    arrays["support"] = np.arange(N) % 2
     arrays["step"] = 100 + np.arange(N)
     return TimeSeries(**arrays)
 
@@ -752,17 +752,17 @@ def test_column_names_written_out():
 
 @pytest.mark.parametrize("N, n", [(5, 6), (3, 4), (0, 2), (1, 1)])
 def test_empty_series_shapes_and_dtypes(N, n):
-    """``empty(N, n)``: every array zero with N rows; states 3 + n wide, joints n, poses 3, base 2; root/step int."""
+    """``empty(N, n)``: every array zero with N rows; states 3 + n wide, joints n, poses 3, base 2; support/step int."""
     s = TimeSeries.empty(N, n)
     shapes = {"t": (N,), "q": (N, 3 + n), "v": (N, 3 + n), "tau": (N, n), "phid_d": (N, n), "reaction_rigid": (N, 3),
               "reaction_spring": (N, 3), "reaction_axis": (N,), "x_h": (N, 3), "x_d": (N, 3), "p_base": (N, 2),
-              "u": (N,), "v_m": (N,), "w": (N,), "root": (N,), "step": (N,)}
+              "u": (N,), "v_m": (N,), "w": (N,), "support": (N,), "step": (N,)}
     assert set(s.__dataclass_fields__) == set(shapes)
     for name, shape in shapes.items():
         a = getattr(s, name)
         assert a.shape == shape, name
         assert np.all(a == 0), name
-        kind = "i" if name in ("root", "step") else "f"
+        kind = "i" if name in ("support", "step") else "f"
         assert a.dtype.kind == kind, name
     assert len(s) == N
 
@@ -783,7 +783,7 @@ def test_truncated_keeps_the_first_rows_as_copies():
         assert a.shape[0] == 2, name
         col0 = a if a.ndim == 1 else a[:, 0]
         np.testing.assert_array_equal(col0, [1000.0 * f, 1000.0 * f + 10.0], err_msg=name)
-    np.testing.assert_array_equal(t.root, [0, 1])
+    np.testing.assert_array_equal(t.support, [0, 1])
     np.testing.assert_array_equal(t.step, [100, 101])
     np.testing.assert_array_equal(t.q[1], 2000.0 + 10.0 + np.arange(7))
     # copies: writing into the truncated series does not touch the original
@@ -805,13 +805,13 @@ def test_concatenate_stacks_every_array_in_order():
         col0 = getattr(c, name) if getattr(c, name).ndim == 1 else getattr(c, name)[:, 0]
         np.testing.assert_array_equal(col0, 1000.0 * f + 10.0 * np.array([0, 1, 0, 1, 2]), err_msg=name)
     np.testing.assert_array_equal(c.step, [100, 101, 150, 151, 152])
-    np.testing.assert_array_equal(c.root, [0, 1, 0, 1, 0])
+    np.testing.assert_array_equal(c.support, [0, 1, 0, 1, 0])
     assert c.q.shape == (5, 7) and c.tau.shape == (5, 4)
 
 
 def expected_sources(n: int) -> dict[str, tuple[str, int | None]]:
     """Where each named column comes from: (field, column index or None), written out by hand."""
-    src: dict[str, tuple[str, int | None]] = {"t": ("t", None), "step": ("step", None), "support": ("root", None),
+    src: dict[str, tuple[str, int | None]] = {"t": ("t", None), "step": ("step", None), "support": ("support", None),
                                               "xs_x": ("q", 0), "xs_y": ("q", 1), "xs_theta": ("q", 2)}
     for i in range(n):
         src[f"phi_{i + 1}"] = ("q", 3 + i)
@@ -833,7 +833,7 @@ def expected_sources(n: int) -> dict[str, tuple[str, int | None]]:
 
 def coded_value(name: str, col: int | None, rows: np.ndarray) -> np.ndarray:
     """The numbers :func:`coded_series` puts in field ``name``, column ``col``, at ``rows``."""
-    if name == "root":
+    if name == "support":
         return rows % 2
     if name == "step":
         return 100 + rows
@@ -1117,10 +1117,10 @@ def test_t0_step_index_and_time_axis_are_logged():
 
 @pytest.mark.parametrize("root, flag", [("a", 0), ("b", 1)])
 def test_root_flag_is_logged(root, flag):
-    """``series.root`` is 0 while arm a supports, 1 while arm b does; the step index defaults to 0."""
+    """``series.support`` is 0 while arm a supports, 1 while arm b does; the step index defaults to 0."""
     res = run(root=root, duration=0.005)
     assert len(res.series) == 6
-    np.testing.assert_array_equal(res.series.root, flag)
+    np.testing.assert_array_equal(res.series.support, flag)
     np.testing.assert_array_equal(res.series.step, 0)
 
 

@@ -79,12 +79,12 @@ def test_w_gradient_is_the_gradient():
     law = GradientRNS(K=K)
     g = law.w_gradient(inp)
     # central differences with a larger step agree with the forward ones
-    from reactionless.control import _pinv_and_w, reaction_null_space
+    from reactionless.control import pinv_and_w, reaction_null_space
 
     def w_of(dphi):
         H_sm, J_m = inp.evaluate(dphi)
         R, _ = reaction_null_space(inp.S @ H_sm)
-        return _pinv_and_w(J_m @ R)[1]
+        return pinv_and_w(J_m @ R)[1]
 
     h = 1e-5
     central = np.array([(w_of(h * e) - w_of(-h * e)) / (2 * h) for e in np.eye(len(g))])
@@ -212,7 +212,7 @@ def test_tangential_axis_pins_the_centre_of_mass_on_flat_ground():
     datas = {r: free[r].create_data() for r in free}
     com_x = []
     for i in range(0, len(s), 50):
-        r = "a" if s.root[i] == 0 else "b"
+        r = "a" if s.support[i] == 0 else "b"
         com_x.append(pin.centerOfMass(free[r].model, datas[r], s.q[i])[0])
     com_x = np.array(com_x)
     tips = s.x_h[:, 0]

@@ -84,12 +84,7 @@ def general_case(name: str):
     air-floating experiment's swing (its paper settings), the tree rooted at
     gripper ``a`` with a planar root.
     """
-    import math
-
-    import pinocchio as pin
-
     from .model import load_tree
-    from .model import rooted as R
 
     tree = load_tree(name)
     if not tree.planar:
@@ -97,19 +92,11 @@ def general_case(name: str):
 
         return spatial_experiment_phase(SpatialExperimentConfig(robot=name, control_time=8.0, measure_time=8.0))[0]
     from .config import build_runtime
-    from .experiment import ExperimentConfig, plan_experiment
-    from .plan.swing import SpatialSwing
-    from .sim.phase import SpatialPhase, planar_surface
+    from .experiment import ExperimentConfig, experiment_phase, plan_experiment
 
     cfg = ExperimentConfig(robot=name, control_time=8.0, measure_time=8.0)
-    robot, chain, q0, start, target, surface, trajectory = plan_experiment(cfg)
-    rt = build_runtime(cfg)
-    swing = SpatialSwing(planar=trajectory, origin=np.zeros(3), basis=np.eye(3),
-                         R0=pin.utils.rotate("z", trajectory.gamma0), R1=pin.utils.rotate("z", trajectory.gamma_f))
-    return SpatialPhase(model=R.build_rooted(tree, "a"), tip="b", trajectory=swing, controller=rt.controller,
-                        servo=rt.servo, axis=cfg.control.axis, surface=planar_surface(math.radians(cfg.support_tangent_deg)),
-                        x_s=np.array([q0[0], q0[1], q0[2] + math.pi]), phi0=q0[3:], phid0=np.zeros(robot.n_joints),
-                        duration=8.0, settings=rt.settings)
+    robot, _, q0, _, _, _, trajectory = plan_experiment(cfg)
+    return experiment_phase(cfg, robot, q0, trajectory, build_runtime(cfg))
 
 
 def run_general_bench(name: str, *, repeats: int = 5, log=print) -> dict[str, Any]:

@@ -14,8 +14,9 @@ import sys
 import time
 from pathlib import Path
 
-from .control import CONTROLLERS
+from .engines import ENGINES
 from .errors import ReactionlessError
+from .laws import NAMES as LAW_NAMES
 
 EXIT_BAD_INPUT = 2
 EXIT_RUN_FAILED = 3
@@ -180,11 +181,11 @@ def _add_walk_args(p: argparse.ArgumentParser) -> None:
                    "3-D terrain)")
     p.add_argument("--axis", metavar="AXIS", help="reactionless axis: planar tangential|normal|moment (default: "
                    "tangential); spatial e.g. normal (default), force, t1,t2")
-    p.add_argument("--controller", choices=CONTROLLERS, help="control law (default: paper, eq. 13)")
+    p.add_argument("--controller", choices=LAW_NAMES, help="control law (default: paper, eq. 13)")
     p.add_argument("--seed", type=int, default=0, help="terrain seed (default: %(default)s)")
     p.add_argument("--cycles", type=int, help="motion cycles, one step of each arm (default: 8)")
     p.add_argument("--config", metavar="FILE", help="TOML configuration overriding the defaults")
-    p.add_argument("--engine", choices=["fast", "reference"], help="compiled (fast, default) or Python reference loop")
+    p.add_argument("--engine", choices=ENGINES, help="compiled (fast, default) or Python reference loop")
 
 
 def _paper(args: argparse.Namespace) -> int:
@@ -261,13 +262,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("experiment", help="the paper's air-floating single-step experiment (section 4)")
     p.add_argument("--no-rns", action="store_true", help="run without reactionless control (the baseline)")
-    p.add_argument("--controller", choices=CONTROLLERS, help="control law (default: paper, eq. 13)")
+    p.add_argument("--controller", choices=LAW_NAMES, help="control law (default: paper, eq. 13)")
     p.add_argument("--config", metavar="FILE", help="TOML configuration overriding the defaults")
     p.add_argument("--robot", metavar="NAME|FILE", help="robot preset or TOML file, planar or spatial "
                    "(default: air-floating; `reactionless robot --list`)")
     p.add_argument("--axis", metavar="AXIS", help="reactionless components: planar tangential|normal|moment; "
                    "spatial e.g. force, normal, t1,t2, moment, all (default: tangential / force)")
-    p.add_argument("--engine", choices=["fast", "reference"], help="compiled (fast, default) or Python reference loop")
+    p.add_argument("--engine", choices=ENGINES, help="compiled (fast, default) or Python reference loop")
     p.add_argument("--out", metavar="DIR", default="out/experiment", help="output folder (default: %(default)s)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--strict", action="store_true", help="exit 3 unless the run completed")

@@ -16,12 +16,13 @@ from typing import Any
 
 import numpy as np
 
+from . import laws
 from .gait import WalkConfig, walk
 from .study import run_study
 
 __all__ = ["run_compare", "LAWS"]
 
-LAWS = ("paper", "dls", "sr-tp", "w-gradient", "no-rns")
+LAWS = laws.NAMES  # the registry's order: the table's rows
 AXES = ("tangential", "normal")
 
 

@@ -9,13 +9,17 @@ configuration back as plain data for ``summary.json``.
 from __future__ import annotations
 
 import dataclasses
-import math
 import tomllib
 import types
 import typing
 from pathlib import Path
 from typing import Any, Mapping
 
+from . import engines
+from .checks import check_number
+from .control import ComputedTorqueServo
+from .reaction import SpringDamperGrip
+from .simulation import SimSettings
 from .errors import ConfigError
 
 __all__ = [
@@ -32,15 +36,6 @@ __all__ = [
     "to_dict",
     "read_toml",
 ]
-
-
-def _finite(value: float, where: str, *, positive: bool = False, nonneg: bool = False) -> None:
-    if not math.isfinite(value):
-        raise ConfigError(f"{where}: expected a finite number, got {value!r}")
-    if positive and value <= 0:
-        raise ConfigError(f"{where}: must be > 0, got {value!r}")
-    if nonneg and value < 0:
-        raise ConfigError(f"{where}: must be >= 0, got {value!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,32 +64,32 @@ class ControlConfig:
         return {"sigma0": self.sigma0, "lambda_max": self.lambda_max, "k_w": self.k_w}
 
     def __post_init__(self) -> None:
-        from .control import CONTROLLERS
+        from . import laws
 
-        if self.controller not in CONTROLLERS:
-            raise ConfigError(f"control.controller: unknown {self.controller!r} (available: {', '.join(CONTROLLERS)})")
+        if self.controller not in laws.NAMES:
+            raise ConfigError(f"control.controller: unknown {self.controller!r} (available: {', '.join(laws.NAMES)})")
         for name in ("sigma0", "lambda_max", "k_w"):
             val = getattr(self, name)
             if val is not None:
-                _finite(val, f"control.{name}", nonneg=True)
+                check_number(val, f"control.{name}", nonneg=True)
         if len(self.gains) not in (3, 6):
             raise ConfigError(f"control.gains: expected 3 numbers (diagonal of K; 6 for a spatial pose task), "
                               f"got {len(self.gains)}")
         for k, g in enumerate(self.gains):
-            _finite(g, f"control.gains[{k}]", nonneg=True)
+            check_number(g, f"control.gains[{k}]", nonneg=True)
 
 
 @dataclasses.dataclass(frozen=True)
 class ServoConfig:
     """Computed-torque joint servo gains (see :class:`reactionless.control.ComputedTorqueServo`)."""
 
-    kv: float = 50.0
-    km: float = 10.0
-    project: bool = True
+    kv: float = ComputedTorqueServo.kv  # the servo's own defaults: one source
+    km: float = ComputedTorqueServo.km
+    project: bool = ComputedTorqueServo.project
 
     def __post_init__(self) -> None:
-        _finite(self.kv, "servo.kv", nonneg=True)
-        _finite(self.km, "servo.km", nonneg=True)
+        check_number(self.kv, "servo.kv", nonneg=True)
+        check_number(self.km, "servo.km", nonneg=True)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -107,8 +102,8 @@ class GripConfig:
     """
 
     model: str = "rigid"
-    kp: float = 3000.0
-    kc: float = 3000.0
+    kp: float = SpringDamperGrip.kp  # the grip model's own defaults (eq. 24)
+    kc: float = SpringDamperGrip.kc
     tangential_limit: float | None = None
     pull_out_limit: float | None = None
     moment_limit: float | None = None
@@ -128,11 +123,11 @@ class GripConfig:
         for name in ("tangential_limit", "pull_out_limit", "moment_limit"):
             val = getattr(self, name)
             if val is not None:
-                _finite(val, f"grip.{name}", positive=True)
+                check_number(val, f"grip.{name}", positive=True)
         if self.model not in ("rigid", "spring"):
             raise ConfigError(f"grip.model: expected 'rigid' or 'spring', got {self.model!r}")
-        _finite(self.kp, "grip.kp", nonneg=True)
-        _finite(self.kc, "grip.kc", nonneg=True)
+        check_number(self.kp, "grip.kp", nonneg=True)
+        check_number(self.kc, "grip.kc", nonneg=True)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -143,19 +138,18 @@ class SimulationConfig:
     Python still runs on the reference) or ``reference`` (the Python loop).
     """
 
-    dt: float = 1e-3
-    max_joint_rate: float = 2.0 * math.pi
-    min_w: float = 0.0
-    engine: str = "fast"
+    dt: float = SimSettings.dt  # the loop's own defaults: one source
+    max_joint_rate: float = SimSettings.max_joint_rate
+    min_w: float = SimSettings.min_w
+    engine: str = engines.DEFAULT
 
     def __post_init__(self) -> None:
-        if self.engine not in ("fast", "reference"):
-            raise ConfigError(f"simulation.engine: expected 'fast' or 'reference', got {self.engine!r}")
-        _finite(self.dt, "simulation.dt", positive=True)
+        engines.check(self.engine, "simulation.engine")
+        check_number(self.dt, "simulation.dt", positive=True)
         if self.dt > 0.1:
             raise ConfigError(f"simulation.dt: a step of {self.dt} s is too long (at most 0.1 s)")
-        _finite(self.max_joint_rate, "simulation.max_joint_rate", positive=True)
-        _finite(self.min_w, "simulation.min_w", nonneg=True)
+        check_number(self.max_joint_rate, "simulation.max_joint_rate", positive=True)
+        check_number(self.min_w, "simulation.min_w", nonneg=True)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -178,11 +172,11 @@ class TrajectoryConfig:
 
     def __post_init__(self) -> None:
         for k, val in enumerate(self.relax_deg):
-            _finite(val, f"trajectory.relax_deg[{k}]", positive=True)
-        _finite(self.target_search, "trajectory.target_search", nonneg=True)
-        _finite(self.eps0_deg, "trajectory.eps0_deg", nonneg=True)
-        _finite(self.epsd_deg, "trajectory.epsd_deg", nonneg=True)
-        _finite(self.clearance, "trajectory.clearance", nonneg=True)
+            check_number(val, f"trajectory.relax_deg[{k}]", positive=True)
+        check_number(self.target_search, "trajectory.target_search", nonneg=True)
+        check_number(self.eps0_deg, "trajectory.eps0_deg", nonneg=True)
+        check_number(self.epsd_deg, "trajectory.epsd_deg", nonneg=True)
+        check_number(self.clearance, "trajectory.clearance", nonneg=True)
 
 
 class Scenario:
@@ -214,13 +208,14 @@ class Runtime:
 
 def build_runtime(cfg) -> Runtime:
     """Controller, servo, grip model and simulation settings from a scenario's sections."""
-    from .control import ComputedTorqueServo, make_controller
+    from . import laws
+    from .control import ComputedTorqueServo
     from .reaction import make_grip
     from .simulation import SimSettings
 
     c = cfg.control
     return Runtime(
-        controller=make_controller(c.controller, K=c.gains, feedforward=c.feedforward, **c.params()),
+        controller=laws.make(c.controller, K=c.gains, feedforward=c.feedforward, **c.params()),
         servo=ComputedTorqueServo(kv=cfg.servo.kv, km=cfg.servo.km, project=cfg.servo.project),
         grip=make_grip(cfg.grip.model, kp=cfg.grip.kp, kc=cfg.grip.kc),
         settings=SimSettings(dt=cfg.simulation.dt, max_joint_rate=cfg.simulation.max_joint_rate,

@@ -35,6 +35,8 @@ __all__ = [
     "selection_matrix",
     "reaction_null_space",
     "manipulability",
+    "sqrt_det_gram",
+    "pinv_and_w",
     "tip_error",
     "ControlInput",
     "ControlOutput",
@@ -43,7 +45,6 @@ __all__ = [
     "TaskPriorityRNS",
     "NoReactionless",
     "ComputedTorqueServo",
-    "make_controller",
 ]
 
 #: Named reactionless directions, as rows in the surface frame (tangential, normal, moment).
@@ -180,11 +181,11 @@ def reaction_null_space(Hhat_sm: np.ndarray, *, rcond: float = 1e-12) -> tuple[n
     n = Hhat_sm.shape[1]
     if Hhat_sm.shape[0] == 0:
         return np.eye(n), np.zeros((n, 0))
-    pinv, _ = _pinv_and_w(Hhat_sm, rcond=rcond)
+    pinv, _ = pinv_and_w(Hhat_sm, rcond=rcond)
     return np.eye(n) - pinv @ Hhat_sm, pinv
 
 
-def _sqrt_det_gram(A: np.ndarray) -> float:
+def sqrt_det_gram(A: np.ndarray) -> float:
     """``sqrt(det(A A^T))`` for a wide ``A``, as the product of its singular values.
 
     The same number, computed stably: near a singularity ``det(A A^T)`` is
@@ -208,10 +209,10 @@ def manipulability(Hhat_sm: np.ndarray, J_m: np.ndarray, R_rns: np.ndarray) -> t
     # R_rns's singular values are exactly 0 or 1; its computed zeros are rounding
     # noise (1e-16 to 1e-14) that a default cut-off would invert. 1e-8 keeps the ones.
     J_q = J_tilde @ np.linalg.pinv(R_rns, rcond=1e-8)
-    return _sqrt_det_gram(Hhat_sm), _sqrt_det_gram(J_m), _sqrt_det_gram(J_q)
+    return sqrt_det_gram(Hhat_sm), sqrt_det_gram(J_m), sqrt_det_gram(J_q)
 
 
-def _pinv_and_w(J_tilde: np.ndarray, *, rcond: float = 1e-15) -> tuple[np.ndarray, float]:
+def pinv_and_w(J_tilde: np.ndarray, *, rcond: float = 1e-15) -> tuple[np.ndarray, float]:
     """``J~^+`` and ``w`` from one SVD of ``J~ = J_m R_rns``.
 
     The pseudo-inverse keeps the singular values above ``rcond`` times the
@@ -344,9 +345,9 @@ class TaskPriorityRNS(TipLaw):
         terms = inp.terms
         Hhat = inp.S @ terms.H_sm
         R, Hpinv = reaction_null_space(Hhat)
-        J_pinv, w = _pinv_and_w(terms.J_m @ R)
+        J_pinv, w = pinv_and_w(terms.J_m @ R)
         phid_d = R @ (J_pinv @ self.task_rate(inp))
-        u, v = _sqrt_det_gram(Hhat), _sqrt_det_gram(terms.J_m)
+        u, v = sqrt_det_gram(Hhat), sqrt_det_gram(terms.J_m)
         return ControlOutput(phid_d=phid_d, Hhat_sm=Hhat, R_rns=R, Hhat_pinv=Hpinv, u=u, v=v, w=w)
 
 
@@ -362,40 +363,13 @@ class NoReactionless(TipLaw):
 
     def __call__(self, inp: ControlInput) -> ControlOutput:
         terms = inp.terms
-        phid_d = _pinv_and_w(terms.J_m)[0] @ self.task_rate(inp)
+        phid_d = pinv_and_w(terms.J_m)[0] @ self.task_rate(inp)
         Hhat = inp.S @ terms.H_sm
         R, _ = reaction_null_space(Hhat)
-        _, w = _pinv_and_w(terms.J_m @ R)
-        u, v = _sqrt_det_gram(Hhat), _sqrt_det_gram(terms.J_m)
+        _, w = pinv_and_w(terms.J_m @ R)
+        u, v = sqrt_det_gram(Hhat), sqrt_det_gram(terms.J_m)
         n = terms.J_m.shape[1]
         return ControlOutput(phid_d=phid_d, Hhat_sm=Hhat, R_rns=np.eye(n), Hhat_pinv=np.zeros((n, 0)), u=u, v=v, w=w)
-
-
-#: Built-in controllers by name (the CLI's ``--controller``).
-CONTROLLERS = ("paper", "no-rns", "dls", "sr-tp", "w-gradient")
-
-
-def make_controller(name: str, *, K, feedforward: bool = False, **params) -> Controller:
-    """A built-in controller by name (see :data:`CONTROLLERS`).
-
-    ``params`` are the law's own settings (``sigma0``, ``lambda_max``,
-    ``k_w``); those a law does not use are ignored.
-    """
-    from . import singular
-
-    if name == "paper":
-        return TaskPriorityRNS(K=K, feedforward=feedforward)
-    if name == "no-rns":
-        return NoReactionless(K=K, feedforward=feedforward)
-    damping = {k: params[k] for k in ("sigma0", "lambda_max") if params.get(k) is not None}
-    if name == "dls":
-        return singular.DampedRNS(K=K, feedforward=feedforward, **damping)
-    if name == "sr-tp":
-        return singular.SingularityRobustTP(K=K, feedforward=feedforward, **damping)
-    if name == "w-gradient":
-        extra = {"k_w": params["k_w"]} if params.get("k_w") is not None else {}
-        return singular.GradientRNS(K=K, feedforward=feedforward, **damping, **extra)
-    raise ConfigError(f"controller: unknown controller {name!r} (available: {', '.join(CONTROLLERS)})")
 
 
 @dataclass(frozen=True)

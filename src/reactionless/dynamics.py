@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from .checks import wrap_angle
 from .robot import Robot
 
 __all__ = [
@@ -225,6 +226,11 @@ def _base_centre(chain: ChainModel, data: pin.Data) -> np.ndarray:
     return (data.oMi[NX + k].act(np.array([0.5 * chain.bodies[k].length, 0.0, 0.0])))[:2].copy()
 
 
+def base_centre(chain: ChainModel, data: pin.Data) -> np.ndarray:
+    """The base's centre (2,) (midpoint between the shoulders) from ``data``'s joint placements (kinematics done)."""
+    return _base_centre(chain, data)
+
+
 def _tip_pose_from_data(chain: ChainModel, data: pin.Data, q: np.ndarray) -> np.ndarray:
     p = data.oMf[chain.tip_frame].translation
     # For a chain of revolute-Z joints the tip angle is the sum of the angles;
@@ -361,10 +367,6 @@ def root_momentum(chain: ChainModel, data: pin.Data, q: np.ndarray, v: np.ndarra
     return M[:NX] @ v
 
 
-def _wrap(angle: float) -> float:
-    return float((angle + np.pi) % (2.0 * np.pi) - np.pi)
-
-
 def reroot_configuration(chain: ChainModel, data: pin.Data, q: np.ndarray) -> np.ndarray:
     """Configuration of the same robot pose in the chain rooted at the other gripper.
 
@@ -374,6 +376,6 @@ def reroot_configuration(chain: ChainModel, data: pin.Data, q: np.ndarray) -> np
     x_h = tip_pose(chain, data, q)
     q_new = np.empty_like(q)
     q_new[:2] = x_h[:2]
-    q_new[2] = _wrap(x_h[2] + np.pi)
+    q_new[2] = wrap_angle(float(x_h[2]) + np.pi)
     q_new[NX:] = -q[NX:][::-1]
     return q_new

@@ -51,7 +51,10 @@ from .config import (
 from .control import tip_error
 from .errors import ConfigError, SimulationError
 from .robot import Robot, resolve_robot, robot_to_dict
-from .simulation import Outcome, PhaseResult, TimeSeries, simulate_phase
+from .records import Outcome, PhaseResult, TimeSeries
+from .sim import simulate
+from .sim.phase import SpatialPhase
+from .sim.planar import PlanarModels, planar_phase, planar_result
 from .surface import PolylineSurface
 from .trajectory import SwingTrajectory, plan_swing
 
@@ -234,6 +237,16 @@ def plan_experiment(cfg: ExperimentConfig):
         return robot, chain, q0, start, target, surface, trajectory
 
 
+def experiment_phase(cfg: ExperimentConfig, robot: Robot, q0: np.ndarray, trajectory: SwingTrajectory, rt,
+                     chain: dyn.ChainModel | None = None) -> SpatialPhase:
+    """The experiment's swing on the general core: the robot's tree rooted at gripper ``a`` (:mod:`reactionless.sim.planar`)."""
+    chain = chain or dyn.build_chain(robot, root="a", gripping=True)
+    return planar_phase(PlanarModels(robot), chain, q0=q0, v0=np.zeros(chain.nv), trajectory=trajectory,
+                        controller=rt.controller, servo=rt.servo, grip=rt.grip, axis=cfg.control.axis,
+                        tangent_angle=math.radians(cfg.support_tangent_deg), duration=cfg.measure_time,
+                        settings=rt.settings)
+
+
 def run_experiment(config: ExperimentConfig | None = None, **overrides) -> ExperimentResult:
     """Run the air-floating experiment.
 
@@ -254,11 +267,8 @@ def run_experiment(config: ExperimentConfig | None = None, **overrides) -> Exper
             cfg = cfg.replace(**overrides)
         robot, chain, q0, start, target, surface, trajectory = plan_experiment(cfg)
         rt = build_runtime(cfg)
-        phase = simulate_phase(
-            chain, q0=q0, v0=np.zeros(chain.nv), trajectory=trajectory, controller=rt.controller, servo=rt.servo,
-            grip=rt.grip, axis=cfg.control.axis, tangent_angle=math.radians(cfg.support_tangent_deg),
-            duration=cfg.measure_time, settings=rt.settings, engine=cfg.simulation.engine,
-        )
+        general, _ = simulate(experiment_phase(cfg, robot, q0, trajectory, rt, chain), cfg.simulation.engine)
+        phase = planar_result(general, chain, trajectory)
         return ExperimentResult(config=cfg, robot=robot, phase=phase, trajectory=trajectory, surface=surface,
                                 start_pose=start, target_pose=target, reactionless=rt.controller.reactionless,
                                 chain=chain)

@@ -4,7 +4,7 @@
 :func:`reactionless.simulation.simulate_phase` (the reference engine, which
 stays the readable specification and the test oracle) with the whole step
 loop compiled: controller, servo, dynamics, RK4 and outcome checks. It takes
-the built-in controllers (:data:`reactionless.control.CONTROLLERS`) and a
+the built-in laws (:mod:`reactionless.laws`) and a
 :class:`reactionless.trajectory.SwingTrajectory`; anything else runs on the
 reference engine (:func:`supports`).
 """
@@ -13,12 +13,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .control import NoReactionless, TaskPriorityRNS
+from . import laws
+from .records import Outcome, PhaseResult, TimeSeries
 from .errors import ConfigError
 
-__all__ = ["available", "supports", "simulate_phase_fast", "floor_us", "ENGINES"]
-
-ENGINES = ("fast", "reference")
+__all__ = ["available", "supports", "simulate_phase_fast", "floor_us"]
 
 try:  # the extension is built by `pip install`; a source checkout may lack it
     from . import _engine
@@ -34,20 +33,11 @@ def available() -> bool:
     return _engine is not None
 
 
-def _controller_code(controller) -> int | None:
-    from . import singular
-
-    # exact types: a user's subclass may change the law, so it runs on the reference engine
-    codes = {TaskPriorityRNS: 0, NoReactionless: 1, singular.DampedRNS: 2, singular.SingularityRobustTP: 3,
-             singular.GradientRNS: 4}
-    return codes.get(type(controller))
-
-
 def supports(controller, trajectory, stop) -> bool:
     """True if the compiled engine can run this phase (built-in law, swing ellipse, no Python ``stop``)."""
     from .trajectory import SwingTrajectory
 
-    return (available() and _controller_code(controller) is not None and type(trajectory) is SwingTrajectory
+    return (available() and laws.planar_code(controller) is not None and type(trajectory) is SwingTrajectory
             and stop is None)
 
 
@@ -82,7 +72,7 @@ def _spec(chain, *, q0, v0, trajectory, controller, servo, grip, S, T, duration,
     sp.a, sp.b, sp.psi, sp.rx, sp.ry, sp.theta1, sp.theta2 = e.a, e.b, e.psi, e.rx, e.ry, e.theta1, e.theta2
     sp.gamma0, sp.gamma_f = trajectory.gamma0, trajectory.gamma_f
     sp.traj_duration, sp.traj_t0 = trajectory.duration, trajectory.t0
-    sp.controller = _controller_code(controller)
+    sp.controller = laws.planar_code(controller)
     sp.reactionless = bool(controller.reactionless)
     sp.K = np.asarray(controller.K, dtype=float)
     sp.feedforward = bool(controller.feedforward)
@@ -111,8 +101,6 @@ def _spec(chain, *, q0, v0, trajectory, controller, servo, grip, S, T, duration,
 
 def simulate_phase_fast(chain, **kw):
     """Run one phase on the compiled engine; same arguments and result as the reference."""
-    from .simulation import Outcome, PhaseResult, TimeSeries
-
     require()
     q0, v0 = kw["q0"], kw["v0"]
     out = _engine.simulate_phase(_spec(chain, **kw))
@@ -121,7 +109,7 @@ def simulate_phase_fast(chain, **kw):
         t=out.t[:, 0].copy(), q=out.q, v=out.v, tau=out.tau, phid_d=out.phid_d, reaction_rigid=out.reaction_rigid,
         reaction_spring=out.reaction_spring, reaction_axis=out.reaction_axis[:, 0].copy(), x_h=out.x_h,
         x_d=out.x_d, p_base=out.p_base, u=out.u[:, 0].copy(), v_m=out.v_m[:, 0].copy(), w=out.w[:, 0].copy(),
-        root=np.full(N, 0 if chain.root == "a" else 1, dtype=int), step=np.full(N, kw["step_index"], dtype=int),
+        support=np.full(N, 0 if chain.root == "a" else 1, dtype=int), step=np.full(N, kw["step_index"], dtype=int),
     )
     outcome = {0: Outcome.COMPLETED, 1: Outcome.DIVERGED, 3: Outcome.DETACHED}[out.outcome]
     if N:

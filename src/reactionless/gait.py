@@ -45,6 +45,7 @@ from scipy.optimize import least_squares
 
 from . import dynamics as dyn
 from ._threads import single_threaded
+from .checks import wrap_angle
 from .config import (
     ControlConfig,
     Scenario,
@@ -61,7 +62,10 @@ from .config import (
 from .control import tip_error
 from .errors import ConfigError, SimulationError, TrajectoryError
 from .robot import Robot, resolve_robot
-from .simulation import Outcome, Reach, TimeSeries, simulate_phase
+from .records import Outcome, TimeSeries
+from .sim import simulate
+from .sim.planar import PlanarModels, planar_phase, planar_result
+from .simulation import Reach
 from .surface import PolylineSurface, TerrainParams, generate_terrain
 from .trajectory import plan_swing
 
@@ -217,7 +221,7 @@ def _axis_name(axis) -> str:
 
 def _wrap_near(angle: float, ref: float) -> float:
     """``angle`` shifted by a multiple of 2 pi to lie within pi of ``ref``."""
-    return ref + ((angle - ref + math.pi) % (2.0 * math.pi) - math.pi)
+    return ref + wrap_angle(angle - ref)
 
 
 def grip_x(terrain: PolylineSurface, x: float, *, min_length: float = 0.002, margin: float = 0.001) -> float:
@@ -306,6 +310,7 @@ def walk(config: WalkConfig | None = None, *, seed: int = 0, run: int | None = N
         rt = build_runtime(cfg)
         settings = rt.settings
         chains = {"a": dyn.build_chain(robot, root="a"), "b": dyn.build_chain(robot, root="b")}
+        models = PlanarModels(robot)
         chain = chains["a"]
         data = chain.create_data()
         q = place_robot(robot, terrain, start_x=cfg.start_x, phi0=phi0)
@@ -331,12 +336,11 @@ def walk(config: WalkConfig | None = None, *, seed: int = 0, run: int | None = N
                 break
             reach = Reach(target=target, pos_tol=cfg.pos_tol, ang_tol=ang_tol, t_from=t + cfg.step_time)
             tangent = float(terrain.slope_angle(q[0]))
-            phase = simulate_phase(
-                chain, q0=q, v0=v, trajectory=traj, controller=rt.controller, servo=rt.servo, grip=rt.grip,
-                axis=cfg.control.axis,
-                tangent_angle=tangent, duration=cfg.step_time + cfg.settle_time, settings=settings, t0=t,
-                reach=reach, step_index=k, engine=cfg.simulation.engine,
-            )
+            general, _ = simulate(planar_phase(
+                models, chain, q0=q, v0=v, trajectory=traj, controller=rt.controller, servo=rt.servo, grip=rt.grip,
+                axis=cfg.control.axis, tangent_angle=tangent, duration=cfg.step_time + cfg.settle_time,
+                settings=settings, t0=t, reach=reach), cfg.simulation.engine)
+            phase = planar_result(general, chain, traj, step_index=k, q0=q, v0=v)
             parts.append(phase.series)
             x_end = phase.series.x_h[-1] if len(phase.series) else start
             if phase.outcome != Outcome.COMPLETED:

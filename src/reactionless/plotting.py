@@ -193,7 +193,7 @@ def experiment_figures(result, out_dir) -> list[Path]:
 
 
 def _walk_chain_and_q(result, i):
-    root = "a" if result.series.root[i] == 0 else "b"
+    root = "a" if result.series.support[i] == 0 else "b"
     return result.chains[root], result.series.q[i]
 
 

@@ -64,6 +64,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from .checks import check_number
 from .errors import RobotFileError
 
 __all__ = [
@@ -82,16 +83,7 @@ ARM_NAMES = ("a", "b")
 
 
 def _check_number(value: Any, where: str, *, positive: bool = False, nonneg: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise RobotFileError(f"{where}: expected a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise RobotFileError(f"{where}: expected a finite number, got {value!r}")
-    if positive and value <= 0.0:
-        raise RobotFileError(f"{where}: must be > 0, got {value!r}")
-    if nonneg and value < 0.0:
-        raise RobotFileError(f"{where}: must be >= 0, got {value!r}")
-    return value
+    return check_number(value, where, positive=positive, nonneg=nonneg, error=RobotFileError)
 
 
 def _check_keys(table: Any, where: str, *, required: Sequence[str], optional: Sequence[str] = ()) -> Mapping[str, Any]:

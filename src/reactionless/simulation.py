@@ -19,36 +19,23 @@ Pinocchio's ABA on the fixed-root model) or the spring-damper of eq. 24
 
 from __future__ import annotations
 
-import enum
 import math
-import numbers
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
 from . import dynamics as dyn
+from . import engines, fast
 from ._threads import single_threaded
+from .checks import is_number
 from .control import ComputedTorqueServo, ControlInput, Controller, selection_matrix, surface_rotation, tip_error
 from .dynamics import NX, ChainModel
 from .errors import ConfigError, SimulationError
 from .reaction import GripLimits, RigidGrip, SpringDamperGrip
+from .records import Outcome, PhaseResult, TimeSeries
 
 __all__ = ["Outcome", "SimSettings", "Reach", "TimeSeries", "PhaseResult", "simulate_phase", "rk4_step"]
-
-
-class Outcome(str, enum.Enum):
-    """How a run ended."""
-
-    COMPLETED = "completed"
-    DIVERGED = "diverged"
-    TARGET_NOT_REACHED = "target_not_reached"
-    DETACHED = "detached"
-
-
-def _is_number(value) -> bool:
-    """A real number (numpy's too), not a bool."""
-    return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
 @dataclass(frozen=True)
@@ -79,11 +66,11 @@ class SimSettings:
     grip_limits: GripLimits = GripLimits()
 
     def __post_init__(self) -> None:
-        if not (_is_number(self.dt) and math.isfinite(self.dt) and 0 < self.dt <= 0.1):
+        if not (is_number(self.dt) and math.isfinite(self.dt) and 0 < self.dt <= 0.1):
             raise ConfigError(f"simulation.dt: expected a step in (0, 0.1] s, got {self.dt!r}")
-        if not (_is_number(self.max_joint_rate) and self.max_joint_rate > 0):
+        if not (is_number(self.max_joint_rate) and self.max_joint_rate > 0):
             raise ConfigError(f"simulation.max_joint_rate: expected a number > 0, got {self.max_joint_rate!r}")
-        if not (_is_number(self.min_w) and math.isfinite(self.min_w) and self.min_w >= 0):
+        if not (is_number(self.min_w) and math.isfinite(self.min_w) and self.min_w >= 0):
             raise ConfigError(f"simulation.min_w: expected a number >= 0, got {self.min_w!r}")
 
 
@@ -105,103 +92,6 @@ class Reach:
             return False
         e = tip_error(self.target, x_h)
         return bool(np.hypot(e[0], e[1]) <= self.pos_tol and abs(e[2]) <= self.ang_tol)
-
-
-@dataclass
-class TimeSeries:
-    """Sampled signals of one phase (or of a whole walk, concatenated).
-
-    All arrays have the sample count ``N`` as first dimension. World
-    quantities are in world components; reactions in the surface frame
-    (tangential, normal, moment). ``F_spring`` is all zeros with a rigid grip.
-    """
-
-    t: np.ndarray
-    q: np.ndarray  # (N, 3 + n): x_s (x, y, theta) then phi
-    v: np.ndarray  # (N, 3 + n)
-    tau: np.ndarray  # (N, n)
-    phid_d: np.ndarray  # (N, n)
-    reaction_rigid: np.ndarray  # (N, 3) rigid-grip reaction, surface frame
-    reaction_spring: np.ndarray  # (N, 3) spring-damper force, surface frame
-    reaction_axis: np.ndarray  # (N,) rigid-grip reaction along the reactionless direction(s) (norm)
-    x_h: np.ndarray  # (N, 3)
-    x_d: np.ndarray  # (N, 3)
-    p_base: np.ndarray  # (N, 2) centre of the base
-    u: np.ndarray
-    v_m: np.ndarray
-    w: np.ndarray
-    root: np.ndarray  # (N,) 0 while arm a supports, 1 while arm b supports
-    step: np.ndarray  # (N,) step index
-
-    def __len__(self) -> int:
-        return len(self.t)
-
-    @classmethod
-    def empty(cls, N: int, n: int) -> "TimeSeries":
-        z = lambda *shape: np.zeros(shape)  # noqa: E731
-        return cls(
-            t=z(N), q=z(N, NX + n), v=z(N, NX + n), tau=z(N, n), phid_d=z(N, n), reaction_rigid=z(N, 3),
-            reaction_spring=z(N, 3), reaction_axis=z(N), x_h=z(N, 3), x_d=z(N, 3), p_base=z(N, 2), u=z(N), v_m=z(N), w=z(N),
-            root=np.zeros(N, dtype=int), step=np.zeros(N, dtype=int),
-        )
-
-    def truncated(self, N: int) -> "TimeSeries":
-        return TimeSeries(**{k: getattr(self, k)[:N].copy() for k in self.__dataclass_fields__})
-
-    @classmethod
-    def concatenate(cls, parts: list["TimeSeries"]) -> "TimeSeries":
-        return cls(**{k: np.concatenate([getattr(p, k) for p in parts]) for k in cls.__dataclass_fields__})
-
-    def columns(self) -> dict[str, np.ndarray]:
-        """Flat named columns, in the order of ``timeseries.csv``."""
-        n = self.tau.shape[1]
-        cols: dict[str, np.ndarray] = {"t": self.t, "step": self.step, "support": self.root}
-        for i, name in enumerate(("xs_x", "xs_y", "xs_theta")):
-            cols[name] = self.q[:, i]
-        for j in range(n):
-            cols[f"phi_{j + 1}"] = self.q[:, NX + j]
-        for j in range(n):
-            cols[f"phid_{j + 1}"] = self.v[:, NX + j]
-        for j in range(n):
-            cols[f"phid_d_{j + 1}"] = self.phid_d[:, j]
-        for j in range(n):
-            cols[f"tau_{j + 1}"] = self.tau[:, j]
-        for i, name in enumerate(("tangential", "normal", "moment")):
-            cols[f"reaction_{name}"] = self.reaction_rigid[:, i]
-        for i, name in enumerate(("tangential", "normal", "moment")):
-            cols[f"spring_{name}"] = self.reaction_spring[:, i]
-        cols["reaction_axis"] = self.reaction_axis
-        for i, name in enumerate(("x", "y", "gamma")):
-            cols[f"tip_{name}"] = self.x_h[:, i]
-        for i, name in enumerate(("x", "y", "gamma")):
-            cols[f"des_{name}"] = self.x_d[:, i]
-        cols["base_x"], cols["base_y"] = self.p_base[:, 0], self.p_base[:, 1]
-        cols["u"], cols["v"], cols["w"] = self.u, self.v_m, self.w
-        return cols
-
-    def write_csv(self, path) -> None:
-        """Write one row per sample, with a header (see :meth:`columns`)."""
-        cols = self.columns()
-        data = np.column_stack([np.asarray(c, dtype=float) for c in cols.values()]) if len(self) else np.zeros((0, len(cols)))
-        np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.10g")
-
-
-@dataclass
-class PhaseResult:
-    """Result of :func:`simulate_phase`.
-
-    ``outcome`` and ``reason`` say how it ended; ``q``, ``v`` the final state
-    (full coordinates of ``chain``, also for a rigid grip); ``series`` the log.
-    """
-
-    outcome: Outcome
-    reason: str
-    series: TimeSeries
-    q: np.ndarray
-    v: np.ndarray
-    t_end: float
-    reached: bool = False
-    info: dict = field(default_factory=dict)
 
 
 def rk4_step(f: Callable[[np.ndarray], np.ndarray], y: np.ndarray, dt: float) -> np.ndarray:
@@ -372,23 +262,19 @@ def simulate_phase(
             raise SimulationError(f"initial state: expected q0 and v0 of size {chain.nv}")
         if not (np.all(np.isfinite(q0)) and np.all(np.isfinite(v0))):
             raise SimulationError("initial state: not finite")
-        if not (_is_number(duration) and math.isfinite(duration) and duration >= 0):
+        if not (is_number(duration) and math.isfinite(duration) and duration >= 0):
             raise SimulationError(f"duration: expected a finite time >= 0 s, got {duration!r}")
-        if not (_is_number(t0) and math.isfinite(t0)):
+        if not (is_number(t0) and math.isfinite(t0)):
             raise SimulationError(f"t0: expected a finite time [s], got {t0!r}")
         if isinstance(grip, RigidGrip) and np.any(v0[:NX] != 0.0):
             raise SimulationError("initial state: a rigidly held gripper cannot move (v0[:3] must be 0)")
-        if engine not in ("fast", "reference"):
-            raise ConfigError(f"engine: expected 'fast' or 'reference', got {engine!r}")
-        if engine == "fast":
-            from . import fast
-
+        if engines.check(engine) == "fast":
             fast.require()
-            if fast.supports(controller, trajectory, stop):
-                return fast.simulate_phase_fast(
-                    chain, q0=q0, v0=v0, trajectory=trajectory, controller=controller, servo=servo, grip=grip,
-                    S=selection_matrix(axis, tangent_angle), T=surface_rotation(tangent_angle), duration=duration,
-                    settings=settings, t0=t0, anchor=anchor, reach=reach, step_index=step_index)
+        if engines.choose(engine, fast.supports(controller, trajectory, stop)) == "fast":
+            return fast.simulate_phase_fast(
+                chain, q0=q0, v0=v0, trajectory=trajectory, controller=controller, servo=servo, grip=grip,
+                S=selection_matrix(axis, tangent_angle), T=surface_rotation(tangent_angle), duration=duration,
+                settings=settings, t0=t0, anchor=anchor, reach=reach, step_index=step_index)
         if reach is not None:
             if stop is not None:
                 raise ConfigError("simulate_phase: give stop or reach, not both")
@@ -405,7 +291,7 @@ def simulate_phase(
         T = surface_rotation(tangent_angle)
         limits = chain.joint_limits() if settings.check_joint_limits else None
         log = TimeSeries.empty(N + 1, chain.n)
-        root_flag = 0 if chain.root == "a" else 1
+        support = 0 if chain.root == "a" else 1
         y = plant.state(q0, v0)
         outcome, reason, reached = Outcome.COMPLETED, "", False
         k_logged = 0
@@ -445,7 +331,7 @@ def simulate_phase(
             log.reaction_axis[k] = np.linalg.norm(S @ F_rigid) if S.shape[0] else 0.0
             log.x_h[k], log.x_d[k], log.p_base[k] = terms.x_h, x_d, terms.p_base
             log.u[k], log.v_m[k], log.w[k] = out.u, out.v, out.w
-            log.root[k], log.step[k] = root_flag, step_index
+            log.support[k], log.step[k] = support, step_index
             k_logged = k + 1
             # outcome checks
             verdict = rate_verdict(t, v[NX:], out.phid_d, out.w, settings)

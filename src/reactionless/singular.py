@@ -31,12 +31,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .checks import check_number
 from .control import (
     ControlInput,
     ControlOutput,
     TipLaw,
-    _pinv_and_w,
-    _sqrt_det_gram,
+    pinv_and_w,
+    sqrt_det_gram,
     reaction_null_space,
 )
 from .errors import ConfigError
@@ -71,9 +72,7 @@ def damped_pinv(J: np.ndarray, *, sigma0: float, lambda_max: float) -> tuple[np.
 
 def _check_positive(obj, *names: str) -> None:
     for name in names:
-        val = getattr(obj, name)
-        if isinstance(val, bool) or not isinstance(val, (int, float)) or not np.isfinite(val) or val < 0:
-            raise ConfigError(f"controller.{name}: expected a number >= 0, got {val!r}")
+        check_number(getattr(obj, name), f"controller.{name}", nonneg=True)
 
 
 @dataclass(frozen=True)
@@ -119,8 +118,8 @@ class DampedRNS(_DampedLaw):
     def __call__(self, inp: ControlInput) -> ControlOutput:
         Hhat, R, Hpinv, _, J_sharp, lam, w = self._primary(inp)
         phid_d = R @ (J_sharp @ self.task_rate(inp))
-        return ControlOutput(phid_d=phid_d, Hhat_sm=Hhat, R_rns=R, Hhat_pinv=Hpinv, u=_sqrt_det_gram(Hhat),
-                             v=_sqrt_det_gram(inp.terms.J_m), w=w, info={"damping": lam})
+        return ControlOutput(phid_d=phid_d, Hhat_sm=Hhat, R_rns=R, Hhat_pinv=Hpinv, u=sqrt_det_gram(Hhat),
+                             v=sqrt_det_gram(inp.terms.J_m), w=w, info={"damping": lam})
 
 
 @dataclass(frozen=True)
@@ -153,8 +152,8 @@ class SingularityRobustTP(_DampedLaw):
         R, Hpinv = reaction_null_space(Hhat)
         J_sharp, lam, v = damped_pinv(terms.J_m, sigma0=self.sigma0, lambda_max=self.lambda_max)
         phid_d = R @ (J_sharp @ self.task_rate(inp))
-        _, w = _pinv_and_w(terms.J_m @ R)
-        return ControlOutput(phid_d=phid_d, Hhat_sm=Hhat, R_rns=R, Hhat_pinv=Hpinv, u=_sqrt_det_gram(Hhat),
+        _, w = pinv_and_w(terms.J_m @ R)
+        return ControlOutput(phid_d=phid_d, Hhat_sm=Hhat, R_rns=R, Hhat_pinv=Hpinv, u=sqrt_det_gram(Hhat),
                              v=v, w=w, info={"damping": lam})
 
 
@@ -195,7 +194,7 @@ class GradientRNS(DampedRNS):
 
         def w_at(H_sm, J_m):
             R, _ = reaction_null_space(inp.S @ H_sm)
-            return _pinv_and_w(J_m @ R)[1]
+            return pinv_and_w(J_m @ R)[1]
 
         w0 = w_at(inp.terms.H_sm, inp.terms.J_m)
         grad = np.empty(n)
@@ -210,12 +209,12 @@ class GradientRNS(DampedRNS):
         Hhat, R, Hpinv, J_tilde, J_sharp, lam, w = self._primary(inp)
         phid_d = R @ (J_sharp @ self.task_rate(inp))
         if self.k_w > 0:
-            J_plus, _ = _pinv_and_w(J_tilde, rcond=1e-10)
+            J_plus, _ = pinv_and_w(J_tilde, rcond=1e-10)
             N2 = R - J_plus @ J_tilde
             extra = self.k_w * (N2 @ self.w_gradient(inp))
             norm = float(np.max(np.abs(extra)))
             if norm > self.max_rate:
                 extra *= self.max_rate / norm
             phid_d = phid_d + extra
-        return ControlOutput(phid_d=phid_d, Hhat_sm=Hhat, R_rns=R, Hhat_pinv=Hpinv, u=_sqrt_det_gram(Hhat),
-                             v=_sqrt_det_gram(inp.terms.J_m), w=w, info={"damping": lam})
+        return ControlOutput(phid_d=phid_d, Hhat_sm=Hhat, R_rns=R, Hhat_pinv=Hpinv, u=sqrt_det_gram(Hhat),
+                             v=sqrt_det_gram(inp.terms.J_m), w=w, info={"damping": lam})

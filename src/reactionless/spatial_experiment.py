@@ -25,7 +25,6 @@ otherwise; the summary says which.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 from dataclasses import dataclass, field
@@ -43,7 +42,9 @@ from .model import describe_tree, load_tree
 from .model import rooted as R
 from .model.tree import RobotTree
 from .plan.swing import SpatialSwing, plan_spatial_swing
-from .sim.phase import SpatialPhase, SpatialResult, simulate_spatial_phase
+from .records import SpatialResult
+from .sim import simulate
+from .sim.phase import SpatialPhase
 
 __all__ = ["SpatialExperimentConfig", "SpatialExperimentResult", "run_spatial_experiment", "spatial_experiment_phase",
            "load_spatial_experiment_config", "COMPONENTS"]
@@ -241,10 +242,7 @@ def run_spatial_experiment(config: SpatialExperimentConfig | None = None, **over
         if overrides:
             cfg = cfg.replace(**overrides)
         phase, tree, model, swing, target, rt = spatial_experiment_phase(cfg)
-        from .sim import compiled
-
-        engine = "fast" if cfg.simulation.engine == "fast" and compiled.supports(phase) else "reference"
-        result = compiled.simulate_compiled(phase) if engine == "fast" else simulate_spatial_phase(phase)
+        result, engine = simulate(phase, cfg.simulation.engine)
         return SpatialExperimentResult(config=cfg, tree=tree, model=model, phase=result, swing=swing, target=target,
                                        reactionless=rt.controller.reactionless, engine=engine)
 

@@ -43,8 +43,9 @@ from .model import rooted as R
 from .model.terrain import FacetTerrain, TerrainParams3D, surface_frame
 from .model.tree import RobotTree
 from .plan.swing import plan_spatial_swing
-from .sim.phase import SpatialPhase, SpatialResult, simulate_spatial_phase
-from .simulation import Outcome
+from .records import Outcome, SpatialResult
+from .sim import simulate
+from .sim.phase import SpatialPhase
 
 __all__ = ["SpatialWalkConfig", "SpatialWalkResult", "spatial_walk", "load_spatial_walk_config"]
 
@@ -242,8 +243,6 @@ def spatial_walk(config: SpatialWalkConfig | None = None, *, seed: int = 0, run:
     """
     from .gait import terrain_rng
     from .model.terrain import generate_terrain_3d
-    from .sim import compiled
-
     with single_threaded():
         cfg = config or SpatialWalkConfig()
         tree = load_tree(cfg.robot)
@@ -286,9 +285,7 @@ def spatial_walk(config: SpatialWalkConfig | None = None, *, seed: int = 0, run:
                                  axis=cfg.control.axis, surface=surface, x_s=np.zeros(6), phi0=phi, phid0=phid,
                                  task=cfg.task, duration=cfg.step_time + cfg.settle_time, t0=t, settings=rt.settings,
                                  grip=rt.grip)
-            fast = cfg.simulation.engine == "fast" and compiled.supports(phase)
-            engine = "fast" if fast else "reference"
-            res = compiled.simulate_compiled(phase) if fast else simulate_spatial_phase(phase)
+            res, engine = simulate(phase, cfg.simulation.engine)
             phases.append(res)
             s = res.series
             err = float(np.linalg.norm(s.tip_position[-1] - p1)) if len(s) else math.inf

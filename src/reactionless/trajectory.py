@@ -40,6 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import OptimizeResult, minimize
 
+from reactionless.checks import check_number
 from reactionless.errors import ConfigError, TrajectoryError
 from reactionless.surface import PolylineSurface
 
@@ -66,18 +67,6 @@ _MARGIN_ANGLE = 1e-6  # rad
 _MARGIN_CLEARANCE = 2e-6  # m
 _N_DENSE = 400  # uniform samples of the verification, besides the vertex crossings
 _MAX_CUT_ROUNDS = 8
-
-
-def _check_finite(name: str, value) -> float:
-    if isinstance(value, bool):
-        raise ConfigError(f"{name}: expected a number, got {value!r}")
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{name}: expected a number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise ConfigError(f"{name}: must be finite, got {value!r}")
-    return v
 
 
 def _check_point(name: str, value) -> np.ndarray:
@@ -175,7 +164,7 @@ class Ellipse:
 
     def __post_init__(self) -> None:
         for name in ("a", "b", "psi", "rx", "ry", "theta1", "theta2"):
-            object.__setattr__(self, name, _check_finite(name, getattr(self, name)))
+            object.__setattr__(self, name, check_number(getattr(self, name), name))
         if not self.b > 0.0:
             raise ConfigError(f"b: must be positive, got {self.b!r}")
         if not self.a >= self.b:
@@ -295,7 +284,7 @@ class EllipseProblem:
         object.__setattr__(self, "start", start)
         object.__setattr__(self, "target", target)
         for name in ("depart_angle", "arrive_angle", "eps0", "epsd", "clearance", "min_b", "max_axis"):
-            object.__setattr__(self, name, _check_finite(name, getattr(self, name)))
+            object.__setattr__(self, name, check_number(getattr(self, name), name))
         for name in ("eps0", "epsd"):
             if not 0.0 <= getattr(self, name) < 0.5 * math.pi:
                 raise ConfigError(f"{name}: must lie in [0, pi/2), got {getattr(self, name)!r}")
@@ -822,7 +811,7 @@ class SwingTrajectory:
         if not isinstance(self.ellipse, Ellipse):
             raise ConfigError(f"ellipse: expected Ellipse, got {type(self.ellipse).__name__}")
         for name in ("gamma0", "gamma_f", "duration", "t0"):
-            object.__setattr__(self, name, _check_finite(name, getattr(self, name)))
+            object.__setattr__(self, name, check_number(getattr(self, name), name))
         if not self.duration > 0.0:
             raise ConfigError(f"duration: must be positive, got {self.duration!r}")
 

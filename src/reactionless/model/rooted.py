@@ -51,7 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .tree import APPROACH_AXES, RobotTree
+from .tree import RobotTree
 
 __all__ = [
     "RootedModel",

@@ -41,9 +41,10 @@ from ..control import ComputedTorqueServo, ControlInput, Controller, axis_rows, 
 from ..errors import ConfigError, SimulationError
 from ..model import rooted as R
 from ..reaction import RigidGrip, SpringDamperGrip
-from ..simulation import Outcome, SimSettings, posture_verdict, rate_verdict, rk4_step
+from ..records import Outcome, SpatialResult, SpatialSeries
+from ..simulation import SimSettings, posture_verdict, rate_verdict, rk4_step
 
-__all__ = ["selection", "root_jacobian", "SpatialPhase", "SpatialSeries", "SpatialResult", "simulate_spatial_phase", "TASKS", "PlanarSwing",
+__all__ = ["selection", "root_jacobian", "SpatialPhase", "PoseReach", "SpatialSeries", "SpatialResult", "simulate_spatial_phase", "TASKS", "PlanarSwing",
            "planar_surface"]
 
 #: Tip tasks: rows of the 6-D tip twist (v_x, v_y, v_z, w_x, w_y, w_z) that the law drives.
@@ -85,6 +86,8 @@ class SpatialPhase:
         eq. 24 is planar).
     xd_s0, anchor : (nx,), optional
         The spring plant's initial root rates (default 0) and anchor (default ``x_s``).
+    reach : PoseReach, optional
+        End the phase, completed and ``reached``, once the tip is at a target pose.
     """
 
     model: R.RootedModel
@@ -104,56 +107,35 @@ class SpatialPhase:
     grip: RigidGrip | SpringDamperGrip = field(default_factory=RigidGrip)
     xd_s0: np.ndarray | None = None
     anchor: np.ndarray | None = None
+    reach: "PoseReach | None" = None
 
     @property
     def rows(self) -> tuple[int, ...]:
         return TASKS["planar"] if self.model.planar else TASKS[self.task]
 
 
-@dataclass
-class SpatialSeries:
-    """Samples of a spatial phase (one row per sample; canonical joint order)."""
+@dataclass(frozen=True, eq=False)
+class PoseReach:
+    """The phase ends, completed and ``reached``, once the tip is at a target pose.
 
-    t: np.ndarray
-    phi: np.ndarray
-    phid: np.ndarray
-    tau: np.ndarray
-    phid_d: np.ndarray
-    x_s: np.ndarray  # (N, nx) the supporting gripper's root coordinates
-    xd_s: np.ndarray  # (N, nx) and their rates
-    reaction: np.ndarray  # (N, nx) rigid-grip reaction, surface components
-    reaction_spring: np.ndarray  # (N, nx) the spring-damper's force (zero for a rigid grip), surface components
-    reaction_world: np.ndarray  # (N, 6) the same as a world wrench at the grip point (force, moment)
-    reaction_axis: np.ndarray  # (N,) |S F|: the reactionless components
-    tip_position: np.ndarray  # (N, 3)
-    tip_rotation: np.ndarray  # (N, 3, 3)
-    desired_position: np.ndarray
-    desired_rotation: np.ndarray
-    u: np.ndarray
-    v_m: np.ndarray
-    w: np.ndarray
+    From time ``t_from`` on, when the tip is at most ``pos_tol`` [m] from
+    ``position`` and its rotation at most ``ang_tol`` [rad] from ``rotation``
+    (the angle of ``rotation R_h^T``). For a planar robot this is the planar
+    loop's :class:`reactionless.simulation.Reach` (distance in the plane, the
+    wrapped difference of the tip angles).
+    """
 
-    @classmethod
-    def empty(cls, N: int, n: int, nx: int) -> "SpatialSeries":
-        z = np.zeros
-        return cls(t=z(N), phi=z((N, n)), phid=z((N, n)), tau=z((N, n)), phid_d=z((N, n)), x_s=z((N, nx)),
-                   xd_s=z((N, nx)), reaction=z((N, nx)), reaction_spring=z((N, nx)),
-                   reaction_world=z((N, 6)), reaction_axis=z(N), tip_position=z((N, 3)), tip_rotation=z((N, 3, 3)),
-                   desired_position=z((N, 3)), desired_rotation=z((N, 3, 3)), u=z(N), v_m=z(N), w=z(N))
+    position: np.ndarray
+    rotation: np.ndarray
+    pos_tol: float
+    ang_tol: float
+    t_from: float
 
-    def truncated(self, N: int) -> "SpatialSeries":
-        return SpatialSeries(**{k: v[:N].copy() for k, v in self.__dict__.items()})
-
-    def __len__(self) -> int:
-        return len(self.t)
-
-
-@dataclass
-class SpatialResult:
-    outcome: Outcome
-    reason: str
-    series: SpatialSeries
-    t_end: float
+    def __call__(self, t: float, p: np.ndarray, R_h: np.ndarray) -> bool:
+        if t < self.t_from - 1e-12:
+            return False
+        return bool(np.linalg.norm(np.asarray(self.position) - p) <= self.pos_tol
+                    and np.linalg.norm(pin.log3(np.asarray(self.rotation) @ R_h.T)) <= self.ang_tol)
 
 
 @dataclass(frozen=True, eq=False)
@@ -270,7 +252,7 @@ def _simulate(phase: SpatialPhase) -> SpatialResult:
     limits = model.tree.joint_limits() if settings.check_joint_limits else None
     N = int(round(phase.duration / dt))
     log = SpatialSeries.empty(N + 1, n, nx)
-    outcome, reason, k_logged = Outcome.COMPLETED, "", 0
+    outcome, reason, k_logged, reached = Outcome.COMPLETED, "", 0, False
     min_margin = 1.0
     # the plant's state: [phi, phid] held, or [x_s, phi, xd_s, phid] on the spring
     y = np.concatenate([x_s, phi, xd_s, phid]) if spring else np.concatenate([phi, phid])
@@ -357,9 +339,13 @@ def _simulate(phase: SpatialPhase) -> SpatialResult:
         if verdict:
             outcome, reason = verdict
             break
+        if phase.reach is not None and phase.reach(t, terms.tip.translation, terms.tip.rotation):
+            reached = True
+            break
         if k == N:
             break
         y = rk4_step(derivative(tau), y, dt)
     series = log.truncated(k_logged)
     return SpatialResult(outcome=outcome, reason=reason, series=series,
-                         t_end=float(series.t[-1]) if k_logged else phase.t0)
+                         t_end=float(series.t[-1]) if k_logged else phase.t0, reached=reached,
+                         info={"min_grip_margin": min_margin if glim.limited else None})

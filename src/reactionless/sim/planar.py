@@ -1,0 +1,124 @@
+"""The planar robots' phases on the general core, in the planar chain's coordinates.
+
+The planar scenarios (the paper's experiment, walks, their studies) keep their
+inputs and outputs in the planar chain's coordinates (``q = (x, y, theta, phi)``
+of :mod:`reactionless.dynamics`, rooted at the supporting arm ``a`` or ``b``;
+``timeseries.csv``), and run on the general core (:mod:`reactionless.sim.phase`,
+compiled in :mod:`reactionless.sim.compiled`). This module is the map between
+the two:
+
+* the tree (:func:`reactionless.model.tree.tree_from_planar`) rooted at the
+  same gripper has its root angle ``theta + pi`` (its grip frame points out of
+  the gripper, the chain's root axis into it);
+* its canonical joint angles are the chain's rooted at ``a``; rooted at ``b``
+  the chain's are reversed and negated (:func:`reactionless.dynamics.reroot_configuration`);
+  rates and torques map the same way;
+* the reactions, world quantities at the grip in the surface frame, are the
+  same numbers.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+
+from .. import dynamics as dyn
+from ..dynamics import NX
+from ..model import rooted as R
+from ..model.tree import tree_from_planar
+from ..plan.swing import SpatialSwing
+from ..records import PhaseResult, SpatialResult, TimeSeries
+from .phase import PoseReach, SpatialPhase, planar_surface
+
+__all__ = ["PlanarModels", "planar_swing", "planar_phase", "planar_result"]
+
+_HALF_TURN = np.array([0.0, 0.0, math.pi])
+
+
+class PlanarModels:
+    """The robot's tree rooted at either gripper, built once (``models[root]``)."""
+
+    def __init__(self, robot) -> None:
+        self.tree = tree_from_planar(robot)
+        self._models: dict[str, R.RootedModel] = {}
+
+    def __getitem__(self, root: str) -> R.RootedModel:
+        if root not in self._models:
+            self._models[root] = R.build_rooted(self.tree, root)
+        return self._models[root]
+
+
+def _joints_to_general(chain: dyn.ChainModel, x: np.ndarray) -> np.ndarray:
+    """Joint quantities (angles, rates, torques) in the chain's order -> canonical (last axis)."""
+    x = np.asarray(x, dtype=float)
+    return x.copy() if chain.root == "a" else -x[..., ::-1]
+
+
+def _joints_to_chain(chain: dyn.ChainModel, x: np.ndarray) -> np.ndarray:
+    """Canonical joint quantities -> the chain's order (its own inverse)."""
+    return _joints_to_general(chain, x)
+
+
+def planar_swing(trajectory) -> SpatialSwing:
+    """A planar :class:`~reactionless.trajectory.SwingTrajectory` as a swing in space (the plane z = 0)."""
+    return SpatialSwing(planar=trajectory, origin=np.zeros(3), basis=np.eye(3),
+                        R0=pin.utils.rotate("z", trajectory.gamma0), R1=pin.utils.rotate("z", trajectory.gamma_f))
+
+
+def planar_phase(models: PlanarModels, chain: dyn.ChainModel, *, q0, v0, trajectory, controller, servo, grip, axis,
+                 tangent_angle: float, duration: float, settings, t0: float = 0.0, reach=None,
+                 anchor=None) -> SpatialPhase:
+    """The phase :func:`reactionless.simulation.simulate_phase` would run, on the general core.
+
+    The arguments are that function's, in the chain's coordinates; ``reach`` a
+    :class:`reactionless.simulation.Reach` (its target ``(x, y, gamma)``).
+    """
+    q0, v0 = np.asarray(q0, dtype=float), np.asarray(v0, dtype=float)
+    anchor = q0[:NX] if anchor is None else np.asarray(anchor, dtype=float)
+    pose_reach = None
+    if reach is not None:
+        x, y, gamma = reach.target
+        pose_reach = PoseReach(position=np.array([x, y, 0.0]), rotation=pin.utils.rotate("z", gamma),
+                               pos_tol=reach.pos_tol, ang_tol=reach.ang_tol, t_from=reach.t_from)
+    return SpatialPhase(model=models[chain.root], tip=chain.idle, trajectory=planar_swing(trajectory),
+                        controller=controller, servo=servo, axis=axis, surface=planar_surface(tangent_angle),
+                        x_s=q0[:NX] + _HALF_TURN, phi0=_joints_to_general(chain, q0[NX:]),
+                        phid0=_joints_to_general(chain, v0[NX:]), duration=duration, t0=t0, settings=settings,
+                        grip=grip, xd_s0=v0[:NX].copy(), anchor=anchor + _HALF_TURN, reach=pose_reach)
+
+
+def planar_result(result: SpatialResult, chain: dyn.ChainModel, trajectory, *, step_index: int = 0,
+                  q0=None, v0=None) -> PhaseResult:
+    """A general-core run of a planar robot as the planar loop's record (:class:`TimeSeries`).
+
+    The state maps back as in :func:`planar_phase`; the tip pose ``x_h`` (its
+    angle unwrapped: the chain's sum of angles) and the base's centre come
+    from the chain's kinematics at the logged state, ``x_d`` from the planar
+    swing. ``q0``, ``v0``: the phase's initial state, the final state of a
+    phase that logged nothing.
+    """
+    s = result.series
+    N, n = len(s), chain.n
+    log = TimeSeries.empty(N, n)
+    data = chain.create_data()
+    log.t[:] = s.t
+    log.q[:, :NX] = s.x_s - _HALF_TURN
+    log.q[:, NX:] = _joints_to_chain(chain, s.phi)
+    log.v[:, :NX], log.v[:, NX:] = s.xd_s, _joints_to_chain(chain, s.phid)
+    log.tau[:], log.phid_d[:] = _joints_to_chain(chain, s.tau), _joints_to_chain(chain, s.phid_d)
+    log.reaction_rigid[:], log.reaction_spring[:], log.reaction_axis[:] = s.reaction, s.reaction_spring, s.reaction_axis
+    log.u[:], log.v_m[:], log.w[:] = s.u, s.v_m, s.w
+    log.support[:], log.step[:] = (0 if chain.root == "a" else 1), step_index
+    for k in range(N):
+        log.x_h[k] = dyn.tip_pose(chain, data, log.q[k])
+        log.p_base[k] = dyn.base_centre(chain, data)
+        log.x_d[k] = trajectory.desired(float(s.t[k]))
+    if N:
+        q_end, v_end = log.q[-1].copy(), log.v[-1].copy()
+    else:
+        q_end = np.asarray(q0, dtype=float).copy() if q0 is not None else np.full(chain.nv, np.nan)
+        v_end = np.asarray(v0, dtype=float).copy() if v0 is not None else np.full(chain.nv, np.nan)
+    return PhaseResult(outcome=result.outcome, reason=result.reason, series=log, q=q_end, v=v_end,
+                       t_end=result.t_end, reached=result.reached, info=dict(result.info))
