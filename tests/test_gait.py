@@ -724,31 +724,39 @@ def test_walk_starts_from_the_configured_joints(monkeypatch):
 
 
 def test_walk_simulates_each_step_with_the_documented_inputs(fast_walk, monkeypatch):
-    """Each swing is simulated (``simulate_phase``) on the chain rooted at the supporting gripper, from the logged
-    start state at rest, with the surface tangent at that gripper, the configured axis and engine, for swing + settle
-    time from the step's start, reaching the step's target within the tolerances from the end of the swing on."""
-    from reactionless.simulation import simulate_phase as real
+    """Each swing is simulated (``planar_phase`` on the general core) on the chain rooted at the supporting gripper,
+    from the logged start state at rest, with the surface tangent at that gripper, the configured axis and engine,
+    for swing + settle time from the step's start, reaching the step's target within the tolerances from the end of
+    the swing on."""
+    from reactionless.sim import simulate as real_simulate
+    from reactionless.sim.planar import planar_phase as real_phase
 
-    calls = []
+    calls, engines = [], []
 
-    def recorder(chain, **kwargs):
+    def recorder(models, chain, **kwargs):
         calls.append((chain, kwargs))
-        return real(chain, **kwargs)
+        return real_phase(models, chain, **kwargs)
 
-    monkeypatch.setattr(gait, "simulate_phase", recorder)
+    def simulate(phase, engine):
+        engines.append(engine)
+        return real_simulate(phase, engine)
+
+    monkeypatch.setattr(gait, "planar_phase", recorder)
+    monkeypatch.setattr(gait, "simulate", simulate)
     cfg = SHORT.with_engine("fast")
     res = walk(cfg, seed=0, run=2)
     assert res.record() == fast_walk.record()
     s = res.series
-    assert len(calls) == 2
+    assert len(calls) == 2 and engines == ["fast", "fast"]
     for k, (chain, kw) in enumerate(calls):
         st = res.steps[k]
         first = int(np.flatnonzero(s.step == k)[0])
         assert chain is res.chains["ab"[k]] and chain.root == "ab"[k]
         np.testing.assert_array_equal(kw["q0"], s.q[first])
         np.testing.assert_array_equal(kw["v0"], np.zeros(chain.nv))
+        assert np.all(s.step[s.support == k] == k)
         assert kw["tangent_angle"] == res.terrain.slope_angle(s.q[first, 0])
-        assert kw["axis"] == "normal" and kw["engine"] == "fast" and kw["step_index"] == k
+        assert kw["axis"] == "normal"
         assert kw["t0"] == st.t_start and kw["duration"] == cfg.step_time + cfg.settle_time
         assert kw["settings"].dt == cfg.simulation.dt
         reach = kw["reach"]

@@ -11,7 +11,6 @@ tip reaches its target, and map the joints of a chain rooted at ``b``
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 import pytest
@@ -61,10 +60,7 @@ def test_a_phase_through_the_general_core_equals_the_planar_loop(root):
     assert got.outcome == ref.outcome == Outcome.COMPLETED and len(got.series) == len(ref.series) == 601
     for name in FIELDS:
         a, b = getattr(got.series, name), getattr(ref.series, name)
-        scale = 1.0 + np.abs(b).max()
-        # the spring's moment is k_p = 3000 times a root angle that differs by rounding (theta vs theta + pi)
-        tol = 1e-8 if name == "reaction_spring" else 1e-10
-        np.testing.assert_allclose(a, b, atol=tol * scale, rtol=0, err_msg=name)
+        np.testing.assert_allclose(a, b, atol=1e-10 * (1.0 + np.abs(b).max()), rtol=0, err_msg=name)
     np.testing.assert_allclose(got.q, ref.q, atol=1e-10)
     assert got.t_end == ref.t_end
 
@@ -88,20 +84,20 @@ def test_reaching_the_target_stops_both_loops_at_the_same_sample(root):
 
 
 def test_planar_result_maps_arm_b_joints_back_reversed_and_negated():
-    """Worked numbers: canonical (1, 2, 3, 4, 5, 6) is chain-b's (-6, -5, -4, -3, -2, -1); the root turns back by pi."""
+    """Worked numbers: canonical (1, 2, 3, 4, 5, 6) is chain-b's (-6, -5, -4, -3, -2, -1); the root is the same."""
     chain, kw, _ = _case("b", 0.1)
     n, N = chain.n, 2
     s = SpatialSeries.empty(N, n, 3)
     s.t[:] = [0.0, 0.001]
     s.phi[:] = np.arange(1.0, n + 1)
     s.tau[:] = 10.0 * np.arange(1.0, n + 1)
-    s.x_s[:] = [0.1, 0.2, 0.5 + math.pi]
+    s.x_s[:] = [0.1, 0.2, 0.5]
     s.reaction[:] = [1.0, 2.0, 3.0]
     res = planar_result(SpatialResult(outcome=Outcome.COMPLETED, reason="", series=s, t_end=0.001), chain,
                         kw["trajectory"], step_index=7)
     np.testing.assert_array_equal(res.series.q[0, 3:], -np.arange(n, 0, -1.0))
     np.testing.assert_array_equal(res.series.tau[1], -10.0 * np.arange(n, 0, -1.0))
-    np.testing.assert_allclose(res.series.q[0, :3], [0.1, 0.2, 0.5], atol=1e-15)
+    np.testing.assert_array_equal(res.series.q[0, :3], [0.1, 0.2, 0.5])
     np.testing.assert_array_equal(res.series.reaction_rigid[1], [1.0, 2.0, 3.0])
     np.testing.assert_array_equal(res.series.support, [1, 1])
     np.testing.assert_array_equal(res.series.step, [7, 7])

@@ -202,7 +202,7 @@ def _neighbours(tree: RobotTree, b: int, visited: set) -> list[tuple[int, int, i
 
 
 def build_rooted(tree: RobotTree, root: str, *, gripping: bool = True, planar: bool | None = None,
-                 origin: pin.SE3 | None = None, fixed: bool = False) -> RootedModel:
+                 origin: pin.SE3 | None = None, fixed: bool = False, turn: float = 0.0) -> RootedModel:
     """Build the model of ``tree`` rooted at the grip point of gripper ``root``.
 
     Parameters
@@ -221,6 +221,12 @@ def build_rooted(tree: RobotTree, root: str, *, gripping: bool = True, planar: b
     fixed : bool
         No root joint: the supporting gripper is welded to the world with its
         grip frame at ``origin`` (``nx = 0``; a rigidly held gripper's plant).
+    turn : float
+        The root joint's frame is the grip frame turned by ``turn`` [rad] about
+        its z axis (default 0: the grip frame itself). The planar scenarios use
+        pi, so that the root angle is the planar chain's, whose root axis points
+        into the gripper (:mod:`reactionless.sim.planar`). The grip frame and
+        every pose stay where they are; only the root coordinate's zero moves.
     """
     grip = tree.gripper(root)
     planar = tree.planar if planar is None else bool(planar)
@@ -238,7 +244,7 @@ def build_rooted(tree: RobotTree, root: str, *, gripping: bool = True, planar: b
     else:
         jid = _root_joints(model, origin, planar)
         root_fid = model.addJointFrame(jid, 0)
-        P = {start: _se3(grip.rotation, grip.translation).inverse()}
+        P = {start: (_se3(grip.rotation, grip.translation) * pin.SE3(pin.utils.rotate("z", turn), np.zeros(3))).inverse()}
     carrier = {start: jid}
     parent_frame = {start: root_fid}
     model.appendBodyToJoint(jid, P[start].act(_body_inertia(tree, start, virtual=gripping)), pin.SE3.Identity())

@@ -44,7 +44,7 @@ from ..reaction import RigidGrip, SpringDamperGrip
 from ..records import Outcome, SpatialResult, SpatialSeries
 from ..simulation import SimSettings, posture_verdict, rate_verdict, rk4_step
 
-__all__ = ["selection", "root_jacobian", "SpatialPhase", "PoseReach", "SpatialSeries", "SpatialResult", "simulate_spatial_phase", "TASKS", "PlanarSwing",
+__all__ = ["selection", "root_jacobian", "initial_state", "spring_gains", "SpatialPhase", "PoseReach", "SpatialSeries", "SpatialResult", "simulate_spatial_phase", "TASKS", "PlanarSwing",
            "planar_surface"]
 
 #: Tip tasks: rows of the 6-D tip twist (v_x, v_y, v_z, w_x, w_y, w_z) that the law drives.
@@ -202,7 +202,8 @@ def simulate_spatial_phase(phase: SpatialPhase) -> SpatialResult:
         return _simulate(phase)
 
 
-def _spring_gains(grip: SpringDamperGrip, nx: int) -> tuple[np.ndarray, np.ndarray]:
+def spring_gains(grip: SpringDamperGrip, nx: int) -> tuple[np.ndarray, np.ndarray]:
+    """The spring-damper's ``k_p``, ``k_c`` per root coordinate (nx,): in space one of each for all six."""
     if nx == 3:
         return grip.kp, grip.kc
     if np.ptp(grip.kp) or np.ptp(grip.kc):
@@ -210,7 +211,14 @@ def _spring_gains(grip: SpringDamperGrip, nx: int) -> tuple[np.ndarray, np.ndarr
     return np.full(6, grip.kp[0]), np.full(6, grip.kc[0])
 
 
-def _simulate(phase: SpatialPhase) -> SpatialResult:
+def initial_state(phase: SpatialPhase) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(x_s, xd_s, anchor, phi, phid)`` of ``phase``, checked: the one gate of both loops.
+
+    Refuses, with the field's name, a model not rooted at a gripping gripper,
+    an unknown tip or task, a grip model other than the two, initial arrays of
+    the wrong size or not finite, a rigidly held gripper that moves, and grip
+    limits on a spatial robot (not checked in space yet).
+    """
     model = phase.model
     if not model.gripping or model.nx == 0:
         raise ConfigError("simulate_spatial_phase: the model must be rooted at the gripper, gripping")
@@ -220,8 +228,7 @@ def _simulate(phase: SpatialPhase) -> SpatialResult:
         raise ConfigError(f"task: expected 'pose' or 'position', got {phase.task!r}")
     if not isinstance(phase.grip, (RigidGrip, SpringDamperGrip)):
         raise ConfigError(f"grip: expected RigidGrip or SpringDamperGrip, got {type(phase.grip).__name__}")
-    n, nx, nv = model.n, model.nx, model.nv
-    spring = isinstance(phase.grip, SpringDamperGrip)
+    n, nx = model.n, model.nx
     x_s = np.asarray(phase.x_s, dtype=float)
     xd_s = np.zeros(nx) if phase.xd_s0 is None else np.asarray(phase.xd_s0, dtype=float)
     anchor = x_s.copy() if phase.anchor is None else np.asarray(phase.anchor, dtype=float)
@@ -230,12 +237,20 @@ def _simulate(phase: SpatialPhase) -> SpatialResult:
         raise SimulationError(f"initial state: expected x_s, xd_s0, anchor of size {nx} and phi, phid of size {n}")
     if not all(np.all(np.isfinite(a)) for a in (x_s, xd_s, anchor, phi, phid)):
         raise SimulationError("initial state: not finite")
-    if not spring and np.any(xd_s != 0.0):
+    if isinstance(phase.grip, RigidGrip) and np.any(xd_s != 0.0):
         raise SimulationError("initial state: a rigidly held gripper cannot move (xd_s0 must be 0)")
+    if phase.settings.grip_limits.limited and not model.planar:
+        raise ConfigError("grip limits: the spatial loop checks no grip limit yet")
+    return x_s, xd_s, anchor, phi, phid
+
+
+def _simulate(phase: SpatialPhase) -> SpatialResult:
+    model = phase.model
+    x_s, xd_s, anchor, phi, phid = initial_state(phase)
+    n, nx, nv = model.n, model.nx, model.nv
+    spring = isinstance(phase.grip, SpringDamperGrip)
     settings, dt = phase.settings, phase.settings.dt
     glim = settings.grip_limits
-    if glim.limited and not model.planar:
-        raise ConfigError("grip limits: the spatial loop checks no grip limit yet")
     data, data_eval, data_plant = model.create_data(), model.create_data(), model.create_data()
     q_root = np.concatenate([x_s, np.zeros(n)])
     J_root = root_jacobian(model, data, q_root)
@@ -245,7 +260,7 @@ def _simulate(phase: SpatialPhase) -> SpatialResult:
         fixed = R.build_rooted(model.tree, model.root, fixed=True, origin=grip_pose, planar=model.planar)
         fdata = fixed.create_data()
     else:
-        kp, kc = _spring_gains(phase.grip, nx)
+        kp, kc = spring_gains(phase.grip, nx)
     surface = np.asarray(phase.surface, dtype=float)
     S = selection(model, phase.axis, surface, J_root)
     rows = list(phase.rows)

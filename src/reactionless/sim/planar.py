@@ -7,9 +7,11 @@ of :mod:`reactionless.dynamics`, rooted at the supporting arm ``a`` or ``b``;
 compiled in :mod:`reactionless.sim.compiled`). This module is the map between
 the two:
 
-* the tree (:func:`reactionless.model.tree.tree_from_planar`) rooted at the
-  same gripper has its root angle ``theta + pi`` (its grip frame points out of
-  the gripper, the chain's root axis into it);
+* the tree (:func:`reactionless.model.tree.tree_from_planar`) is rooted at the
+  same gripper with its root joint turned by pi from the grip frame
+  (``build_rooted(..., turn=pi)``: the grip frame points out of the gripper,
+  the chain's root axis into it), so that the root coordinates are the
+  chain's, the same numbers;
 * its canonical joint angles are the chain's rooted at ``a``; rooted at ``b``
   the chain's are reversed and negated (:func:`reactionless.dynamics.reroot_configuration`);
   rates and torques map the same way;
@@ -34,9 +36,6 @@ from .phase import PoseReach, SpatialPhase, planar_surface
 
 __all__ = ["PlanarModels", "planar_swing", "planar_phase", "planar_result"]
 
-_HALF_TURN = np.array([0.0, 0.0, math.pi])
-
-
 class PlanarModels:
     """The robot's tree rooted at either gripper, built once (``models[root]``)."""
 
@@ -46,7 +45,7 @@ class PlanarModels:
 
     def __getitem__(self, root: str) -> R.RootedModel:
         if root not in self._models:
-            self._models[root] = R.build_rooted(self.tree, root)
+            self._models[root] = R.build_rooted(self.tree, root, turn=math.pi)
         return self._models[root]
 
 
@@ -84,9 +83,9 @@ def planar_phase(models: PlanarModels, chain: dyn.ChainModel, *, q0, v0, traject
                                pos_tol=reach.pos_tol, ang_tol=reach.ang_tol, t_from=reach.t_from)
     return SpatialPhase(model=models[chain.root], tip=chain.idle, trajectory=planar_swing(trajectory),
                         controller=controller, servo=servo, axis=axis, surface=planar_surface(tangent_angle),
-                        x_s=q0[:NX] + _HALF_TURN, phi0=_joints_to_general(chain, q0[NX:]),
+                        x_s=q0[:NX].copy(), phi0=_joints_to_general(chain, q0[NX:]),
                         phid0=_joints_to_general(chain, v0[NX:]), duration=duration, t0=t0, settings=settings,
-                        grip=grip, xd_s0=v0[:NX].copy(), anchor=anchor + _HALF_TURN, reach=pose_reach)
+                        grip=grip, xd_s0=v0[:NX].copy(), anchor=anchor.copy(), reach=pose_reach)
 
 
 def planar_result(result: SpatialResult, chain: dyn.ChainModel, trajectory, *, step_index: int = 0,
@@ -104,7 +103,7 @@ def planar_result(result: SpatialResult, chain: dyn.ChainModel, trajectory, *, s
     log = TimeSeries.empty(N, n)
     data = chain.create_data()
     log.t[:] = s.t
-    log.q[:, :NX] = s.x_s - _HALF_TURN
+    log.q[:, :NX] = s.x_s
     log.q[:, NX:] = _joints_to_chain(chain, s.phi)
     log.v[:, :NX], log.v[:, NX:] = s.xd_s, _joints_to_chain(chain, s.phid)
     log.tau[:], log.phid_d[:] = _joints_to_chain(chain, s.tau), _joints_to_chain(chain, s.phid_d)
