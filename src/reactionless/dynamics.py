@@ -104,8 +104,12 @@ def _inertia(mass: float, inertia: float, com: float) -> pin.Inertia:
     return pin.Inertia(mass, np.array([com, 0.0, 0.0]), np.eye(3) * inertia)
 
 
-def _add_bodies(model: pin.Model, jid: int, fid: int, bodies, first_inertia: pin.Inertia) -> int:
-    """Append the chain's bodies after joint ``jid``; returns the tip frame id."""
+def _add_bodies(model: pin.Model, jid: int, fid: int, bodies, first_inertia: pin.Inertia | None) -> int:
+    """Append the chain's bodies after joint ``jid``; returns the tip frame id.
+
+    ``first_inertia`` is the first body's, carried by the root joint ``jid``;
+    with ``jid == 0`` (the gripper held: part of the universe) it is not used.
+    """
     eye = pin.SE3.Identity()
     first = bodies[0]
     if jid > 0:
@@ -326,8 +330,7 @@ def fix_root(chain: ChainModel, root_pose: np.ndarray) -> FixedRootModel:
     model.gravity = pin.Motion.Zero()
     grip = pin.SE3(pin.utils.rotate("z", root_pose[2]), np.array([root_pose[0], root_pose[1], 0.0]))
     fid = model.addFrame(pin.Frame("grip", 0, 0, grip, pin.FrameType.OP_FRAME), False)
-    first = chain.bodies[0]
-    tip_frame = _add_bodies(model, 0, fid, chain.bodies, _inertia(first.mass, first.inertia, first.com_from_proximal))
+    tip_frame = _add_bodies(model, 0, fid, chain.bodies, None)  # the held gripper's inertia plays no part
     return FixedRootModel(chain=chain, root_pose=root_pose, model=model, tip_frame=tip_frame)
 
 
