@@ -3,9 +3,22 @@
 // The model is the one Python built (reactionless.model.rooted), passed in as its
 // joints, placements and inertias, and rebuilt here with Pinocchio's own API: no
 // robot is described in C++. Every stage is bound on its own (terms, law, servo,
-// desired pose, RK4 step) so that each is tested against its Python counterpart
-// one call at a time; `run` chains them. Outcomes come back structured (a code
-// and the sample where the run stopped); Python words the reason, once.
+// desired pose, the plants' accelerations, RK4 steps) so that each is tested
+// against its Python counterpart one call at a time; `run` chains them. Outcomes
+// come back structured (a code and the sample where the run stopped); Python
+// words the reason, once. The supporting gripper is held rigidly (the joints are
+// integrated, ABA on the tree welded at the grip) or floats on the spring-damper
+// of eq. 24 (the whole tree is integrated, ABA with the spring's generalised
+// force on the root coordinates), as in the Python loop.
+//
+// Cost: a step is meant to cost little more than Pinocchio's own calls (CRBA, the
+// bias, the tip Jacobian, four ABA: `floor_us`). So the step allocates nothing
+// (every work array is a member, sized once), Pinocchio's joint order is mapped
+// to the canonical one by index and sign (no permutation matrix products), the
+// held grip's root Jacobian is factored once, the first RK4 stage is the ABA the
+// log already needs, and the singular value decompositions are one-sided Jacobi
+// (SmallSVD below), one per matrix, each giving its pseudo-inverse and its
+// product of singular values.
 
 #include <pinocchio/multibody.hpp>
 #include <pinocchio/algorithm/aba.hpp>
@@ -18,13 +31,16 @@
 
 #include <nanobind/eigen/dense.h>
 #include <nanobind/nanobind.h>
+#include <nanobind/stl/optional.h>
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <tuple>
@@ -41,6 +57,193 @@ using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowM
 using Vec3 = Eigen::Vector3d;
 using Mat3 = Eigen::Matrix3d;
 using Vec6 = Eigen::Matrix<double, 6, 1>;
+using Mat6 = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 6, 6>;  // at most 6 x 6, on the stack
+using Vec6d = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 6, 1>;
+using CRef = Eigen::Ref<const Vec>;
+using MRef = Eigen::Ref<const Mat>;
+
+// The singular value decomposition of a small matrix A (m x n) by one-sided (Hestenes) Jacobi:
+// the rows of A (of A^T if A is tall) are rotated in pairs until they are orthogonal to
+// working precision. For a wide A, U^T A = B with orthogonal rows, so sigma_i = |B_i|,
+// A = U B = U Sigma V^T with V = B^T Sigma^-1, and A^+ = B^T Sigma^-2 U^T; a tall A is the
+// same on A^T. The singular values are those of a matrix within a few ulps of A (the method
+// is backward stable, as LAPACK's SVD that numpy calls), so their product (u, v, w) and the
+// pseudo-inverse keep numpy's meaning and, in normal conditions, its digits to ~1e-15.
+// Cost: the pairs are taken in round-robin order, so that the pairs of one round are disjoint
+// and their rotations' square roots and divisions overlap; the rows' squared norms are updated
+// with each rotation (a' = a - t c, b' = b + t c) and recomputed every sweep; columns of A that
+// are exactly zero (joints off the tip's path) are left out, as they stay zero. The work arrays
+// are members: a decomposition of the same size allocates nothing.
+class SmallSVD {
+ public:
+  void compute(const MRef &A, bool with_u) {
+    m = (int)A.rows();
+    n = (int)A.cols();
+    tall = m > n;
+    has_u = with_u;
+    cols.clear();
+    if (tall) {
+      B = A.transpose();
+    } else {
+      for (int j = 0; j < n; ++j)
+        if (!(A.col(j).array() == 0.0).all()) cols.push_back(j);
+      if ((int)cols.size() == n) {
+        cols.clear();
+        B = A;
+      } else {
+        B.resize(m, (int)cols.size());
+        for (int jj = 0; jj < (int)cols.size(); ++jj) B.col(jj) = A.col(cols[jj]);
+      }
+    }
+    const int p = (int)B.rows(), q = (int)B.cols();
+    if (with_u) U.setIdentity(p, p);
+    s.resize(p);
+    nrm.resize(p);
+    if (p != scheduled) schedule(p);
+    if (p == 0 || q == 0) {
+      s.setZero();
+      smax = 0.0;
+      return;
+    }
+    const double tol = std::max(p, q) * std::numeric_limits<double>::epsilon(), tol2 = tol * tol;
+    const int half = (int)(pairs.size() / (2 * rounds));
+    for (int sweep = 0; sweep < 60; ++sweep) {
+      for (int i = 0; i < p; ++i) nrm[i] = B.row(i).squaredNorm();
+      bool rotated = false;
+      for (int r = 0; r < rounds; ++r) {
+        const int *pr = &pairs[2 * half * r];
+        double cs[4], sn[4], tc[4];
+        bool go[4];
+        for (int h = 0; h < half; ++h) {  // the rotations of the round (independent: disjoint rows)
+          const int i = pr[2 * h], j = pr[2 * h + 1];
+          go[h] = false;
+          if (i < 0) continue;
+          const double a = nrm[i], b = nrm[j], c = B.row(i).dot(B.row(j));
+          if (!(c * c > tol2 * a * b)) continue;
+          // the rotation (cs, sn) that makes the two rows orthogonal, the smaller angle:
+          // t = tan = sign(d) 2 c / (|d| + sqrt(d^2 + 4 c^2)), d = b - a
+          const double d = b - a;
+          const double t = std::copysign(1.0, d) * 2.0 * c / (std::abs(d) + std::sqrt(d * d + 4.0 * c * c));
+          go[h] = true;
+          cs[h] = 1.0 / std::sqrt(1.0 + t * t);
+          sn[h] = cs[h] * t;
+          tc[h] = t * c;
+        }
+        for (int h = 0; h < half; ++h) {
+          if (!go[h]) continue;
+          rotated = true;
+          const int i = pr[2 * h], j = pr[2 * h + 1];
+          rotate(B.row(i).data(), B.row(j).data(), q, cs[h], sn[h]);
+          if (with_u) rotate(U.col(i).data(), U.col(j).data(), p, cs[h], sn[h]);
+          const double a = nrm[i] - tc[h], b = nrm[j] + tc[h];  // one of them drops: if by much, recompute
+          nrm[i] = a > 0.01 * nrm[i] ? a : B.row(i).squaredNorm();
+          nrm[j] = b > 0.01 * nrm[j] ? b : B.row(j).squaredNorm();
+        }
+      }
+      if (!rotated) break;
+    }
+    for (int i = 0; i < p; ++i) s[i] = B.row(i).norm();
+    smax = s.maxCoeff();
+  }
+
+  // The product of the singular values (min(m, n) of them; 1 for an empty matrix).
+  double product() const {
+    double prod = 1.0;
+    for (int i = 0; i < s.size(); ++i) prod *= s[i];
+    return prod;
+  }
+
+  // x = A^+ r with numpy's rule: singular values <= rcond * the largest are dropped.
+  void solve(const CRef &r, double rcond, Vec &x) {
+    weights(rcond);
+    x.resize(n);
+    if (!s.size() || !B.cols()) {
+      x.setZero();
+      return;
+    }
+    if (!tall) {  // x = B^T W U^T r
+      tmp.noalias() = U.transpose() * r;
+      tmp.array() *= wgt.array();
+      if (cols.empty()) {
+        x.noalias() = B.transpose() * tmp;
+      } else {
+        xc.noalias() = B.transpose() * tmp;
+        x.setZero();
+        for (int jj = 0; jj < (int)cols.size(); ++jj) x[cols[jj]] = xc[jj];
+      }
+    } else {  // x = U W B r
+      tmp.noalias() = B * r;
+      tmp.array() *= wgt.array();
+      x.noalias() = U * tmp;
+    }
+  }
+
+  // P = A^+ (n x m).
+  void pinv(double rcond, Mat &P) {
+    weights(rcond);
+    P.resize(n, m);
+    if (!s.size() || !B.cols()) {
+      P.setZero();
+      return;
+    }
+    BW = wgt.asDiagonal() * B;
+    if (tall) {
+      P.noalias() = U * BW;
+    } else if (cols.empty()) {
+      P.noalias() = BW.transpose() * U.transpose();
+    } else {
+      Pc.noalias() = BW.transpose() * U.transpose();
+      P.setZero();
+      for (int jj = 0; jj < (int)cols.size(); ++jj) P.row(cols[jj]) = Pc.row(jj);
+    }
+  }
+
+  const Vec &values() const { return s; }
+
+ private:
+  static void rotate(double *__restrict x, double *__restrict y, int len, double c, double s) {
+    for (int k = 0; k < len; ++k) {
+      const double a = x[k], b = y[k];
+      x[k] = c * a - s * b;
+      y[k] = s * a + c * b;
+    }
+  }
+
+  // The round-robin tournament of p players: rounds of disjoint pairs (-1: a bye).
+  void schedule(int p) {
+    scheduled = p;
+    pairs.clear();
+    const int players = p + (p & 1);
+    rounds = std::max(players - 1, 0);
+    std::vector<int> pl(players);
+    for (int i = 0; i < players; ++i) pl[i] = i;
+    for (int r = 0; r < rounds; ++r) {
+      for (int i = 0; i < players / 2; ++i) {
+        const int a = pl[i], b = pl[players - 1 - i];
+        const bool real = a < p && b < p;
+        pairs.push_back(real ? std::min(a, b) : -1);
+        pairs.push_back(real ? std::max(a, b) : -1);
+      }
+      std::rotate(pl.begin() + 1, pl.end() - 1, pl.end());
+    }
+    if (players / 2 > 4) throw std::invalid_argument("SmallSVD: at most 8 rows");
+  }
+
+  void weights(double rcond) {
+    if (!has_u) throw std::logic_error("SmallSVD: the pseudo-inverse needs U (compute(A, true))");
+    const double cutoff = rcond * smax;
+    wgt.resize(s.size());
+    for (int i = 0; i < s.size(); ++i) wgt[i] = s[i] > cutoff ? 1.0 / (s[i] * s[i]) : 0.0;
+  }
+
+  int m = 0, n = 0, scheduled = -1, rounds = 0;
+  bool tall = false, has_u = false;
+  std::vector<int> cols, pairs;  // kept columns (empty: all); the schedule, two entries per pair
+  RowMat B, BW;
+  Mat U, Pc;
+  Vec s, nrm, wgt, tmp, xc;
+  double smax = 0.0;
+};
 
 // A Pinocchio model as Python's reactionless.model.rooted made it: joint k (k >= 1)
 // hangs from joint parents[k - 1] at placement (R, p), is of kind codes[k - 1]
@@ -93,9 +296,9 @@ static pin::Model build_model(const ModelSpec &s, std::vector<pin::FrameIndex> &
   return model;
 }
 
-// The phase: the models (gripping, welded), the coordinate map, the swing, the law, the checks.
+// The phase: the models (gripping, welded), the coordinate map, the swing, the law, the grip, the checks.
 struct SpatialSpec {
-  ModelSpec model, fixed;  // frames of `model`: 0 the supporting grip, 1 the tip
+  ModelSpec model, fixed;  // frames of `model`: 0 the supporting grip, 1 the tip; `fixed` unused on the spring
   int nx = 6;
   std::vector<int> order;
   Vec sign;  // Pinocchio coordinate nx + k = sign[k] * phi[order[k]]
@@ -103,6 +306,9 @@ struct SpatialSpec {
   std::vector<int> rows;  // task rows of the 6-D twist
   Mat S, surface;         // (k, nx), (3, 3)
   Vec x_s, phi0, phid0;
+  // the grip: held rigidly, or on the spring-damper F_s = -kp (x_s - anchor) - kc xd_s (eq. 24)
+  bool spring = false;
+  Vec kp, kc, anchor, xd_s0;  // (nx,) each, spring only
   // swing: the planar ellipse in the plane (origin, basis), SLERP from R0 by rotvec
   double a = 0, b = 0, psi = 0, rx = 0, ry = 0, theta1 = 0, theta2 = 0, traj_t0 = 0, traj_duration = 1;
   Vec origin = Vec::Zero(3), rotvec = Vec::Zero(3);
@@ -117,52 +323,75 @@ struct SpatialSpec {
   Mat limits = Mat::Zero(0, 2);
 };
 
-struct Terms {
-  Mat H, J;  // (nv, nv), (6, nv): canonical order; J: the tip's twist, world axes
-  Vec c;
-  Mat3 tip_R;
-  Vec3 tip_p;
-};
-
-struct LawOut {
-  Vec phid_d;
-  Mat Hhat, R, Hpinv;
-  double u = 1, v = 1, w = 1;
-};
-
 // outcome codes (Python words them: reactionless.sim.compiled)
 enum { COMPLETED = 0, NONFINITE_STATE = 1, NONFINITE_CONTROL = 2, CHECK_FAILED = 3 };
 
 struct SpatialOut {
-  int code = COMPLETED, samples = 0;
-  RowMat t, phi, phid, tau, phid_d, reaction, reaction_world, reaction_axis, tip_position, tip_rotation,
-      desired_position, desired_rotation, u, v_m, w;
+  int code = COMPLETED, samples = 0;  // every series has `samples` rows
+  double t_stop = 0.0, w_stop = 0.0;  // a non-finite stop: its time, and w if the control was not finite
+  RowMat t, phi, phid, tau, phid_d, x_s, xd_s, reaction, reaction_spring, reaction_world, reaction_axis,
+      tip_position, tip_rotation, desired_position, desired_rotation, u, v_m, w;
 };
 
 class SpatialEngine {
  public:
   explicit SpatialEngine(const SpatialSpec &spec) : sp(spec) {
-    model = build_model(sp.model, frames);
-    fixed = build_model(sp.fixed, fixed_frames);
-    data = pin::Data(model);
-    data_root = pin::Data(model);
-    fdata = pin::Data(fixed);
     n = (int)sp.order.size();
     nx = sp.nx;
     nv = nx + n;
-    T = Mat::Zero(nv, nv);
-    T.topLeftCorner(nx, nx).setIdentity();
-    for (int k = 0; k < n; ++k) T(nx + k, nx + sp.order[k]) = sp.sign[k];
-    // fixed model: welded at the grip, joints in its own depth-first order (same as `model` after the root)
-    Vec q = to_pin(full(sp.x_s, Vec::Zero(n)));
-    J6 = Mat::Zero(6, nv);
-    pin::computeFrameJacobian(model, data_root, q, frames[0], pin::LOCAL_WORLD_ALIGNED, J6);
-    J_root = rows_of(J6 * T).leftCols(nx);
+    nr = (int)sp.rows.size();
+    ns = (int)sp.S.rows();
+    if ((int)sp.sign.size() != n) throw std::invalid_argument("spatial spec: order and sign differ in size");
+    inv.assign(n, -1);
+    isign = Vec::Zero(n);
+    for (int k = 0; k < n; ++k) {
+      const int j = sp.order[k];
+      if (j < 0 || j >= n || inv[j] >= 0) throw std::invalid_argument("spatial spec: order is not a permutation");
+      if (std::abs(sp.sign[k]) != 1.0) throw std::invalid_argument("spatial spec: a sign is not +-1");
+      inv[j] = k;
+      isign[j] = sp.sign[k];
+    }
+    for (int r : sp.rows)
+      if (r < 0 || r > 5) throw std::invalid_argument("spatial spec: a task row is not in 0..5");
+    if (sp.S.rows() && sp.S.cols() != nx) throw std::invalid_argument("spatial spec: S must have nx columns");
+    if (ns > nx || nr == 0 || sp.K.rows() != nr || sp.K.cols() != nr || sp.x_s.size() != nx ||
+        sp.phi0.size() != n || sp.phid0.size() != n || sp.surface.rows() != 3 || sp.surface.cols() != 3 ||
+        (sp.limits.rows() && (sp.limits.rows() != n || sp.limits.cols() != 2)))
+      throw std::invalid_argument("spatial spec: S, K, x_s, phi0, phid0, surface or limits of the wrong size");
+    model = build_model(sp.model, frames);
+    if (model.nv != nv) throw std::invalid_argument("spatial spec: the model's nv is not nx + n");
+    data = pin::Data(model);
+    data_plant = pin::Data(model);
+    if (!sp.spring) {
+      fixed = build_model(sp.fixed, fixed_frames);
+      if (fixed.nv != n) throw std::invalid_argument("spatial spec: the welded model's nv is not n");
+    } else {
+      for (const Vec *g : {&sp.kp, &sp.kc, &sp.anchor, &sp.xd_s0})
+        if (g->size() != nx) throw std::invalid_argument("spatial spec: kp, kc, anchor, xd_s0 need nx entries");
+    }
+    fdata = pin::Data(fixed);
+    // work arrays, sized once
+    qp = Vec::Zero(nv), vp = Vec::Zero(nv), tp = Vec::Zero(nv);
+    qf = Vec::Zero(n), vf = Vec::Zero(n), tf = Vec::Zero(n);
+    J6 = pin::Data::Matrix6x::Zero(6, nv);
+    H_sm = Mat::Zero(nx, n), J_m = Mat::Zero(nr, n), c_s = Vec::Zero(nx), c_m = Vec::Zero(n);
+    Hhat = Mat::Zero(ns, n), Hpinv = Mat::Zero(n, ns), JmHp = Mat::Zero(nr, ns), Jt = Mat::Zero(nr, n);
+    r = Vec::Zero(nr), e = Vec::Zero(nr), xd_d = Vec::Zero(nr), phid_d = Vec::Zero(n);
+    tmp_s = Vec::Zero(ns), tmp_s2 = Vec::Zero(ns);
+    phidd_c = Vec::Zero(n), phidd_p = Vec::Zero(n), tau_p = Vec::Zero(n), tau = Vec::Zero(n), F_s = Vec::Zero(nx);
+    // the grip point's Jacobian at the held pose (constant: the wrench map of every sample), factored once
+    Vec q(nv);
+    q << sp.x_s, Vec::Zero(n);
+    to_pin(q, qp);
+    pin::computeFrameJacobian(model, data_plant, qp, frames[0], pin::LOCAL_WORLD_ALIGNED, J6);
+    Mat J_root(nx, nx);
+    for (int i = 0; i < nx; ++i) J_root.row(i) = J6.row(task_row(i)).head(nx);
+    root_lu.compute(J_root.transpose());
+    J6.setZero();
     if (sp.planar) {
-      Mat R3 = Mat::Zero(3, 3);
-      R3.topLeftCorner(2, 2) = sp.surface.topLeftCorner(2, 2).transpose();
-      R3(2, 2) = 1.0;
-      surfaceT = R3;
+      surfaceT = Mat::Zero(3, 3);
+      surfaceT.topLeftCorner(2, 2) = sp.surface.topLeftCorner(2, 2).transpose();
+      surfaceT(2, 2) = 1.0;
     } else {
       surfaceT = Mat::Zero(6, 6);
       surfaceT.topLeftCorner(3, 3) = sp.surface.transpose();
@@ -170,51 +399,94 @@ class SpatialEngine {
     }
   }
 
-  Vec full(const Vec &root, const Vec &joints) const {
-    Vec x(nv);
-    x << root, joints;
-    return x;
+  // A root row of the grip Jacobian: planar roots keep (v_x, v_y, w_z).
+  int task_row(int i) const { return sp.planar ? (i == 2 ? 5 : i) : i; }
+
+  // canonical [root, joints] <-> Pinocchio's order and signs (an index map: no matrix products)
+  void to_pin(const CRef &x, Vec &y) const {
+    y.head(nx) = x.head(nx);
+    for (int k = 0; k < n; ++k) y[nx + k] = sp.sign[k] * x[nx + sp.order[k]];
   }
-  Vec to_pin(const Vec &x) const { return T * x; }
-  Vec from_pin(const Vec &y) const { return T.transpose() * y; }
-  Mat rows_of(const Mat &J) const {
-    if (!sp.planar) return J;
-    Mat out(3, J.cols());
-    out.row(0) = J.row(0);
-    out.row(1) = J.row(1);
-    out.row(2) = J.row(5);
-    return out;
+  void joints_to_pin(const CRef &x, Eigen::Ref<Vec> y) const {
+    for (int k = 0; k < n; ++k) y[k] = sp.sign[k] * x[sp.order[k]];
+  }
+  void joints_from_pin(const CRef &y, Eigen::Ref<Vec> x) const {
+    for (int k = 0; k < n; ++k) x[sp.order[k]] = sp.sign[k] * y[k];
   }
 
-  // Stage: dynamics (reactionless.model.rooted.compute_terms), canonical order.
-  const Terms &terms(const Vec &q, const Vec &v) {
-    const Vec qp = to_pin(q), vp = to_pin(v);
+  // Stage: dynamics (reactionless.model.rooted.compute_terms) at (q, v) canonical. Pinocchio's M
+  // (upper triangle), bias and tip Jacobian stay in `data`/J6; the blocks the step reads are
+  // gathered in canonical order: H_sm, c_s, c_m, J_m (task rows), the tip pose.
+  void terms(const CRef &q, const CRef &v) {
+    to_pin(q, qp);
+    to_pin(v, vp);
     pin::crba(model, data, qp, pin::Convention::LOCAL);
-    Mat &M = data.M;
-    M.triangularView<Eigen::StrictlyLower>() = M.transpose().triangularView<Eigen::StrictlyLower>();
     pin::nonLinearEffects(model, data, qp, vp);
-    J6.setZero();
     pin::computeFrameJacobian(model, data, qp, frames[1], pin::LOCAL_WORLD_ALIGNED, J6);
-    tr.H = T.transpose() * M * T;
-    tr.c = T.transpose() * data.nle;
-    tr.J = J6 * T;
-    tr.tip_R = data.oMf[frames[1]].rotation();
-    tr.tip_p = data.oMf[frames[1]].translation();
-    return tr;
+    const Mat &M = data.M;
+    for (int j = 0; j < n; ++j) {
+      const int col = nx + inv[j];
+      const double s = isign[j];
+      for (int i = 0; i < nx; ++i) H_sm(i, j) = s * M(i, col);  // rows < nx: the upper triangle
+      c_m[j] = s * data.nle[col];
+      for (int i = 0; i < nr; ++i) J_m(i, j) = s * J6(sp.rows[i], col);
+    }
+    c_s = data.nle.head(nx);
+    tip_R = data.oMf[frames[1]].rotation();
+    tip_p = data.oMf[frames[1]].translation();
+  }
+
+  // The whole H (canonical, symmetric) and the tip Jacobian's rows of the last `terms` (stage binding only).
+  Mat full_H() const {
+    Mat H(nv, nv);
+    for (int a = 0; a < nv; ++a)
+      for (int b = 0; b < nv; ++b) {
+        const int pa = a < nx ? a : nx + inv[a - nx], pb = b < nx ? b : nx + inv[b - nx];
+        const double s = (a < nx ? 1.0 : isign[a - nx]) * (b < nx ? 1.0 : isign[b - nx]);
+        H(a, b) = s * data.M(std::min(pa, pb), std::max(pa, pb));
+      }
+    return H;
+  }
+  Vec full_c() const {
+    Vec c(nv);
+    c << c_s, c_m;
+    return c;
+  }
+  Mat full_J() const {
+    const int R = sp.planar ? 3 : 6;
+    Mat J(R, nv);
+    for (int i = 0; i < R; ++i) {
+      const int row = sp.planar ? task_row(i) : i;
+      J.row(i).head(nx) = J6.row(row).head(nx);
+      for (int j = 0; j < n; ++j) J(i, nx + j) = isign[j] * J6(row, nx + inv[j]);
+    }
+    return J;
   }
 
   // Stage: joint accelerations with the supporting gripper held (ABA on the welded tree).
-  Vec fixed_accel(const Vec &phi, const Vec &phid, const Vec &tau) {
-    Vec qp(n), vp(n), tp(n);
-    for (int k = 0; k < n; ++k) {
-      qp[k] = sp.sign[k] * phi[sp.order[k]];
-      vp[k] = sp.sign[k] * phid[sp.order[k]];
-      tp[k] = sp.sign[k] * tau[sp.order[k]];
-    }
-    pin::aba(fixed, fdata, qp, vp, tp, pin::Convention::LOCAL);
-    Vec a(n);
-    for (int k = 0; k < n; ++k) a[sp.order[k]] = sp.sign[k] * fdata.ddq[k];
-    return a;
+  void fixed_accel(const CRef &phi, const CRef &phid, const CRef &tq, Eigen::Ref<Vec> a) {
+    joints_to_pin(phi, qf);
+    joints_to_pin(phid, vf);
+    joints_to_pin(tq, tf);
+    pin::aba(fixed, fdata, qf, vf, tf, pin::Convention::LOCAL);
+    joints_from_pin(fdata.ddq, a);
+  }
+
+  // The spring-damper's generalised force on the root coordinates (eq. 24).
+  void spring_force(const CRef &xs, const CRef &xsd, Vec &F) const {
+    F = -sp.kp.cwiseProduct(xs - sp.anchor) - sp.kc.cwiseProduct(xsd);
+  }
+
+  // Stage: accelerations [xdd_s, phidd] (canonical) of the gripping tree on the spring (ABA with F_s on the root).
+  void spring_accel(const CRef &q, const CRef &v, const CRef &tq, Eigen::Ref<Vec> a) {
+    spring_force(q.head(nx), v.head(nx), F_sa);
+    to_pin(q, qp);
+    to_pin(v, vp);
+    tp.head(nx) = F_sa;
+    joints_to_pin(tq, tp.tail(n));
+    pin::aba(model, data_plant, qp, vp, tp, pin::Convention::LOCAL);
+    a.head(nx) = data_plant.ddq.head(nx);
+    joints_from_pin(data_plant.ddq.tail(n), a.tail(n));
   }
 
   // Stage: desired pose and twist (reactionless.plan.swing.SpatialSwing).
@@ -237,175 +509,259 @@ class SpatialEngine {
     twist.tail<3>() = inside ? Vec3(sp.R0 * rv / sp.traj_duration) : Vec3::Zero();
   }
 
-  // Stage: the law (control.TaskPriorityRNS / NoReactionless) from the terms' blocks.
-  LawOut law(const Mat &H_sm, const Mat &J_m, const Vec &e, const Vec &xd_d) const {
-    LawOut o;
-    o.Hhat = sp.S * H_sm;
-    const int m = (int)n;
-    if (o.Hhat.rows() == 0) {
-      o.R = Mat::Identity(m, m);
-      o.Hpinv = Mat::Zero(m, 0);
+  // Stage: the law (control.TaskPriorityRNS / NoReactionless) from the terms' blocks. Leaves phid_d,
+  // Hhat, Hpinv (the projector R_rns = I - Hpinv Hhat is applied, never formed), u, v, w.
+  // One decomposition per matrix: Hhat (its pseudo-inverse and u), J_m (v; and J_m^+ without
+  // reactionless control), J~ = J_m R_rns (w; and J~^+ with it).
+  void law(const MRef &Hsm, const MRef &Jm, const CRef &err, const CRef &xdd) {
+    Hhat.noalias() = sp.S * Hsm;
+    r.noalias() = sp.K * err;
+    if (sp.feedforward) r += xdd;
+    if (ns) {
+      svd_H.compute(Hhat, true);
+      svd_H.pinv(1e-12, Hpinv);
+      u = svd_H.product();
     } else {
-      o.Hpinv = pinv_and_prod(o.Hhat, 1e-12, nullptr);
-      o.R = Mat::Identity(m, m) - o.Hpinv * o.Hhat;
+      u = 1.0;
     }
-    Vec r = sp.K * e;
-    if (sp.feedforward) r += xd_d;
-    o.u = prod_sv(o.Hhat);
-    o.v = prod_sv(J_m);
+    svd_J.compute(Jm, !sp.reactionless);
+    v = svd_J.product();
+    Jt = Jm;
+    if (ns) {  // J~ = J_m (I - Hpinv Hhat)
+      JmHp.noalias() = Jm * Hpinv;
+      Jt.noalias() -= JmHp * Hhat;
+    }
+    svd_T.compute(Jt, sp.reactionless);
+    w = svd_T.product();
     if (sp.reactionless) {
-      Mat Jp = pinv_and_prod(J_m * o.R, 1e-15, &o.w);
-      o.phid_d = o.R * (Jp * r);
+      svd_T.solve(r, 1e-15, phid_d);  // phid_d = R_rns J~^+ r
+      if (ns) project(phid_d);
     } else {
-      o.phid_d = pinv_and_prod(J_m, 1e-15, nullptr) * r;
-      pinv_and_prod(J_m * o.R, 1e-15, &o.w);
-      o.R = Mat::Identity(m, m);
-      o.Hpinv = Mat::Zero(m, 0);
+      svd_J.solve(r, 1e-15, phid_d);
     }
-    return o;
   }
 
-  // Stage: the servo (control.ComputedTorqueServo with a rigid grip): phidd and tau.
-  std::tuple<Vec, Vec> servo(const Terms &t, const LawOut &o, const Vec &phid) const {
-    Vec phidd = sp.kv * (o.phid_d - phid);
-    const Mat H_sm = t.H.topRightCorner(nx, n);
-    if (sp.reactionless && sp.project && o.Hhat.rows()) {
-      const Vec drift = sp.S * t.c.head(nx) + sp.km * (o.Hhat * phid);
-      phidd = o.R * phidd - o.Hpinv * drift;
-    }
-    const Vec tau = t.H.bottomRightCorner(n, n) * phidd + t.c.tail(n);
-    return {phidd, tau};
+  // x <- R_rns x = x - Hpinv (Hhat x)
+  void project(Vec &x) {
+    tmp_s.noalias() = Hhat * x;
+    x.noalias() -= Hpinv * tmp_s;
   }
 
-  // Stage: one RK4 step of the held plant, state y = [phi, phid], torque held.
-  Vec step(const Vec &y, const Vec &tau) {
-    auto f = [&](const Vec &z) {
-      Vec d(2 * n);
-      d << z.tail(n), fixed_accel(z.head(n), z.tail(n), tau);
-      return d;
+  // Stage: the servo (control.ComputedTorqueServo) after `law`: the commanded phidd (in phidd_c, projected
+  // with reactionless control) and tau (eq. 2; F_s null: the rigid grip).
+  void servo(const CRef &phid, const Vec *Fs) {
+    phidd_c = sp.kv * (phid_d - phid);
+    if (sp.reactionless && sp.project && ns) {  // phidd = R phidd_c - Hpinv (S c_s + km Hhat phid)
+      tmp_s.noalias() = Hhat * phidd_c;
+      tmp_s.noalias() += sp.S * c_s;
+      tmp_s2.noalias() = Hhat * phid;
+      tmp_s += sp.km * tmp_s2;
+      phidd_c.noalias() -= Hpinv * tmp_s;
+    }
+    // tau = H_m phidd + c_m, in Pinocchio's order on CRBA's upper triangle
+    joints_to_pin(phidd_c, phidd_p);
+    tau_p.noalias() = data.M.bottomRightCorner(n, n).selfadjointView<Eigen::Upper>() * phidd_p;
+    tau_p += data.nle.tail(n);
+    joints_from_pin(tau_p, tau);
+    if (Fs) {  // + H_sm^T H_s^-1 (F_s - H_sm phidd - c_s): eq. 2 with the spring
+      Mat6 Hs = data.M.topLeftCorner(nx, nx).selfadjointView<Eigen::Upper>();
+      Vec6d g = *Fs - c_s;
+      g.noalias() -= H_sm * phidd_c;
+      hs_llt.compute(Hs);
+      const Vec6d z = hs_llt.solve(g);
+      tau.noalias() += H_sm.transpose() * z;
+    }
+  }
+
+  // Stage: one RK4 step of the held plant, state y = [phi, phid], torque held; k1a: the
+  // accelerations at y if known (the log's), else computed.
+  void step(Vec &y, const CRef &tq, const Vec *k1a) {
+    const int m2 = 2 * n;
+    for (Vec *k : {&k1, &k2, &k3, &k4, &yt}) k->resize(m2);
+    auto f = [&](const Vec &z, Vec &d) {
+      d.head(n) = z.tail(n);
+      fixed_accel(z.head(n), z.tail(n), tq, d.tail(n));
     };
+    rk4(y, f, k1a, n);
+  }
+
+  // Stage: one RK4 step of the spring plant, state y = [x_s, phi, xd_s, phid], torque held.
+  void spring_step(Vec &y, const CRef &tq, const Vec *k1a) {
+    const int m2 = 2 * nv;
+    for (Vec *k : {&k1, &k2, &k3, &k4, &yt}) k->resize(m2);
+    auto f = [&](const Vec &z, Vec &d) {
+      d.head(nv) = z.tail(nv);
+      spring_accel(z.head(nv), z.tail(nv), tq, d.tail(nv));
+    };
+    rk4(y, f, k1a, nv);
+  }
+
+  template <class F>
+  void rk4(Vec &y, F &f, const Vec *k1a, int half) {
     const double h = sp.dt;
-    const Vec k1 = f(y), k2 = f(y + 0.5 * h * k1), k3 = f(y + 0.5 * h * k2), k4 = f(y + h * k3);
-    return y + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+    if (k1a) {
+      k1.head(half) = y.tail(half);
+      k1.tail(half) = *k1a;
+    } else {
+      f(y, k1);
+    }
+    yt = y + 0.5 * h * k1;
+    f(yt, k2);
+    yt = y + 0.5 * h * k2;
+    f(yt, k3);
+    yt = y + h * k3;
+    f(yt, k4);
+    y += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
   }
 
-  Vec pose_error(const Vec3 &p_d, const Mat3 &R_d, const Vec3 &p_h, const Mat3 &R_h) const {
+  void pose_error(const Vec3 &p_d, const Mat3 &R_d, Vec &err) const {
     Vec6 e6;
-    e6.head<3>() = p_d - p_h;
-    e6.tail<3>() = pin::log3(Mat3(R_d * R_h.transpose()));
-    Vec e(sp.rows.size());
-    for (size_t i = 0; i < sp.rows.size(); ++i) e[i] = e6[sp.rows[i]];
-    return e;
+    e6.head<3>() = p_d - tip_p;
+    e6.tail<3>() = pin::log3(Mat3(R_d * tip_R.transpose()));
+    for (int i = 0; i < nr; ++i) err[i] = e6[sp.rows[i]];
   }
 
-  Mat task_rows(const Mat &J) const {
-    Mat out(sp.rows.size(), J.cols());
-    for (size_t i = 0; i < sp.rows.size(); ++i) out.row(i) = J.row(sp.rows[i]);
-    return out;
-  }
-
-  bool checks_fail(const Vec &phid, const Vec &phid_d, double w, const Vec &phi) const {
+  bool checks_fail(const CRef &phid, double w_, const CRef &phi) const {
     if (phid.cwiseAbs().maxCoeff() > sp.max_joint_rate) return true;
     if (phid_d.cwiseAbs().maxCoeff() > sp.max_joint_rate) return true;
-    if (w < sp.min_w) return true;
+    if (w_ < sp.min_w) return true;
     for (int j = 0; j < sp.limits.rows(); ++j)
       if (phi[j] < sp.limits(j, 0) || phi[j] > sp.limits(j, 1)) return true;
     return false;
+  }
+
+  // A generalised force on the root -> the world wrench at the grip (W6) and its surface components.
+  void wrench(const Vec &F, Vec6 &W6, Vec6d &comp) {
+    Vec6d W = root_lu.solve(F);
+    if (sp.planar) {
+      W6 << W[0], W[1], 0.0, 0.0, 0.0, W[2];
+      const Vec3 f = sp.surface.transpose() * W6.head<3>(), m = sp.surface.transpose() * W6.tail<3>();
+      comp.resize(3);
+      comp << f[0], f[1], m[2];
+    } else {
+      W6 = W;
+      comp.noalias() = surfaceT * W6;
+    }
   }
 
   SpatialOut run() {
     SpatialOut out;
     const int N = sp.N + 1;
     auto z = [&](RowMat &m, int cols) { m = RowMat::Zero(N, cols); };
-    z(out.t, 1); z(out.phi, n); z(out.phid, n); z(out.tau, n); z(out.phid_d, n); z(out.reaction, nx);
-    z(out.reaction_world, 6); z(out.reaction_axis, 1); z(out.tip_position, 3); z(out.tip_rotation, 9);
-    z(out.desired_position, 3); z(out.desired_rotation, 9); z(out.u, 1); z(out.v_m, 1); z(out.w, 1);
-    Vec y(2 * n);
-    y << sp.phi0, sp.phid0;
+    z(out.t, 1); z(out.phi, n); z(out.phid, n); z(out.tau, n); z(out.phid_d, n); z(out.x_s, nx); z(out.xd_s, nx);
+    z(out.reaction, nx); z(out.reaction_spring, nx); z(out.reaction_world, 6); z(out.reaction_axis, 1);
+    z(out.tip_position, 3); z(out.tip_rotation, 9); z(out.desired_position, 3); z(out.desired_rotation, 9);
+    z(out.u, 1); z(out.v_m, 1); z(out.w, 1);
+    const bool spring = sp.spring;
+    // state: [phi, phid] held, [x_s, phi, xd_s, phid] on the spring
+    Vec y(spring ? 2 * nv : 2 * n);
+    if (spring) y << sp.x_s, sp.phi0, sp.xd_s0, sp.phid0;
+    else y << sp.phi0, sp.phid0;
+    Vec q(nv), vel(nv), acc(spring ? nv : n), F(nx);
+    q.head(nx) = sp.x_s;
+    vel.head(nx).setZero();
+    Vec3 p_d;
+    Mat3 R_d;
+    Vec6 twist, W6;
+    Vec6d comp;
+    J6.setZero();
     for (int k = 0; k < N; ++k) {
       const double t = sp.t0 + k * sp.dt;
-      const Vec phi = y.head(n), phid = y.tail(n);
-      if (!phi.allFinite() || !phid.allFinite()) {
+      if (!y.allFinite()) {
         out.code = NONFINITE_STATE;
-        out.t(k, 0) = t;
+        out.t_stop = t;
         break;
       }
-      const Terms &tm = terms(full(sp.x_s, phi), full(Vec::Zero(nx), phid));
-      const Mat H_sm = tm.H.topRightCorner(nx, n);
-      const Mat J_full = rows_of(tm.J).rightCols(n);
-      const Mat J_m = sp.planar ? J_full : task_rows(J_full);
-      Vec3 p_d;
-      Mat3 R_d;
-      Vec6 twist;
-      desired(t, p_d, R_d, twist);
-      const Vec e = pose_error(p_d, R_d, tm.tip_p, tm.tip_R);
-      Vec xd_d(sp.rows.size());
-      for (size_t i = 0; i < sp.rows.size(); ++i) xd_d[i] = twist[sp.rows[i]];
-      const LawOut o = law(H_sm, J_m, e, xd_d);
-      auto [phidd_c, tau] = servo(tm, o, phid);
-      if (!tau.allFinite() || !o.phid_d.allFinite()) {
-        out.code = NONFINITE_CONTROL;
-        out.t(k, 0) = t;
-        out.w(k, 0) = o.w;
-        break;
-      }
-      const Vec phidd = fixed_accel(phi, phid, tau);
-      const Vec F = H_sm * phidd + tm.c.head(nx);
-      const Vec W = J_root.transpose().partialPivLu().solve(F);
-      Vec6 W6;
-      if (sp.planar) W6 << W[0], W[1], 0.0, 0.0, 0.0, W[2];
-      else W6 = W;
-      Vec comp;
-      if (sp.planar) {
-        const Vec3 f = sp.surface.transpose() * W6.head<3>(), m = sp.surface.transpose() * W6.tail<3>();
-        comp = Vec3(f[0], f[1], m[2]);
+      if (spring) {
+        q = y.head(nv);
+        vel = y.tail(nv);
       } else {
-        comp = surfaceT * W6;
+        q.tail(n) = y.head(n);
+        vel.tail(n) = y.tail(n);
       }
+      const auto phi = q.tail(n), phid = vel.tail(n);
+      terms(q, vel);
+      desired(t, p_d, R_d, twist);
+      pose_error(p_d, R_d, e);
+      for (int i = 0; i < nr; ++i) xd_d[i] = twist[sp.rows[i]];
+      law(H_sm, J_m, e, xd_d);
+      if (spring) spring_force(q.head(nx), vel.head(nx), F_s);
+      servo(phid, spring ? &F_s : nullptr);
+      if (!tau.allFinite() || !phid_d.allFinite()) {
+        out.code = NONFINITE_CONTROL;
+        out.t_stop = t;
+        out.w_stop = w;
+        break;
+      }
+      // the accelerations under tau: the log's, and the first RK4 stage
+      if (spring) spring_accel(q, vel, tau, acc);
+      else fixed_accel(phi, phid, tau, acc);
+      F = c_s;
+      F.noalias() += H_sm * acc.tail(n);
+      wrench(F, W6, comp);
       out.t(k, 0) = t;
       out.phi.row(k) = phi;
       out.phid.row(k) = phid;
       out.tau.row(k) = tau;
-      out.phid_d.row(k) = o.phid_d;
+      out.phid_d.row(k) = phid_d;
+      out.x_s.row(k) = q.head(nx);
+      out.xd_s.row(k) = vel.head(nx);
       out.reaction.row(k) = comp;
       out.reaction_world.row(k) = W6;
-      out.reaction_axis(k, 0) = sp.S.rows() ? (sp.S * F).norm() : 0.0;
-      out.tip_position.row(k) = tm.tip_p;
+      if (ns) {
+        const Vec6d SF = sp.S * F;
+        out.reaction_axis(k, 0) = SF.norm();
+      }
+      if (spring) {
+        wrench(F_s, W6, comp);
+        out.reaction_spring.row(k) = comp;
+      }
+      out.tip_position.row(k) = tip_p;
       out.desired_position.row(k) = p_d;
       for (int i = 0; i < 3; ++i)
         for (int j = 0; j < 3; ++j) {
-          out.tip_rotation(k, 3 * i + j) = tm.tip_R(i, j);
+          out.tip_rotation(k, 3 * i + j) = tip_R(i, j);
           out.desired_rotation(k, 3 * i + j) = R_d(i, j);
         }
-      out.u(k, 0) = o.u;
-      out.v_m(k, 0) = o.v;
-      out.w(k, 0) = o.w;
+      out.u(k, 0) = u;
+      out.v_m(k, 0) = v;
+      out.w(k, 0) = w;
       out.samples = k + 1;
-      if (checks_fail(phid, o.phid_d, o.w, phi)) {
+      if (checks_fail(phid, w, phi)) {
         out.code = CHECK_FAILED;
         break;
       }
       if (k == N - 1) break;
-      y = step(y, tau);
+      if (spring) spring_step(y, tau, &acc);
+      else step(y, tau, &acc);
     }
+    if (out.samples < N)  // the series end at the last sample logged
+      for (RowMat *m : {&out.t, &out.phi, &out.phid, &out.tau, &out.phid_d, &out.x_s, &out.xd_s, &out.reaction,
+                        &out.reaction_spring, &out.reaction_world, &out.reaction_axis, &out.tip_position,
+                        &out.tip_rotation, &out.desired_position, &out.desired_rotation, &out.u, &out.v_m, &out.w})
+        m->conservativeResize(out.samples, m->cols());
     return out;
   }
 
-  // The floor: Pinocchio's own calls that one step needs (CRBA, bias, the tip Jacobian, four ABA of the held
-  // plant) and nothing else, in microseconds per step.
+  // The floor: Pinocchio's own calls that one step needs (CRBA, bias, the tip Jacobian, four ABA of the
+  // plant: the welded tree, or the gripping one on the spring) and nothing else, in microseconds per step.
   double floor_us(int steps) {
-    const Vec q = to_pin(full(sp.x_s, sp.phi0)), v = to_pin(full(Vec::Zero(nx), sp.phid0));
-    Vec qf(n), vf(n), tf = Vec::Constant(n, 1e-3);
-    for (int k = 0; k < n; ++k) {
-      qf[k] = sp.sign[k] * sp.phi0[sp.order[k]];
-      vf[k] = sp.sign[k] * sp.phid0[sp.order[k]];
-    }
+    Vec q(nv), v(nv);
+    q << sp.x_s, sp.phi0;
+    v << Vec::Zero(nx), sp.phid0;
+    Vec qpin(nv), vpin(nv), tpin = Vec::Constant(nv, 1e-3);
+    to_pin(q, qpin);
+    to_pin(v, vpin);
+    Vec qj = qpin.tail(n), vj = vpin.tail(n), tj = tpin.tail(n);
     const auto t0 = std::chrono::steady_clock::now();
     for (int i = 0; i < steps; ++i) {
-      pin::crba(model, data, q, pin::Convention::LOCAL);
-      pin::nonLinearEffects(model, data, q, v);
-      pin::computeFrameJacobian(model, data, q, frames[1], pin::LOCAL_WORLD_ALIGNED, J6);
-      for (int s = 0; s < 4; ++s) pin::aba(fixed, fdata, qf, vf, tf, pin::Convention::LOCAL);
+      pin::crba(model, data, qpin, pin::Convention::LOCAL);
+      pin::nonLinearEffects(model, data, qpin, vpin);
+      pin::computeFrameJacobian(model, data, qpin, frames[1], pin::LOCAL_WORLD_ALIGNED, J6);
+      for (int s = 0; s < 4; ++s) {
+        if (sp.spring) pin::aba(model, data_plant, qpin, vpin, tpin, pin::Convention::LOCAL);
+        else pin::aba(fixed, fdata, qj, vj, tj, pin::Convention::LOCAL);
+      }
     }
     const double us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
     return us / steps;
@@ -413,12 +769,39 @@ class SpatialEngine {
 
   SpatialSpec sp;
   pin::Model model, fixed;
-  pin::Data data, data_root, fdata;
+  pin::Data data, data_plant, fdata;
   std::vector<pin::FrameIndex> frames, fixed_frames;
-  int n = 0, nx = 6, nv = 6;
-  Mat T, J6, J_root, surfaceT;
-  Terms tr;
+  int n = 0, nx = 6, nv = 6, nr = 6, ns = 0;  // joints, root, both; task rows; reactionless rows
+  std::vector<int> inv;                       // canonical joint j is Pinocchio's joint coordinate nx + inv[j]
+  Vec isign;                                  // ... times isign[j]
+  // terms
+  pin::Data::Matrix6x J6;
+  Mat H_sm, J_m;
+  Vec c_s, c_m;
+  Mat3 tip_R = Mat3::Identity();
+  Vec3 tip_p = Vec3::Zero();
+  // law
+  Mat Hhat, Hpinv, JmHp, Jt;
+  Vec r, e, xd_d, phid_d, tmp_s, tmp_s2;
+  double u = 1.0, v = 1.0, w = 1.0;
+  SmallSVD svd_H, svd_J, svd_T;
+  // servo and plants
+  Vec phidd_c, phidd_p, tau_p, tau, F_s, F_sa;
+  Eigen::LLT<Mat6> hs_llt;
+  Vec qp, vp, tp, qf, vf, tf, k1, k2, k3, k4, yt;
+  // reaction
+  Eigen::PartialPivLU<Mat6> root_lu;
+  Mat surfaceT;
 };
+
+// The stage bindings check their arguments' sizes (the stages themselves index without checks).
+static void need(Eigen::Index rows, Eigen::Index cols, int want_rows, int want_cols, const char *what) {
+  if (rows != want_rows || cols != want_cols)
+    throw std::invalid_argument(std::string(what) + ": expected " + std::to_string(want_rows) + " x " +
+                                std::to_string(want_cols) + ", got " + std::to_string(rows) + " x " +
+                                std::to_string(cols));
+}
+static void need(const Vec &x, int size, const char *what) { need(x.size(), 1, size, 1, what); }
 
 void bind_spatial(nb::module_ &m) {
   nb::class_<ModelSpec>(m, "ModelSpec")
@@ -448,6 +831,11 @@ void bind_spatial(nb::module_ &m) {
       .def_rw("x_s", &SpatialSpec::x_s)
       .def_rw("phi0", &SpatialSpec::phi0)
       .def_rw("phid0", &SpatialSpec::phid0)
+      .def_rw("spring", &SpatialSpec::spring)
+      .def_rw("kp", &SpatialSpec::kp)
+      .def_rw("kc", &SpatialSpec::kc)
+      .def_rw("anchor", &SpatialSpec::anchor)
+      .def_rw("xd_s0", &SpatialSpec::xd_s0)
       .def_rw("a", &SpatialSpec::a)
       .def_rw("b", &SpatialSpec::b)
       .def_rw("psi", &SpatialSpec::psi)
@@ -476,12 +864,17 @@ void bind_spatial(nb::module_ &m) {
   nb::class_<SpatialOut>(m, "SpatialOut")
       .def_ro("code", &SpatialOut::code)
       .def_ro("samples", &SpatialOut::samples)
+      .def_ro("t_stop", &SpatialOut::t_stop)
+      .def_ro("w_stop", &SpatialOut::w_stop)
       .def_ro("t", &SpatialOut::t)
       .def_ro("phi", &SpatialOut::phi)
       .def_ro("phid", &SpatialOut::phid)
       .def_ro("tau", &SpatialOut::tau)
       .def_ro("phid_d", &SpatialOut::phid_d)
+      .def_ro("x_s", &SpatialOut::x_s)
+      .def_ro("xd_s", &SpatialOut::xd_s)
       .def_ro("reaction", &SpatialOut::reaction)
+      .def_ro("reaction_spring", &SpatialOut::reaction_spring)
       .def_ro("reaction_world", &SpatialOut::reaction_world)
       .def_ro("reaction_axis", &SpatialOut::reaction_axis)
       .def_ro("tip_position", &SpatialOut::tip_position)
@@ -494,11 +887,30 @@ void bind_spatial(nb::module_ &m) {
   nb::class_<SpatialEngine>(m, "SpatialEngine")
       .def(nb::init<const SpatialSpec &>(), nb::arg("spec"))
       .def("terms", [](SpatialEngine &e, const Vec &q, const Vec &v) {
-        const Terms &t = e.terms(q, v);
-        return std::make_tuple(t.H, t.c, e.rows_of(t.J), Mat(t.tip_R), Vec(t.tip_p));
+        need(q, e.nv, "terms: q");
+        need(v, e.nv, "terms: v");
+        e.terms(q, v);
+        return std::make_tuple(e.full_H(), e.full_c(), e.full_J(), Mat(e.tip_R), Vec(e.tip_p));
       }, nb::arg("q"), nb::arg("v"), "Stage: (H, c, J_tip, tip R, tip p), canonical order.")
-      .def("fixed_accel", &SpatialEngine::fixed_accel, nb::arg("phi"), nb::arg("phid"), nb::arg("tau"),
-           "Stage: joint accelerations, the gripper held.")
+      .def("fixed_accel", [](SpatialEngine &e, const Vec &phi, const Vec &phid, const Vec &tau) {
+        if (e.sp.spring) throw std::invalid_argument("fixed_accel: this engine's gripper is on the spring");
+        need(phi, e.n, "fixed_accel: phi");
+        need(phid, e.n, "fixed_accel: phid");
+        need(tau, e.n, "fixed_accel: tau");
+        Vec a(e.n);
+        e.fixed_accel(phi, phid, tau, a);
+        return a;
+      }, nb::arg("phi"), nb::arg("phid"), nb::arg("tau"), "Stage: joint accelerations, the gripper held.")
+      .def("spring_accel", [](SpatialEngine &e, const Vec &q, const Vec &v, const Vec &tau) {
+        if (!e.sp.spring) throw std::invalid_argument("spring_accel: this engine's gripper is held rigidly");
+        need(q, e.nv, "spring_accel: q");
+        need(v, e.nv, "spring_accel: v");
+        need(tau, e.n, "spring_accel: tau");
+        Vec a(e.nv);
+        e.spring_accel(q, v, tau, a);
+        return a;
+      }, nb::arg("q"), nb::arg("v"), nb::arg("tau"),
+           "Stage: accelerations [xdd_s, phidd] on the spring-damper grip, F_s from (q, v)'s root part.")
       .def("desired", [](const SpatialEngine &e, double t) {
         Vec3 p;
         Mat3 R;
@@ -506,19 +918,53 @@ void bind_spatial(nb::module_ &m) {
         e.desired(t, p, R, tw);
         return std::make_tuple(Vec(p), Mat(R), Vec(tw));
       }, nb::arg("t"), "Stage: desired (p, R, twist).")
-      .def("law", [](const SpatialEngine &e, const Mat &H_sm, const Mat &J_m, const Vec &err, const Vec &xd_d) {
-        const LawOut o = e.law(H_sm, J_m, err, xd_d);
-        return std::make_tuple(o.phid_d, o.R, o.Hpinv, o.u, o.v, o.w);
+      .def("law", [](SpatialEngine &e, const Mat &H_sm, const Mat &J_m, const Vec &err, const Vec &xd_d) {
+        need(H_sm.rows(), H_sm.cols(), e.nx, e.n, "law: H_sm");
+        need(J_m.rows(), J_m.cols(), e.nr, e.n, "law: J_m");
+        need(err, e.nr, "law: error");
+        need(xd_d, e.nr, "law: xd_d");
+        e.law(H_sm, J_m, err, xd_d);
+        const int n = e.n;
+        Mat R = Mat::Identity(n, n), Hp = Mat::Zero(n, 0);
+        if (e.sp.reactionless && e.ns) {
+          R.noalias() -= e.Hpinv * e.Hhat;
+          Hp = e.Hpinv;
+        }
+        return std::make_tuple(e.phid_d, R, Hp, e.u, e.v, e.w);
       }, nb::arg("H_sm"), nb::arg("J_m"), nb::arg("error"), nb::arg("xd_d"),
            "Stage: (phid_d, R_rns, Hhat^+, u, v, w).")
       .def("servo", [](SpatialEngine &e, const Vec &q, const Vec &v, const Mat &H_sm, const Mat &J_m, const Vec &err,
-                       const Vec &xd_d) {
-        const Terms &t = e.terms(q, v);
-        const LawOut o = e.law(H_sm, J_m, err, xd_d);
-        return e.servo(t, o, v.tail(e.n));
+                       const Vec &xd_d, std::optional<Vec> F_s) {
+        need(q, e.nv, "servo: q");
+        need(v, e.nv, "servo: v");
+        need(H_sm.rows(), H_sm.cols(), e.nx, e.n, "servo: H_sm");
+        need(J_m.rows(), J_m.cols(), e.nr, e.n, "servo: J_m");
+        need(err, e.nr, "servo: error");
+        need(xd_d, e.nr, "servo: xd_d");
+        if (F_s) need(*F_s, e.nx, "servo: F_s");
+        e.terms(q, v);
+        e.law(H_sm, J_m, err, xd_d);
+        e.servo(v.tail(e.n), F_s ? &*F_s : nullptr);
+        return std::make_tuple(e.phidd_c, e.tau);
       }, nb::arg("q"), nb::arg("v"), nb::arg("H_sm"), nb::arg("J_m"), nb::arg("error"), nb::arg("xd_d"),
-           "Stage: (phidd, tau) of the servo after the law at (q, v).")
-      .def("step", &SpatialEngine::step, nb::arg("y"), nb::arg("tau"), "Stage: one RK4 step of [phi, phid].")
+           nb::arg("F_s") = nb::none(),
+           "Stage: (phidd, tau) of the servo after the law at (q, v); F_s: the spring's force (None: rigid grip).")
+      .def("step", [](SpatialEngine &e, const Vec &y, const Vec &tau) {
+        if (e.sp.spring) throw std::invalid_argument("step: this engine's gripper is on the spring");
+        need(y, 2 * e.n, "step: y");
+        need(tau, e.n, "step: tau");
+        Vec out = y;
+        e.step(out, tau, nullptr);
+        return out;
+      }, nb::arg("y"), nb::arg("tau"), "Stage: one RK4 step of [phi, phid], the gripper held.")
+      .def("spring_step", [](SpatialEngine &e, const Vec &y, const Vec &tau) {
+        if (!e.sp.spring) throw std::invalid_argument("spring_step: this engine's gripper is held rigidly");
+        need(y, 2 * e.nv, "spring_step: y");
+        need(tau, e.n, "spring_step: tau");
+        Vec out = y;
+        e.spring_step(out, tau, nullptr);
+        return out;
+      }, nb::arg("y"), nb::arg("tau"), "Stage: one RK4 step of [x_s, phi, xd_s, phid] on the spring-damper grip.")
       .def("run", &SpatialEngine::run, "The whole phase.")
       .def("floor_us", &SpatialEngine::floor_us, nb::arg("steps"),
            "Microseconds per step of Pinocchio's own calls for one step (the floor).");

@@ -5,7 +5,10 @@ call at a time (as MuJoCo tests MJX): the dynamics terms (``model.rooted``),
 the held plant's ABA, the desired pose and twist (``plan.swing``), the law
 (``control.TaskPriorityRNS``/``NoReactionless``), the servo
 (``control.ComputedTorqueServo``), one RK4 step; then whole runs (to 1e-9) and
-an outcome the C++ detects and Python words, the same as the Python loop's.
+an outcome the C++ detects and Python words, the same as the Python loop's. The
+same for the spring-damper grip (eq. 24: the spring plant's ABA and RK4 step, the
+servo's eq. 2 with the spring's force, whole runs of both laws) and for a planar
+robot (the air-floating swing, rigid and on the spring).
 """
 
 from __future__ import annotations
@@ -17,10 +20,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from reactionless.bench import general_case
 from reactionless.control import ComputedTorqueServo, ControlInput, NoReactionless, TaskPriorityRNS, pose_error
+from reactionless.errors import ConfigError, SimulationError
 from reactionless.model import rooted as R
+from reactionless.reaction import SpringDamperGrip
 from reactionless.sim.compiled import engine_for, simulate_compiled, supports
-from reactionless.sim.phase import simulate_spatial_phase
+from reactionless.sim.phase import PoseReach, root_jacobian, selection, simulate_spatial_phase
 from reactionless.simulation import rk4_step
 from test_spatial_control import _dual_arm_phase
 
@@ -136,10 +142,164 @@ def test_an_outcome_found_in_cpp_is_worded_as_python_words_it(phase):
 
 
 def test_unsupported_phases_are_refused_clearly(phase):
-    from reactionless.errors import ConfigError
     from reactionless.singular import DampedRNS
 
     other = dataclasses.replace(phase, controller=DampedRNS(K=np.full(6, 2.0)))
     assert not supports(other)
     with pytest.raises(ConfigError, match="paper' and 'no-rns'"):
         simulate_compiled(other)
+    target = PoseReach(position=np.zeros(3), rotation=np.eye(3), pos_tol=1e-3, ang_tol=1e-2, t_from=0.0)
+    reaching = dataclasses.replace(phase, reach=target)  # a reach target: the Python loop's, so far
+    assert not supports(reaching)
+    with pytest.raises(ConfigError, match="no reach target"):
+        simulate_compiled(reaching)
+
+
+# --------------------------------------------------------------------------- the spring-damper grip (eq. 24)
+#: every logged series the two loops must agree on (to 1e-9)
+SERIES = ("phi", "phid", "tau", "phid_d", "x_s", "xd_s", "reaction", "reaction_spring", "reaction_world",
+          "reaction_axis", "tip_position", "tip_rotation", "desired_position", "desired_rotation", "u", "v_m", "w")
+
+
+def _assert_same_run(a, b, samples):
+    assert a.outcome == b.outcome and a.reason == b.reason and len(a.series) == len(b.series) == samples
+    assert b.t_end == a.t_end and b.reached == a.reached and b.info == a.info
+    for name in SERIES:
+        x, y = getattr(a.series, name), getattr(b.series, name)
+        np.testing.assert_allclose(y, x, rtol=1e-9, atol=1e-12 * (1 + np.abs(x).max()), err_msg=name)
+
+
+@pytest.fixture(scope="module", params=["paper", "no-rns"])
+def spring_phase(request):
+    """The dual arm's swing with the supporting gripper on the spring-damper, pulled off its anchor and moving."""
+    law = TaskPriorityRNS if request.param == "paper" else NoReactionless
+    phase = _dual_arm_phase(law(K=np.full(6, 2.0)), duration=1.0)[0]
+    return dataclasses.replace(phase, grip=SpringDamperGrip(), anchor=phase.x_s + np.r_[2e-6, -1e-6, 1e-6, 0, 0, 1e-8],
+                               xd_s0=np.r_[0.0, 1e-5, 0.0, 1e-8, 0.0, 0.0])
+
+
+@pytest.fixture(scope="module")
+def planar_phase():
+    """The air-floating swing on the general core (planar root, the bench's case), 1 s."""
+    return dataclasses.replace(general_case("air-floating"), duration=1.0)
+
+
+def _spring_force(phase, q, v):
+    """Eq. 24 on the root coordinates, as the Python loop applies it."""
+    nx = phase.model.nx
+    kp = phase.grip.kp if nx == 3 else np.full(6, phase.grip.kp[0])
+    kc = phase.grip.kc if nx == 3 else np.full(6, phase.grip.kc[0])
+    anchor = phase.x_s if phase.anchor is None else phase.anchor
+    return -kp * (q[:nx] - anchor) - kc * v[:nx]
+
+
+def _check_spring_stages(phase, rng):
+    """The spring plant's ABA and RK4 step, and the servo's eq. 2 with F_s, against Python at a floating state."""
+    eng = engine_for(phase)
+    rm = phase.model
+    n, nx, nv = rm.n, rm.nx, rm.nv
+    data = rm.create_data()
+    phi, phid = _state(phase, rng)
+    q = np.concatenate([np.asarray(phase.x_s) + rng.uniform(-1e-4, 1e-4, nx), phi])
+    v = np.concatenate([rng.uniform(-1e-3, 1e-3, nx), phid])
+    tau = rng.uniform(-0.01, 0.01, n)
+    F = _spring_force(phase, q, v)
+    assert np.abs(F).max() > 1e-2  # the spring does pull
+    ref = R.forward_dynamics(rm, data, q, v, tau, F)
+    np.testing.assert_allclose(eng.spring_accel(q, v, tau), ref, rtol=1e-10, atol=1e-13 * np.abs(ref).max())
+
+    def f(z):
+        return np.concatenate([z[nv:], R.forward_dynamics(rm, data, z[:nv], z[nv:], tau, _spring_force(phase, z[:nv],
+                                                                                                       z[nv:]))])
+
+    y = np.concatenate([q, v])
+    np.testing.assert_allclose(eng.spring_step(y, tau), rk4_step(f, y, phase.settings.dt), rtol=1e-12, atol=1e-14)
+    with pytest.raises(ValueError, match="spring"):
+        eng.step(np.concatenate([phi, phid]), tau)  # the held plant's stage is not this engine's
+
+    terms = R.compute_terms(rm, data, q, v, phase.tip)
+    rows = list(phase.rows)
+    J_m = terms.J_m if rm.planar else terms.J_m[rows]
+    S = selection(rm, phase.axis, phase.surface, root_jacobian(rm, rm.create_data(),
+                                                               np.concatenate([phase.x_s, np.zeros(n)])))
+    p_d, R_d = phase.trajectory.desired(0.4)
+    e = pose_error(p_d, R_d, terms.tip.translation, terms.tip.rotation)[rows]
+    xd = np.asarray(phase.trajectory.desired_velocity(0.4))[rows]
+    law_terms = dataclasses.replace(terms, J_m=J_m)
+    inp = ControlInput(terms=law_terms, S=S, x_d=None, xd_d=xd, phid=phid, error=e)
+    out = phase.controller(inp)
+    phidd_ref = phase.servo.acceleration(inp, out, reactionless=phase.controller.reactionless)
+    tau_ref = phase.servo.torque(law_terms, phidd_ref, F)
+    phidd, tau_got = eng.servo(q, v, terms.H_sm, J_m, e, xd, F)
+    np.testing.assert_allclose(phidd, phidd_ref, atol=1e-11 * (1 + np.abs(phidd_ref).max()))
+    np.testing.assert_allclose(tau_got, tau_ref, atol=1e-12 * (1 + np.abs(tau_ref).max()))
+    # the spring's part of eq. 2 is well above that tolerance: the test sees it
+    assert np.abs(tau_ref - phase.servo.torque(law_terms, phidd_ref, None)).max() > 1e-7
+
+
+def test_spring_plant_servo_and_rk4_stages(spring_phase, rng):
+    _check_spring_stages(spring_phase, rng)
+
+
+def test_planar_spring_stages(planar_phase, rng):
+    _check_spring_stages(dataclasses.replace(planar_phase, grip=SpringDamperGrip()), rng)
+
+
+def test_whole_spring_run_equals_the_python_loop(spring_phase):
+    assert supports(spring_phase)
+    a, b = simulate_spatial_phase(spring_phase), simulate_compiled(spring_phase)
+    _assert_same_run(a, b, 1001)
+    assert np.abs(a.series.x_s - spring_phase.x_s).max() > 1e-7  # the gripper floats: the spring is exercised
+    assert np.abs(a.series.reaction_spring).max() > 1e-4
+
+
+def test_planar_whole_run_equals_the_python_loop(planar_phase):
+    assert supports(planar_phase)
+    _assert_same_run(simulate_spatial_phase(planar_phase), simulate_compiled(planar_phase), 1001)
+
+
+@pytest.mark.parametrize("law", ["paper", "no-rns"])
+def test_planar_spring_run_equals_the_python_loop(planar_phase, law):
+    K = planar_phase.controller.K
+    controller = TaskPriorityRNS(K=K) if law == "paper" else NoReactionless(K=K)
+    phase = dataclasses.replace(planar_phase, controller=controller, grip=SpringDamperGrip(kp=[3000.0, 2000.0, 1000.0],
+                                                                                           kc=[3000.0, 2500.0, 500.0]),
+                                anchor=planar_phase.x_s + np.r_[1e-5, -2e-5, 1e-4], xd_s0=np.r_[1e-4, 0.0, -1e-3])
+    a, b = simulate_spatial_phase(phase), simulate_compiled(phase)
+    _assert_same_run(a, b, 1001)
+    assert np.abs(a.series.x_s - phase.x_s).max() > 1e-7 and np.abs(a.series.reaction_spring).max() > 1e-3
+
+
+def test_grip_settings_are_refused_as_the_python_loop_refuses_them(phase, spring_phase):
+    uneven = dataclasses.replace(spring_phase, grip=SpringDamperGrip(kp=[3000.0, 2000.0, 3000.0]))
+    for run in (simulate_spatial_phase, simulate_compiled):
+        with pytest.raises(ConfigError, match="one k_p and one k_c"):
+            run(uneven)
+    moving = dataclasses.replace(phase, xd_s0=np.r_[1e-3, 0, 0, 0, 0, 0])
+    for run in (simulate_spatial_phase, simulate_compiled):
+        with pytest.raises(SimulationError, match="cannot move"):
+            run(moving)
+
+
+@pytest.mark.parametrize("rate, stop", [(1e200, "non-finite control at t = 0.000 s (w = "),
+                                        (1e60, "non-finite state at t = 0.001 s")])
+def test_a_non_finite_stop_is_worded_as_python_words_it(phase, rate, stop):
+    """A runaway joint rate: the control (at once) or the state (after one step) stops being finite, in both loops."""
+    wild = dataclasses.replace(phase, phid0=np.r_[rate, np.zeros(phase.model.n - 1)],
+                               settings=dataclasses.replace(phase.settings, max_joint_rate=math.inf))
+    a, b = simulate_spatial_phase(wild), simulate_compiled(wild)
+    assert a.outcome.value == b.outcome.value == "diverged"
+    assert b.reason == a.reason and a.reason.startswith(stop)
+    assert len(b.series) == len(a.series) < 2 and b.t_end == a.t_end
+    np.testing.assert_array_equal(b.series.phid, a.series.phid)
+
+
+def test_stage_arguments_of_the_wrong_size_are_refused(phase):
+    eng = engine_for(phase)
+    n = phase.model.n
+    with pytest.raises(ValueError, match=f"terms: q: expected {n + 6} x 1"):
+        eng.terms(np.zeros(n), np.zeros(n + 6))
+    with pytest.raises(ValueError, match="law: J_m"):
+        eng.law(np.zeros((6, n)), np.zeros((3, n)), np.zeros(6), np.zeros(6))
+    with pytest.raises(ValueError, match="spring"):
+        eng.spring_accel(np.zeros(n + 6), np.zeros(n + 6), np.zeros(n))  # a rigid grip's engine has no spring

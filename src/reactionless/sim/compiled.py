@@ -4,14 +4,16 @@
 models that :mod:`reactionless.model.rooted` built, as their joints, placements
 and inertias (:func:`model_spec`), with the selection ``S``, the swing's
 parameters and the law's settings computed here in Python, once. The engine's
-stages (terms, fixed-grip ABA, desired pose, law, servo, RK4 step) are bound
+stages (terms, the plants' ABA, desired pose, law, servo, RK4 steps) are bound
 one by one and tested against their Python counterparts; its ``run`` returns
 the samples and a code, and :func:`simulate_compiled` words the outcome with the
 Python loop's own checks (:func:`~reactionless.simulation.rate_verdict`,
 :func:`~reactionless.simulation.posture_verdict`).
 
 Supported: the laws ``paper`` and ``no-rns`` (others run in Python), a swing
-of :class:`reactionless.plan.swing.SpatialSwing`, the rigid grip.
+of :class:`reactionless.plan.swing.SpatialSwing`, the gripper held rigidly or on
+the spring-damper of eq. 24 (:class:`~reactionless.reaction.SpringDamperGrip`),
+no grip limit, no reach target (:class:`~reactionless.sim.phase.PoseReach`); spatial and planar robots alike.
 """
 
 from __future__ import annotations
@@ -23,9 +25,10 @@ from ..control import NoReactionless, TaskPriorityRNS
 from ..errors import ConfigError
 from ..model import rooted as R
 from ..plan.swing import SpatialSwing
-from ..reaction import RigidGrip
-from ..simulation import Outcome, posture_verdict, rate_verdict
-from .phase import SpatialPhase, SpatialResult, SpatialSeries, root_jacobian, selection
+from ..reaction import RigidGrip, SpringDamperGrip
+from ..records import Outcome, SpatialResult, SpatialSeries
+from ..simulation import posture_verdict, rate_verdict
+from .phase import SpatialPhase, initial_state, root_jacobian, selection, spring_gains
 
 __all__ = ["model_spec", "engine_for", "supports", "simulate_compiled"]
 
@@ -72,32 +75,44 @@ def model_spec(model: pin.Model, frames: list[int]):
 
 
 def supports(phase: SpatialPhase) -> bool:
-    """True if the compiled engine runs ``phase`` (a built-in law it has, a :class:`SpatialSwing`)."""
+    """True if the compiled engine runs ``phase``: a built-in law it has, a :class:`SpatialSwing`, a grip it has
+    (rigid or the spring-damper), no grip limit, no :class:`~reactionless.sim.phase.PoseReach`."""
     return (type(phase.controller) in (TaskPriorityRNS, NoReactionless) and isinstance(phase.trajectory, SpatialSwing)
-            and isinstance(phase.grip, RigidGrip) and not phase.settings.grip_limits.limited)
+            and isinstance(phase.grip, (RigidGrip, SpringDamperGrip)) and not phase.settings.grip_limits.limited
+            and getattr(phase, "reach", None) is None)
 
 
 def engine_for(phase: SpatialPhase):
-    """The C++ ``SpatialEngine`` for ``phase`` (its stages are callable one by one)."""
+    """The C++ ``SpatialEngine`` for ``phase`` (its stages are callable one by one).
+
+    The phase passes the Python loop's own gate first (:func:`~reactionless.sim.phase.initial_state`).
+    """
     eng = _engine_module()
+    x_s, xd_s, anchor, phi, phid = initial_state(phase)
     model = phase.model
     n, nx = model.n, model.nx
     data = model.create_data()
-    q_root = np.concatenate([np.asarray(phase.x_s, dtype=float), np.zeros(n)])
-    grip_pose = R.frame_pose(model, data, q_root, model.root)
-    fixed = R.build_rooted(model.tree, model.root, fixed=True, origin=grip_pose, planar=model.planar)
-    if not (np.array_equal(fixed.order, model.order) and np.array_equal(fixed.sign, model.sign)):
-        raise AssertionError("engine_for: the welded tree's joint order differs from the rooted one's")
+    q_root = np.concatenate([x_s, np.zeros(n)])
+    spring = isinstance(phase.grip, SpringDamperGrip)
     surface = np.asarray(phase.surface, dtype=float)
     S = selection(model, phase.axis, surface, root_jacobian(model, data, q_root))
     spec = eng.SpatialSpec()
     spec.model = model_spec(model.model, [model.grip_frames[model.root], model.grip_frames[phase.tip]])
-    spec.fixed = model_spec(fixed.model, [])
+    if spring:  # the whole tree is integrated: no welded model
+        spec.spring = True
+        kp, kc = spring_gains(phase.grip, nx)
+        spec.kp, spec.kc, spec.anchor, spec.xd_s0 = (np.asarray(x, dtype=float) for x in (kp, kc, anchor, xd_s))
+    else:
+        grip_pose = R.frame_pose(model, data, q_root, model.root)
+        fixed = R.build_rooted(model.tree, model.root, fixed=True, origin=grip_pose, planar=model.planar)
+        if not (np.array_equal(fixed.order, model.order) and np.array_equal(fixed.sign, model.sign)):
+            raise AssertionError("engine_for: the welded tree's joint order differs from the rooted one's")
+        spec.fixed = model_spec(fixed.model, [])
     spec.nx, spec.order, spec.sign, spec.planar = nx, [int(k) for k in model.order], model.sign.astype(float), \
         bool(model.planar)
     spec.rows = list(phase.rows)
     spec.S, spec.surface = S.reshape(-1, nx), surface
-    spec.x_s, spec.phi0, spec.phid0 = (np.asarray(x, dtype=float) for x in (phase.x_s, phase.phi0, phase.phid0))
+    spec.x_s, spec.phi0, spec.phid0 = x_s, phi, phid
     sw = phase.trajectory
     e = sw.planar.ellipse
     spec.a, spec.b, spec.psi, spec.rx, spec.ry, spec.theta1, spec.theta2 = e.a, e.b, e.psi, e.rx, e.ry, e.theta1, \
@@ -120,23 +135,21 @@ def simulate_compiled(phase: SpatialPhase) -> SpatialResult:
     """Run ``phase`` on the compiled engine; the same result as :func:`reactionless.sim.phase.simulate_spatial_phase`."""
     if not supports(phase):
         raise ConfigError("engine 'fast': the compiled engine runs the laws 'paper' and 'no-rns' on a spatial swing, "
-                          "the gripper held rigidly, no grip limit")
+                          "the gripper held rigidly or on the spring-damper, no grip limit, no reach target")
     out = engine_for(phase).run()
     N = out.samples
+    # the engine's arrays, as they are (N rows each): views that keep `out` alive, no copies
     series = SpatialSeries(
-        t=out.t[:N, 0].copy(), phi=out.phi[:N].copy(), phid=out.phid[:N].copy(), tau=out.tau[:N].copy(),
-        phid_d=out.phid_d[:N].copy(), x_s=np.tile(np.asarray(phase.x_s, dtype=float), (N, 1)),
-        xd_s=np.zeros((N, phase.model.nx)), reaction=out.reaction[:N].copy(),
-        reaction_spring=np.zeros((N, phase.model.nx)), reaction_world=out.reaction_world[:N].copy(),
-        reaction_axis=out.reaction_axis[:N, 0].copy(), tip_position=out.tip_position[:N].copy(),
-        tip_rotation=out.tip_rotation[:N].reshape(N, 3, 3).copy(), desired_position=out.desired_position[:N].copy(),
-        desired_rotation=out.desired_rotation[:N].reshape(N, 3, 3).copy(), u=out.u[:N, 0].copy(),
-        v_m=out.v_m[:N, 0].copy(), w=out.w[:N, 0].copy())
+        t=out.t[:, 0], phi=out.phi, phid=out.phid, tau=out.tau, phid_d=out.phid_d, x_s=out.x_s, xd_s=out.xd_s,
+        reaction=out.reaction, reaction_spring=out.reaction_spring, reaction_world=out.reaction_world,
+        reaction_axis=out.reaction_axis[:, 0], tip_position=out.tip_position,
+        tip_rotation=out.tip_rotation.reshape(N, 3, 3), desired_position=out.desired_position,
+        desired_rotation=out.desired_rotation.reshape(N, 3, 3), u=out.u[:, 0], v_m=out.v_m[:, 0], w=out.w[:, 0])
     outcome, reason = Outcome.COMPLETED, ""
     if out.code == 1:  # the state stopped being finite before sample N
-        outcome, reason = Outcome.DIVERGED, f"non-finite state at t = {out.t[N, 0]:.3f} s"
+        outcome, reason = Outcome.DIVERGED, f"non-finite state at t = {out.t_stop:.3f} s"
     elif out.code == 2:
-        outcome, reason = Outcome.DIVERGED, f"non-finite control at t = {out.t[N, 0]:.3f} s (w = {out.w[N, 0]:.3g})"
+        outcome, reason = Outcome.DIVERGED, f"non-finite control at t = {out.t_stop:.3f} s (w = {out.w_stop:.3g})"
     elif out.code == 3:  # a check failed at the last logged sample: word it with the Python loop's checks
         s, st = series, phase.settings
         limits = phase.model.tree.joint_limits() if st.check_joint_limits else None
@@ -146,4 +159,4 @@ def simulate_compiled(phase: SpatialPhase) -> SpatialResult:
             raise AssertionError("compiled engine: a check failed that the Python checks do not see")
         outcome, reason = verdict
     return SpatialResult(outcome=outcome, reason=reason, series=series,
-                         t_end=float(series.t[-1]) if N else float(phase.t0))
+                         t_end=float(series.t[-1]) if N else float(phase.t0), info={"min_grip_margin": None})
