@@ -321,13 +321,22 @@ struct SpatialSpec {
   double dt = 1e-3, t0 = 0.0, max_joint_rate = 2.0 * M_PI, min_w = 0.0;
   int N = 0;
   Mat limits = Mat::Zero(0, 2);
+  // grip limits (planar robots: |F_t|, pull-out -F_n, |M| of the grip's force; inf: none)
+  bool grip_limited = false;
+  Vec grip_limits = Vec::Constant(3, std::numeric_limits<double>::infinity());
+  // the reach target (reactionless.sim.phase.PoseReach): stop once the tip is there, from reach_t_from on
+  bool reach = false;
+  Vec reach_p = Vec::Zero(3);
+  Mat reach_R = Mat::Identity(3, 3);
+  double reach_pos_tol = 0.0, reach_ang_tol = 0.0, reach_t_from = 0.0;
 };
 
 // outcome codes (Python words them: reactionless.sim.compiled)
-enum { COMPLETED = 0, NONFINITE_STATE = 1, NONFINITE_CONTROL = 2, CHECK_FAILED = 3 };
+enum { COMPLETED = 0, NONFINITE_STATE = 1, NONFINITE_CONTROL = 2, CHECK_FAILED = 3, DETACHED = 4 };
 
 struct SpatialOut {
   int code = COMPLETED, samples = 0;  // every series has `samples` rows
+  bool reached = false;               // stopped at the reach target
   double t_stop = 0.0, w_stop = 0.0;  // a non-finite stop: its time, and w if the control was not finite
   RowMat t, phi, phid, tau, phid_d, x_s, xd_s, reaction, reaction_spring, reaction_world, reaction_axis,
       tip_position, tip_rotation, desired_position, desired_rotation, u, v_m, w;
@@ -621,13 +630,24 @@ class SpatialEngine {
     for (int i = 0; i < nr; ++i) err[i] = e6[sp.rows[i]];
   }
 
-  bool checks_fail(const CRef &phid, double w_, const CRef &phi) const {
-    if (phid.cwiseAbs().maxCoeff() > sp.max_joint_rate) return true;
-    if (phid_d.cwiseAbs().maxCoeff() > sp.max_joint_rate) return true;
+  // The Python loop's checks, in its order: rates (simulation.rate_verdict), the grip's limits
+  // (reaction.GripLimits.exceeded), w and the joint limits (simulation.posture_verdict), the reach target.
+  bool rate_fails(const CRef &phid) const {
+    return phid.cwiseAbs().maxCoeff() > sp.max_joint_rate || phid_d.cwiseAbs().maxCoeff() > sp.max_joint_rate;
+  }
+  bool posture_fails(double w_, const CRef &phi) const {
     if (w_ < sp.min_w) return true;
     for (int j = 0; j < sp.limits.rows(); ++j)
       if (phi[j] < sp.limits(j, 0) || phi[j] > sp.limits(j, 1)) return true;
     return false;
+  }
+  bool grip_exceeded(const Vec6d &F) const {
+    return std::abs(F[0]) > sp.grip_limits[0] || -F[1] > sp.grip_limits[1] || std::abs(F[2]) > sp.grip_limits[2];
+  }
+  bool at_target(double t) const {
+    if (t < sp.reach_t_from - 1e-12) return false;
+    if ((sp.reach_p - tip_p).norm() > sp.reach_pos_tol) return false;
+    return pin::log3(Mat3(sp.reach_R * tip_R.transpose())).norm() <= sp.reach_ang_tol;
   }
 
   // A generalised force on the root -> the world wrench at the grip (W6) and its surface components.
@@ -727,8 +747,20 @@ class SpatialEngine {
       out.v_m(k, 0) = v;
       out.w(k, 0) = w;
       out.samples = k + 1;
-      if (checks_fail(phid, w, phi)) {
+      if (rate_fails(phid)) {
         out.code = CHECK_FAILED;
+        break;
+      }
+      if (sp.grip_limited && grip_exceeded(comp)) {  // the force the grip transmits: the spring's, or the rigid one
+        out.code = DETACHED;
+        break;
+      }
+      if (posture_fails(w, phi)) {
+        out.code = CHECK_FAILED;
+        break;
+      }
+      if (sp.reach && at_target(t)) {
+        out.reached = true;
         break;
       }
       if (k == N - 1) break;
@@ -860,10 +892,19 @@ void bind_spatial(nb::module_ &m) {
       .def_rw("max_joint_rate", &SpatialSpec::max_joint_rate)
       .def_rw("min_w", &SpatialSpec::min_w)
       .def_rw("N", &SpatialSpec::N)
-      .def_rw("limits", &SpatialSpec::limits);
+      .def_rw("limits", &SpatialSpec::limits)
+      .def_rw("grip_limited", &SpatialSpec::grip_limited)
+      .def_rw("grip_limits", &SpatialSpec::grip_limits)
+      .def_rw("reach", &SpatialSpec::reach)
+      .def_rw("reach_p", &SpatialSpec::reach_p)
+      .def_rw("reach_R", &SpatialSpec::reach_R)
+      .def_rw("reach_pos_tol", &SpatialSpec::reach_pos_tol)
+      .def_rw("reach_ang_tol", &SpatialSpec::reach_ang_tol)
+      .def_rw("reach_t_from", &SpatialSpec::reach_t_from);
   nb::class_<SpatialOut>(m, "SpatialOut")
       .def_ro("code", &SpatialOut::code)
       .def_ro("samples", &SpatialOut::samples)
+      .def_ro("reached", &SpatialOut::reached)
       .def_ro("t_stop", &SpatialOut::t_stop)
       .def_ro("w_stop", &SpatialOut::w_stop)
       .def_ro("t", &SpatialOut::t)

@@ -148,11 +148,6 @@ def test_unsupported_phases_are_refused_clearly(phase):
     assert not supports(other)
     with pytest.raises(ConfigError, match="paper' and 'no-rns'"):
         simulate_compiled(other)
-    target = PoseReach(position=np.zeros(3), rotation=np.eye(3), pos_tol=1e-3, ang_tol=1e-2, t_from=0.0)
-    reaching = dataclasses.replace(phase, reach=target)  # a reach target: the Python loop's, so far
-    assert not supports(reaching)
-    with pytest.raises(ConfigError, match="no reach target"):
-        simulate_compiled(reaching)
 
 
 # --------------------------------------------------------------------------- the spring-damper grip (eq. 24)
@@ -163,7 +158,11 @@ SERIES = ("phi", "phid", "tau", "phid_d", "x_s", "xd_s", "reaction", "reaction_s
 
 def _assert_same_run(a, b, samples):
     assert a.outcome == b.outcome and a.reason == b.reason and len(a.series) == len(b.series) == samples
-    assert b.t_end == a.t_end and b.reached == a.reached and b.info == a.info
+    assert b.t_end == a.t_end and b.reached == a.reached and b.info.keys() == a.info.keys()
+    if a.info["min_grip_margin"] is None:
+        assert b.info["min_grip_margin"] is None
+    else:
+        assert b.info["min_grip_margin"] == pytest.approx(a.info["min_grip_margin"], rel=1e-9, abs=1e-12)
     for name in SERIES:
         x, y = getattr(a.series, name), getattr(b.series, name)
         np.testing.assert_allclose(y, x, rtol=1e-9, atol=1e-12 * (1 + np.abs(x).max()), err_msg=name)
@@ -303,3 +302,43 @@ def test_stage_arguments_of_the_wrong_size_are_refused(phase):
         eng.law(np.zeros((6, n)), np.zeros((3, n)), np.zeros(6), np.zeros(6))
     with pytest.raises(ValueError, match="spring"):
         eng.spring_accel(np.zeros(n + 6), np.zeros(n + 6), np.zeros(n))  # a rigid grip's engine has no spring
+
+
+# --------------------------------------------------------------------------- reach targets and grip limits
+def test_a_reach_target_stops_both_loops_at_the_same_sample(phase):
+    """The tip's logged pose at 0.4 s, offset within the tolerances: both loops stop there, ``reached``."""
+    free = simulate_spatial_phase(phase)
+    k = 400
+    p, R = free.series.tip_position[k], free.series.tip_rotation[k]
+    target = PoseReach(position=p + [2e-5, 0.0, 0.0], rotation=R, pos_tol=5e-5, ang_tol=1e-3, t_from=0.3)
+    reaching = dataclasses.replace(phase, reach=target)
+    assert supports(reaching)
+    a, b = simulate_spatial_phase(reaching), simulate_compiled(reaching)
+    assert a.reached and b.reached and a.outcome.value == b.outcome.value == "completed"
+    _assert_same_run(a, b, len(a.series))
+    assert len(a.series) < len(free.series)
+    far = dataclasses.replace(phase, reach=dataclasses.replace(target, position=p + [0.05, 0.0, 0.0]))
+    a, b = simulate_spatial_phase(far), simulate_compiled(far)
+    assert not a.reached and not b.reached and len(b.series) == len(free.series)
+
+
+@pytest.mark.parametrize("grip", ["rigid", "spring"])
+def test_a_grip_limit_detaches_both_loops_at_the_same_sample(grip):
+    """A planar robot (air-floating) with a moment limit at a tenth of its peak: the same sample, reason, margin."""
+    from reactionless.bench import general_case
+    from reactionless.reaction import GripLimits, SpringDamperGrip
+
+    base = dataclasses.replace(general_case("air-floating"), duration=1.0)
+    if grip == "spring":
+        base = dataclasses.replace(base, grip=SpringDamperGrip())
+    free = simulate_spatial_phase(base)
+    force = free.series.reaction_spring if grip == "spring" else free.series.reaction
+    limit = 0.1 * float(np.abs(force[:, 2]).max())
+    limited = dataclasses.replace(base, settings=dataclasses.replace(base.settings,
+                                                                      grip_limits=GripLimits(moment=limit)))
+    assert supports(limited)
+    a, b = simulate_spatial_phase(limited), simulate_compiled(limited)
+    assert a.outcome.value == b.outcome.value == "detached" and "moment" in a.reason
+    _assert_same_run(a, b, len(a.series))
+    assert len(a.series) == int(np.flatnonzero(np.abs(force[:, 2]) > limit)[0]) + 1
+    assert a.info["min_grip_margin"] < 0

@@ -153,12 +153,29 @@ def run_bench(*, repeats: int = 5, runs: int = 50, studies: bool = True, workers
     log(f"fast:      {statistics.median(fst):.2f} us/step (median of {repeats} x 8000 steps)")
     floor = [fast.floor_us(chain, kwargs["q0"], kwargs["v0"], 20000) for _ in range(repeats)]
     log(f"floor:     {statistics.median(floor):.2f} us/step (Pinocchio calls only)")
+    # the same swing through the general core (what the walks run on): its compiled loop and its floor
+    from .sim.compiled import engine_for, simulate_compiled
+    from .sim.planar import PlanarModels, planar_phase
+
+    phase = planar_phase(PlanarModels(chain.robot), chain, duration=8.0, **kwargs)
+    gen = []
+    with single_threaded():
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            res = simulate_compiled(phase)
+            gen.append((time.perf_counter() - t0) / len(res.series) * 1e6)
+        gen_floor = [engine_for(phase).floor_us(20000) for _ in range(repeats)]
+    log(f"general fast:  {statistics.median(gen):.2f} us/step; its floor {statistics.median(gen_floor):.2f} us/step")
     result: dict[str, Any] = {
         "us_per_step": {"reference": statistics.median(ref), "fast": statistics.median(fst),
-                        "floor": statistics.median(floor)},
-        "samples_us_per_step": {"reference": ref, "fast": fst, "floor": floor},
+                        "floor": statistics.median(floor), "general_fast": statistics.median(gen),
+                        "general_floor": statistics.median(gen_floor)},
+        "samples_us_per_step": {"reference": ref, "fast": fst, "floor": floor, "general_fast": gen,
+                                "general_floor": gen_floor},
         "ratios": {"reference_over_fast": statistics.median(ref) / statistics.median(fst),
-                   "fast_over_floor": statistics.median(fst) / statistics.median(floor)},
+                   "fast_over_floor": statistics.median(fst) / statistics.median(floor),
+                   "general_fast_over_general_floor": statistics.median(gen) / statistics.median(gen_floor),
+                   "general_fast_over_fast": statistics.median(gen) / statistics.median(fst)},
         "machine": machine(),
     }
     if studies:

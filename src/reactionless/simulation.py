@@ -35,7 +35,8 @@ from .errors import ConfigError, SimulationError
 from .reaction import GripLimits, RigidGrip, SpringDamperGrip
 from .records import Outcome, PhaseResult, TimeSeries
 
-__all__ = ["Outcome", "SimSettings", "Reach", "TimeSeries", "PhaseResult", "simulate_phase", "rk4_step"]
+__all__ = ["Outcome", "SimSettings", "Reach", "TimeSeries", "PhaseResult", "simulate_phase", "rk4_step", "rate_verdict",
+           "posture_verdict", "nonfinite_verdict"]
 
 
 @dataclass(frozen=True)
@@ -167,6 +168,13 @@ class _SpringPlant:
             return np.concatenate([v, dyn.forward_dynamics(chain, data, q, v, tau, F_s, fext=fext)])
 
         return f
+
+
+def nonfinite_verdict(t: float, w: float | None = None) -> tuple[Outcome, str]:
+    """``(DIVERGED, reason)`` for a state (``w`` None) or a control (its ``w``) that stopped being finite at ``t``."""
+    if w is None:
+        return Outcome.DIVERGED, f"non-finite state at t = {t:.3f} s"
+    return Outcome.DIVERGED, f"non-finite control at t = {t:.3f} s (w = {w:.3g})"
 
 
 def rate_verdict(t: float, phid: np.ndarray, phid_d: np.ndarray, w: float,
@@ -301,7 +309,7 @@ def simulate_phase(
             t = t0 + k * dt
             q, v = plant.full(y)
             if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
-                outcome, reason = Outcome.DIVERGED, f"non-finite state at t = {t:.3f} s"
+                outcome, reason = nonfinite_verdict(t)
                 break
             terms = dyn.compute_terms(chain, data, q, v)
             x_d = np.asarray(trajectory.desired(t), dtype=float)
@@ -318,7 +326,7 @@ def simulate_phase(
             phidd_c = servo.acceleration(inp, out, reactionless=controller.reactionless)
             tau = servo.torque(terms, phidd_c, F_s)
             if not (np.all(np.isfinite(tau)) and np.all(np.isfinite(out.phid_d))):
-                outcome, reason = Outcome.DIVERGED, f"non-finite control at t = {t:.3f} s (w = {out.w:.3g})"
+                outcome, reason = nonfinite_verdict(t, out.w)
                 break
             phidd = plant.accel(q, v, tau, F_s)
             F_rigid = terms.H_sm @ phidd + terms.c_s

@@ -16,5 +16,5 @@ def simulate(phase, engine: str = engines.DEFAULT):
     from . import compiled
     from .phase import simulate_spatial_phase
 
-    used = engines.choose(engine, compiled.supports(phase) and phase.reach is None)  # reach: Python only, so far
+    used = engines.choose(engine, compiled.supports(phase))
     return (compiled.simulate_compiled(phase) if used == "fast" else simulate_spatial_phase(phase)), used

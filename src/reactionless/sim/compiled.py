@@ -21,13 +21,13 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ..control import NoReactionless, TaskPriorityRNS
+from .. import laws
 from ..errors import ConfigError
 from ..model import rooted as R
 from ..plan.swing import SpatialSwing
 from ..reaction import RigidGrip, SpringDamperGrip
 from ..records import Outcome, SpatialResult, SpatialSeries
-from ..simulation import posture_verdict, rate_verdict
+from ..simulation import nonfinite_verdict, posture_verdict, rate_verdict
 from .phase import SpatialPhase, initial_state, root_jacobian, selection, spring_gains
 
 __all__ = ["model_spec", "engine_for", "supports", "simulate_compiled"]
@@ -75,11 +75,11 @@ def model_spec(model: pin.Model, frames: list[int]):
 
 
 def supports(phase: SpatialPhase) -> bool:
-    """True if the compiled engine runs ``phase``: a built-in law it has, a :class:`SpatialSwing`, a grip it has
-    (rigid or the spring-damper), no grip limit, no :class:`~reactionless.sim.phase.PoseReach`."""
-    return (type(phase.controller) in (TaskPriorityRNS, NoReactionless) and isinstance(phase.trajectory, SpatialSwing)
-            and isinstance(phase.grip, (RigidGrip, SpringDamperGrip)) and not phase.settings.grip_limits.limited
-            and getattr(phase, "reach", None) is None)
+    """True if the compiled engine runs ``phase``: a law it has (:func:`reactionless.laws.runs_on_general_engine`),
+    a :class:`SpatialSwing`, a grip it has (rigid or the spring-damper); grip limits (planar robots, as the Python
+    loop) and a :class:`~reactionless.sim.phase.PoseReach` target are checked in C++ too."""
+    return (laws.runs_on_general_engine(phase.controller) and isinstance(phase.trajectory, SpatialSwing)
+            and isinstance(phase.grip, (RigidGrip, SpringDamperGrip)))
 
 
 def engine_for(phase: SpatialPhase):
@@ -128,6 +128,15 @@ def engine_for(phase: SpatialPhase):
     spec.N = int(round(phase.duration / st.dt))
     limits = model.tree.joint_limits() if st.check_joint_limits else None
     spec.limits = np.zeros((0, 2)) if limits is None else limits
+    glim = st.grip_limits
+    if glim.limited:  # initial_state refuses them on a spatial robot, as the Python loop does
+        spec.grip_limited = True
+        spec.grip_limits = np.array([glim.tangential, glim.pull_out, glim.moment], dtype=float)
+    if phase.reach is not None:
+        r = phase.reach
+        spec.reach = True
+        spec.reach_p, spec.reach_R = np.asarray(r.position, dtype=float), np.asarray(r.rotation, dtype=float)
+        spec.reach_pos_tol, spec.reach_ang_tol, spec.reach_t_from = float(r.pos_tol), float(r.ang_tol), float(r.t_from)
     return eng.SpatialEngine(spec)
 
 
@@ -135,7 +144,7 @@ def simulate_compiled(phase: SpatialPhase) -> SpatialResult:
     """Run ``phase`` on the compiled engine; the same result as :func:`reactionless.sim.phase.simulate_spatial_phase`."""
     if not supports(phase):
         raise ConfigError("engine 'fast': the compiled engine runs the laws 'paper' and 'no-rns' on a spatial swing, "
-                          "the gripper held rigidly or on the spring-damper, no grip limit, no reach target")
+                          "the gripper held rigidly or on the spring-damper")
     out = engine_for(phase).run()
     N = out.samples
     # the engine's arrays, as they are (N rows each): views that keep `out` alive, no copies
@@ -147,9 +156,9 @@ def simulate_compiled(phase: SpatialPhase) -> SpatialResult:
         desired_rotation=out.desired_rotation.reshape(N, 3, 3), u=out.u[:, 0], v_m=out.v_m[:, 0], w=out.w[:, 0])
     outcome, reason = Outcome.COMPLETED, ""
     if out.code == 1:  # the state stopped being finite before sample N
-        outcome, reason = Outcome.DIVERGED, f"non-finite state at t = {out.t_stop:.3f} s"
+        outcome, reason = nonfinite_verdict(out.t_stop)
     elif out.code == 2:
-        outcome, reason = Outcome.DIVERGED, f"non-finite control at t = {out.t_stop:.3f} s (w = {out.w_stop:.3g})"
+        outcome, reason = nonfinite_verdict(out.t_stop, out.w_stop)
     elif out.code == 3:  # a check failed at the last logged sample: word it with the Python loop's checks
         s, st = series, phase.settings
         limits = phase.model.tree.joint_limits() if st.check_joint_limits else None
@@ -158,5 +167,17 @@ def simulate_compiled(phase: SpatialPhase) -> SpatialResult:
         if verdict is None:
             raise AssertionError("compiled engine: a check failed that the Python checks do not see")
         outcome, reason = verdict
+    elif out.code == 4:  # the grip's force beyond a limit at the last logged sample: worded by GripLimits
+        F = series.reaction_spring[-1] if isinstance(phase.grip, SpringDamperGrip) else series.reaction[-1]
+        why = phase.settings.grip_limits.exceeded(F)
+        if why is None:
+            raise AssertionError("compiled engine: a grip limit failed that GripLimits does not see")
+        outcome, reason = Outcome.DETACHED, f"{why} at t = {series.t[-1]:.3f} s"
+    glim = phase.settings.grip_limits
+    margin = None
+    if glim.limited:  # the smallest margin over the logged samples, as the Python loop keeps it
+        grip_force = series.reaction_spring if isinstance(phase.grip, SpringDamperGrip) else series.reaction
+        margin = min([1.0] + [glim.margin(F) for F in grip_force])
     return SpatialResult(outcome=outcome, reason=reason, series=series,
-                         t_end=float(series.t[-1]) if N else float(phase.t0), info={"min_grip_margin": None})
+                         t_end=float(series.t[-1]) if N else float(phase.t0), reached=bool(out.reached),
+                         info={"min_grip_margin": margin})

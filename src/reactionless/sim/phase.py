@@ -42,7 +42,7 @@ from ..errors import ConfigError, SimulationError
 from ..model import rooted as R
 from ..reaction import RigidGrip, SpringDamperGrip
 from ..records import Outcome, SpatialResult, SpatialSeries
-from ..simulation import SimSettings, posture_verdict, rate_verdict, rk4_step
+from ..simulation import SimSettings, nonfinite_verdict, posture_verdict, rate_verdict, rk4_step
 
 __all__ = ["selection", "root_jacobian", "initial_state", "spring_gains", "SpatialPhase", "PoseReach", "SpatialSeries", "SpatialResult", "simulate_spatial_phase", "TASKS", "PlanarSwing",
            "planar_surface"]
@@ -295,7 +295,7 @@ def _simulate(phase: SpatialPhase) -> SpatialResult:
         t = phase.t0 + k * dt
         xs, phi, xsd, phid = split(y)
         if not np.all(np.isfinite(y)):
-            outcome, reason = Outcome.DIVERGED, f"non-finite state at t = {t:.3f} s"
+            outcome, reason = nonfinite_verdict(t)
             break
         q = np.concatenate([xs, phi])
         v = np.concatenate([xsd, phid])
@@ -320,7 +320,7 @@ def _simulate(phase: SpatialPhase) -> SpatialResult:
         phidd_c = phase.servo.acceleration(inp, out, reactionless=phase.controller.reactionless)
         tau = phase.servo.torque(law_terms, phidd_c, F_s)
         if not (np.all(np.isfinite(tau)) and np.all(np.isfinite(out.phid_d))):
-            outcome, reason = Outcome.DIVERGED, f"non-finite control at t = {t:.3f} s (w = {out.w:.3g})"
+            outcome, reason = nonfinite_verdict(t, out.w)
             break
         if spring:
             phidd = R.forward_dynamics(model, data_plant, q, v, tau, F_s)[nx:]
