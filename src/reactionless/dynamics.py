@@ -230,11 +230,6 @@ def _base_centre(chain: ChainModel, data: pin.Data) -> np.ndarray:
     return (data.oMi[NX + k].act(np.array([0.5 * chain.bodies[k].length, 0.0, 0.0])))[:2].copy()
 
 
-def base_centre(chain: ChainModel, data: pin.Data) -> np.ndarray:
-    """The base's centre (2,) (midpoint between the shoulders) from ``data``'s joint placements (kinematics done)."""
-    return _base_centre(chain, data)
-
-
 def _tip_pose_from_data(chain: ChainModel, data: pin.Data, q: np.ndarray) -> np.ndarray:
     p = data.oMf[chain.tip_frame].translation
     # For a chain of revolute-Z joints the tip angle is the sum of the angles;

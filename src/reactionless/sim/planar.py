@@ -101,7 +101,6 @@ def planar_result(result: SpatialResult, chain: dyn.ChainModel, trajectory, *, s
     s = result.series
     N, n = len(s), chain.n
     log = TimeSeries.empty(N, n)
-    data = chain.create_data()
     log.t[:] = s.t
     log.q[:, :NX] = s.x_s
     log.q[:, NX:] = _joints_to_chain(chain, s.phi)
@@ -110,10 +109,18 @@ def planar_result(result: SpatialResult, chain: dyn.ChainModel, trajectory, *, s
     log.reaction_rigid[:], log.reaction_spring[:], log.reaction_axis[:] = s.reaction, s.reaction_spring, s.reaction_axis
     log.u[:], log.v_m[:], log.w[:] = s.u, s.v_m, s.w
     log.support[:], log.step[:] = (0 if chain.root == "a" else 1), step_index
-    for k in range(N):
-        log.x_h[k] = dyn.tip_pose(chain, data, log.q[k])
-        log.p_base[k] = dyn.base_centre(chain, data)
-        log.x_d[k] = trajectory.desired(float(s.t[k]))
+    if N:
+        # the chain's kinematics, for all samples at once: body k's frame sits at p_k, turned by
+        # theta_k = theta + phi_1 + ... + phi_k; p_{k+1} = p_k + L_k (cos theta_k, sin theta_k)
+        theta = log.q[:, 2:3] + np.cumsum(np.concatenate([np.zeros((N, 1)), log.q[:, NX:]], axis=1), axis=1)
+        lengths = np.array([b.length for b in chain.bodies])
+        steps = lengths * np.stack([np.cos(theta), np.sin(theta)], axis=-1).transpose(2, 0, 1)  # (2, N, n + 1)
+        joints = log.q[:, :2].T[:, :, None] + np.concatenate([np.zeros((2, N, 1)), np.cumsum(steps, axis=2)], axis=2)
+        k = chain.base_index
+        log.p_base[:] = (joints[:, :, k] + 0.5 * steps[:, :, k]).T
+        log.x_h[:, :2] = joints[:, :, -1].T
+        log.x_h[:, 2] = theta[:, -1]  # the chain's tip angle: the sum of its angles, not wrapped
+        log.x_d[:] = [trajectory.desired(float(t)) for t in s.t]
     if N:
         q_end, v_end = log.q[-1].copy(), log.v[-1].copy()
     else:
