@@ -210,7 +210,7 @@ def test_manipulability_measures(name, root, axis, rng):
     for chain, q, v, inp in random_inputs(rng, name, root, AXES[axis]):
         out = TaskPriorityRNS()(inp)
         Hhat, J_m, R = out.Hhat_sm, inp.terms.J_m, out.R_rns
-        u, v_m, w = out.u, out.v, out.w
+        u, v_m, w = out.u, out.v_m, out.w
         # independently: products of singular values (= sqrt det of the Gram matrix);
         # R_rns is an orthogonal projector, so R_rns^+ = R_rns and J_q = J_m R_rns.
         u_ref = np.prod(np.linalg.svd(Hhat, compute_uv=False))
@@ -247,7 +247,7 @@ def test_no_axis_rns_law_equals_baseline(rng):
             np.testing.assert_allclose(rns.phid_d, base.phid_d, rtol=1e-12, atol=1e-14)
             np.testing.assert_array_equal(rns.R_rns, np.eye(chain.n))
             assert rns.u == 1.0
-            assert rns.w == pytest.approx(rns.v, rel=1e-12)
+            assert rns.w == pytest.approx(rns.v_m, rel=1e-12)
 
 
 def test_tip_error_wraps_the_posture():
@@ -374,7 +374,7 @@ def test_no_reactionless_law_reports_the_axis_it_ignores(rng):
         out = NoReactionless(K=[3.0, 3.0, 3.0])(inp)
         rns = TaskPriorityRNS(K=[3.0, 3.0, 3.0])(inp)
         np.testing.assert_allclose(out.Hhat_sm, inp.S @ inp.terms.H_sm, rtol=1e-14, atol=1e-15)
-        assert (out.u, out.v, out.w) == pytest.approx((rns.u, rns.v, rns.w), rel=1e-12)
+        assert (out.u, out.v_m, out.w) == pytest.approx((rns.u, rns.v_m, rns.w), rel=1e-12)
 
 
 # ---------------------------------------------------------------------------- pseudo-inverses at their edges

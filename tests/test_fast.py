@@ -104,7 +104,7 @@ class MyLaw(TaskPriorityRNS):
     def __call__(self, inp):
         out = super().__call__(inp)
         return ControlOutput(phid_d=0.5 * out.phid_d, Hhat_sm=out.Hhat_sm, R_rns=out.R_rns, Hhat_pinv=out.Hhat_pinv,
-                             u=out.u, v=out.v, w=out.w)
+                             u=out.u, v_m=out.v_m, w=out.w)
 
 
 def test_python_controller_runs_on_reference():

@@ -964,7 +964,7 @@ class ScriptedLaw:
             self.evaluated.append(inp.evaluate(np.asarray(self.probe, dtype=float)))
         rates = np.zeros(n) if self.rates is None else self.rates(inp.t) if callable(self.rates) else self.rates
         return ControlOutput(phid_d=np.array(rates, dtype=float), Hhat_sm=np.zeros((0, n)), R_rns=np.eye(n),
-                             Hhat_pinv=np.zeros((n, 0)), u=self.u, v=self.v, w=self.w)
+                             Hhat_pinv=np.zeros((n, 0)), u=self.u, v_m=self.v, w=self.w)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -105,7 +105,7 @@ def test_law_and_servo_stages(phase, rng):
     out = phase.controller(inp)
     np.testing.assert_allclose(phid_d, out.phid_d, atol=1e-12 * (1 + np.abs(out.phid_d).max()))
     np.testing.assert_allclose(Rr, out.R_rns, atol=1e-12)
-    assert (u, vv, w) == pytest.approx((out.u, out.v, out.w), rel=1e-10)
+    assert (u, vv, w) == pytest.approx((out.u, out.v_m, out.w), rel=1e-10)
     phidd, tau = eng.servo(q, v, terms.H_sm, terms.J_m, e, xd)
     servo = ComputedTorqueServo()
     phidd_ref = servo.acceleration(inp, out, reactionless=phase.controller.reactionless)

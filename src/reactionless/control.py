@@ -264,7 +264,7 @@ class ControlOutput:
     """A controller's result: desired joint rates and the quantities behind them.
 
     ``R_rns`` and ``Hhat_pinv`` are the projector the servo keeps (identity /
-    empty for a law without reactionless constraint); ``u, v, w`` the
+    empty for a law without reactionless constraint); ``u, v_m, w`` the
     manipulability measures.
     """
 
@@ -273,7 +273,7 @@ class ControlOutput:
     R_rns: np.ndarray
     Hhat_pinv: np.ndarray
     u: float
-    v: float
+    v_m: float
     w: float
     info: dict = field(default_factory=dict)
 
@@ -348,7 +348,7 @@ class TaskPriorityRNS(TipLaw):
         J_pinv, w = pinv_and_w(terms.J_m @ R)
         phid_d = R @ (J_pinv @ self.task_rate(inp))
         u, v = sqrt_det_gram(Hhat), sqrt_det_gram(terms.J_m)
-        return ControlOutput(phid_d=phid_d, Hhat_sm=Hhat, R_rns=R, Hhat_pinv=Hpinv, u=u, v=v, w=w)
+        return ControlOutput(phid_d=phid_d, Hhat_sm=Hhat, R_rns=R, Hhat_pinv=Hpinv, u=u, v_m=v, w=w)
 
 
 @dataclass(frozen=True)
@@ -369,7 +369,7 @@ class NoReactionless(TipLaw):
         _, w = pinv_and_w(terms.J_m @ R)
         u, v = sqrt_det_gram(Hhat), sqrt_det_gram(terms.J_m)
         n = terms.J_m.shape[1]
-        return ControlOutput(phid_d=phid_d, Hhat_sm=Hhat, R_rns=np.eye(n), Hhat_pinv=np.zeros((n, 0)), u=u, v=v, w=w)
+        return ControlOutput(phid_d=phid_d, Hhat_sm=Hhat, R_rns=np.eye(n), Hhat_pinv=np.zeros((n, 0)), u=u, v_m=v, w=w)
 
 
 @dataclass(frozen=True)

@@ -338,7 +338,7 @@ def simulate_phase(
                 log.reaction_spring[k] = T @ F_s
             log.reaction_axis[k] = np.linalg.norm(S @ F_rigid) if S.shape[0] else 0.0
             log.x_h[k], log.x_d[k], log.p_base[k] = terms.x_h, x_d, terms.p_base
-            log.u[k], log.v_m[k], log.w[k] = out.u, out.v, out.w
+            log.u[k], log.v_m[k], log.w[k] = out.u, out.v_m, out.w
             log.support[k], log.step[k] = support, step_index
             k_logged = k + 1
             # outcome checks

@@ -119,7 +119,7 @@ class DampedRNS(_DampedLaw):
         Hhat, R, Hpinv, _, J_sharp, lam, w = self._primary(inp)
         phid_d = R @ (J_sharp @ self.task_rate(inp))
         return ControlOutput(phid_d=phid_d, Hhat_sm=Hhat, R_rns=R, Hhat_pinv=Hpinv, u=sqrt_det_gram(Hhat),
-                             v=sqrt_det_gram(inp.terms.J_m), w=w, info={"damping": lam})
+                             v_m=sqrt_det_gram(inp.terms.J_m), w=w, info={"damping": lam})
 
 
 @dataclass(frozen=True)
@@ -154,7 +154,7 @@ class SingularityRobustTP(_DampedLaw):
         phid_d = R @ (J_sharp @ self.task_rate(inp))
         _, w = pinv_and_w(terms.J_m @ R)
         return ControlOutput(phid_d=phid_d, Hhat_sm=Hhat, R_rns=R, Hhat_pinv=Hpinv, u=sqrt_det_gram(Hhat),
-                             v=v, w=w, info={"damping": lam})
+                             v_m=v, w=w, info={"damping": lam})
 
 
 @dataclass(frozen=True)
@@ -217,4 +217,4 @@ class GradientRNS(DampedRNS):
                 extra *= self.max_rate / norm
             phid_d = phid_d + extra
         return ControlOutput(phid_d=phid_d, Hhat_sm=Hhat, R_rns=R, Hhat_pinv=Hpinv, u=sqrt_det_gram(Hhat),
-                             v=sqrt_det_gram(inp.terms.J_m), w=w, info={"damping": lam})
+                             v_m=sqrt_det_gram(inp.terms.J_m), w=w, info={"damping": lam})

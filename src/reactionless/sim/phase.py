@@ -337,7 +337,7 @@ def _simulate(phase: SpatialPhase) -> SpatialResult:
         log.reaction_axis[k] = np.linalg.norm(S @ F) if S.shape[0] else 0.0
         log.tip_position[k], log.tip_rotation[k] = terms.tip.translation, terms.tip.rotation
         log.desired_position[k], log.desired_rotation[k] = p_d, R_d
-        log.u[k], log.v_m[k], log.w[k] = out.u, out.v, out.w
+        log.u[k], log.v_m[k], log.w[k] = out.u, out.v_m, out.w
         k_logged = k + 1
         verdict = rate_verdict(t, phid, out.phid_d, out.w, settings)
         if verdict:
