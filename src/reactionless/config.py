@@ -9,16 +9,17 @@ configuration back as plain data for ``summary.json``.
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 import types
 import typing
 from pathlib import Path
 from typing import Any, Mapping
 
-from . import engines
+from . import engines, laws
 from .checks import check_number
 from .control import ComputedTorqueServo
-from .reaction import SpringDamperGrip
+from .reaction import SpringDamperGrip, make_grip
 from .simulation import SimSettings
 from .errors import ConfigError
 
@@ -27,6 +28,7 @@ __all__ = [
     "Runtime",
     "build_runtime",
     "initial_joints",
+    "check_walk_timing",
     "ControlConfig",
     "ServoConfig",
     "GripConfig",
@@ -64,8 +66,6 @@ class ControlConfig:
         return {"sigma0": self.sigma0, "lambda_max": self.lambda_max, "k_w": self.k_w}
 
     def __post_init__(self) -> None:
-        from . import laws
-
         if self.controller not in laws.NAMES:
             raise ConfigError(f"control.controller: unknown {self.controller!r} (available: {', '.join(laws.NAMES)})")
         for name in ("sigma0", "lambda_max", "k_w"):
@@ -179,6 +179,22 @@ class TrajectoryConfig:
         check_number(self.clearance, "trajectory.clearance", nonneg=True)
 
 
+def check_walk_timing(cfg) -> None:
+    """A walk's timing and tolerance fields, for the planar and the spatial walk alike.
+
+    ``stride``, ``step_time``, ``pos_tol``, ``ang_tol_deg`` > 0; ``settle_time`` >= 0;
+    ``cycles`` a whole number >= 1 (not a bool).
+    """
+    for name in ("stride", "step_time", "pos_tol", "ang_tol_deg"):
+        val = getattr(cfg, name)
+        if not (math.isfinite(val) and val > 0):
+            raise ConfigError(f"{name}: must be a number > 0, got {val!r}")
+    if not (math.isfinite(cfg.settle_time) and cfg.settle_time >= 0):
+        raise ConfigError(f"settle_time: must be >= 0, got {cfg.settle_time!r}")
+    if isinstance(cfg.cycles, bool) or not isinstance(cfg.cycles, int) or cfg.cycles < 1:
+        raise ConfigError(f"cycles: must be a whole number >= 1, got {cfg.cycles!r}")
+
+
 class Scenario:
     """Copy helpers shared by the scenario configurations (frozen dataclasses
     with ``control`` and ``simulation`` sections)."""
@@ -208,11 +224,6 @@ class Runtime:
 
 def build_runtime(cfg) -> Runtime:
     """Controller, servo, grip model and simulation settings from a scenario's sections."""
-    from . import laws
-    from .control import ComputedTorqueServo
-    from .reaction import make_grip
-    from .simulation import SimSettings
-
     c = cfg.control
     return Runtime(
         controller=laws.make(c.controller, K=c.gains, feedforward=c.feedforward, **c.params()),

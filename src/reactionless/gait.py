@@ -50,6 +50,7 @@ from .config import (
     ControlConfig,
     Scenario,
     build_runtime,
+    check_walk_timing,
     initial_joints,
     GripConfig,
     ServoConfig,
@@ -60,7 +61,7 @@ from .config import (
     to_dict,
 )
 from .control import tip_error
-from .errors import ConfigError, SimulationError, TrajectoryError
+from .errors import SimulationError, TrajectoryError
 from .robot import Robot, resolve_robot
 from .records import Outcome, TimeSeries
 from .sim import simulate
@@ -100,14 +101,7 @@ class WalkConfig(Scenario):
     terrain: TerrainParams = field(default_factory=TerrainParams)
 
     def __post_init__(self) -> None:
-        for name in ("stride", "step_time", "pos_tol", "ang_tol_deg"):
-            val = getattr(self, name)
-            if not (math.isfinite(val) and val > 0):
-                raise ConfigError(f"{name}: must be a number > 0, got {val!r}")
-        if not (math.isfinite(self.settle_time) and self.settle_time >= 0):
-            raise ConfigError(f"settle_time: must be >= 0, got {self.settle_time!r}")
-        if not (isinstance(self.cycles, int) and self.cycles >= 1):
-            raise ConfigError(f"cycles: must be a whole number >= 1, got {self.cycles!r}")
+        check_walk_timing(self)
 
 
 

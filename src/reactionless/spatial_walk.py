@@ -36,7 +36,7 @@ import pinocchio as pin
 
 from ._threads import single_threaded
 from .config import (ControlConfig, GripConfig, Scenario, ServoConfig, SimulationConfig, TrajectoryConfig,
-                     build_runtime, from_mapping, read_toml, to_dict)
+                     build_runtime, check_walk_timing, from_mapping, read_toml, to_dict)
 from .errors import ConfigError, TrajectoryError
 from .model import load_tree
 from .model import rooted as R
@@ -71,14 +71,7 @@ class SpatialWalkConfig(Scenario):
     terrain: TerrainParams3D = field(default_factory=TerrainParams3D)
 
     def __post_init__(self) -> None:
-        for name in ("stride", "step_time", "pos_tol", "ang_tol_deg"):
-            val = getattr(self, name)
-            if not (math.isfinite(val) and val > 0):
-                raise ConfigError(f"{name}: must be a number > 0, got {val!r}")
-        if not (math.isfinite(self.settle_time) and self.settle_time >= 0):
-            raise ConfigError(f"settle_time: must be >= 0, got {self.settle_time!r}")
-        if isinstance(self.cycles, bool) or not isinstance(self.cycles, int) or self.cycles < 1:
-            raise ConfigError(f"cycles: must be a whole number >= 1, got {self.cycles!r}")
+        check_walk_timing(self)
         rows = 6 if self.task == "pose" else 3
         if self.task not in ("pose", "position"):
             raise ConfigError(f"task: expected 'pose' or 'position', got {self.task!r}")

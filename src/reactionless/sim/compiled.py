@@ -23,12 +23,11 @@ import pinocchio as pin
 
 from .. import laws
 from ..errors import ConfigError
-from ..model import rooted as R
 from ..plan.swing import SpatialSwing
 from ..reaction import RigidGrip, SpringDamperGrip
 from ..records import Outcome, SpatialResult, SpatialSeries
 from ..simulation import nonfinite_verdict, posture_verdict, rate_verdict
-from .phase import SpatialPhase, initial_state, root_jacobian, selection, spring_gains
+from .phase import SpatialPhase, initial_state, root_jacobian, selection, spring_gains, welded_model
 
 __all__ = ["model_spec", "engine_for", "supports", "simulate_compiled"]
 
@@ -103,8 +102,7 @@ def engine_for(phase: SpatialPhase):
         kp, kc = spring_gains(phase.grip, nx)
         spec.kp, spec.kc, spec.anchor, spec.xd_s0 = (np.asarray(x, dtype=float) for x in (kp, kc, anchor, xd_s))
     else:
-        grip_pose = R.frame_pose(model, data, q_root, model.root)
-        fixed = R.build_rooted(model.tree, model.root, fixed=True, origin=grip_pose, planar=model.planar)
+        fixed = welded_model(model, x_s)
         if not (np.array_equal(fixed.order, model.order) and np.array_equal(fixed.sign, model.sign)):
             raise AssertionError("engine_for: the welded tree's joint order differs from the rooted one's")
         spec.fixed = model_spec(fixed.model, [])
@@ -167,16 +165,16 @@ def simulate_compiled(phase: SpatialPhase) -> SpatialResult:
         if verdict is None:
             raise AssertionError("compiled engine: a check failed that the Python checks do not see")
         outcome, reason = verdict
-    elif out.code == 4:  # the grip's force beyond a limit at the last logged sample: worded by GripLimits
-        F = series.reaction_spring[-1] if isinstance(phase.grip, SpringDamperGrip) else series.reaction[-1]
-        why = phase.settings.grip_limits.exceeded(F)
+    glim = phase.settings.grip_limits
+    # the force the grip transmits (what its limits apply to): the spring's, or the rigid-grip reaction
+    grip_force = series.reaction_spring if isinstance(phase.grip, SpringDamperGrip) else series.reaction
+    if out.code == 4:  # the grip's force beyond a limit at the last logged sample: worded by GripLimits
+        why = glim.exceeded(grip_force[-1])
         if why is None:
             raise AssertionError("compiled engine: a grip limit failed that GripLimits does not see")
         outcome, reason = Outcome.DETACHED, f"{why} at t = {series.t[-1]:.3f} s"
-    glim = phase.settings.grip_limits
     margin = None
     if glim.limited:  # the smallest margin over the logged samples, as the Python loop keeps it
-        grip_force = series.reaction_spring if isinstance(phase.grip, SpringDamperGrip) else series.reaction
         margin = min([1.0] + [glim.margin(F) for F in grip_force])
     return SpatialResult(outcome=outcome, reason=reason, series=series,
                          t_end=float(series.t[-1]) if N else float(phase.t0), reached=bool(out.reached),

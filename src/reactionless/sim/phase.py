@@ -44,7 +44,7 @@ from ..reaction import RigidGrip, SpringDamperGrip
 from ..records import Outcome, SpatialResult, SpatialSeries
 from ..simulation import SimSettings, nonfinite_verdict, posture_verdict, rate_verdict, rk4_step
 
-__all__ = ["selection", "root_jacobian", "initial_state", "spring_gains", "SpatialPhase", "PoseReach", "SpatialSeries", "SpatialResult", "simulate_spatial_phase", "TASKS", "PlanarSwing",
+__all__ = ["selection", "root_jacobian", "welded_model", "initial_state", "spring_gains", "SpatialPhase", "PoseReach", "SpatialSeries", "SpatialResult", "simulate_spatial_phase", "TASKS", "PlanarSwing",
            "planar_surface"]
 
 #: Tip tasks: rows of the 6-D tip twist (v_x, v_y, v_z, w_x, w_y, w_z) that the law drives.
@@ -211,6 +211,13 @@ def spring_gains(grip: SpringDamperGrip, nx: int) -> tuple[np.ndarray, np.ndarra
     return np.full(6, grip.kp[0]), np.full(6, grip.kc[0])
 
 
+def welded_model(model: R.RootedModel, x_s: np.ndarray) -> R.RootedModel:
+    """The held plant: ``model``'s tree welded to the world at the supporting gripper's grip pose for root coordinates ``x_s``."""
+    q_root = np.concatenate([np.asarray(x_s, dtype=float), np.zeros(model.n)])
+    grip_pose = R.frame_pose(model, model.create_data(), q_root, model.root)
+    return R.build_rooted(model.tree, model.root, fixed=True, origin=grip_pose, planar=model.planar)
+
+
 def initial_state(phase: SpatialPhase) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``(x_s, xd_s, anchor, phi, phid)`` of ``phase``, checked: the one gate of both loops.
 
@@ -256,8 +263,7 @@ def _simulate(phase: SpatialPhase) -> SpatialResult:
     J_root = root_jacobian(model, data, q_root)
     fixed = fdata = None
     if not spring:
-        grip_pose = R.frame_pose(model, data, q_root, model.root)
-        fixed = R.build_rooted(model.tree, model.root, fixed=True, origin=grip_pose, planar=model.planar)
+        fixed = welded_model(model, x_s)
         fdata = fixed.create_data()
     else:
         kp, kc = spring_gains(phase.grip, nx)
