@@ -38,7 +38,8 @@ stray passive terms); ``H`` and ``c`` of :func:`dynamics.compute_terms` equal
 ``mj_fullM`` and ``qfrc_bias``; :func:`dynamics.forward_dynamics` with the
 spring's wrench equals ``mj_forward``'s ``qacc`` and
 :func:`dynamics.grip_reaction` equals ``mj_inverse``; and phases logged by the
-reference and the fast engine (spring-damper and rigid grip, two robots,
+the planar chain's own loop and the general core's two engines, Python and
+compiled (spring-damper and rigid grip, two robots,
 rooted at either gripper) are replayed one step at a time: MuJoCo started at
 the logged state ``k`` with the logged torque ``tau[k]`` (the engines'
 zero-order hold) lands on the logged state ``k + 1``.
@@ -60,7 +61,9 @@ import pytest
 mujoco = pytest.importorskip("mujoco")
 
 from reactionless import dynamics as dyn  # noqa: E402
-from reactionless import fast  # noqa: E402
+from reactionless import sim  # noqa: E402
+from reactionless.sim import compiled  # noqa: E402
+from reactionless.sim.planar import PlanarModels, planar_phase, planar_result  # noqa: E402
 from reactionless.control import ComputedTorqueServo, TaskPriorityRNS  # noqa: E402
 from reactionless.reaction import RigidGrip, SpringDamperGrip  # noqa: E402
 from reactionless.robot import preset  # noqa: E402
@@ -72,8 +75,18 @@ DT = 1e-3
 EPS = np.finfo(float).eps
 ROBOTS = ("planar-6dof", "air-floating")
 ROOTS = ("a", "b")
-ENGINES = ("reference", pytest.param("fast", marks=pytest.mark.skipif(not fast.available(),
-                                                                     reason="compiled engine not built")))
+def _built() -> bool:
+    try:
+        from reactionless import _engine  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+#: ``planar``: the planar chain's own loop (reactionless.simulation.simulate_phase); ``reference`` and ``fast``:
+#: the general core's Python and compiled loops, on the robot's tree (reactionless.sim.planar).
+ENGINES = ("planar", "reference", pytest.param("fast", marks=pytest.mark.skipif(not _built(),
+                                                                               reason="compiled engine not built")))
 TERMS_RTOL = 1e-11  # H, c, accelerations (measured ~1e-14)
 STEP_RTOL = 1e-10  # one RK4 step, relative to the step's increment (measured <= 1e-13, plus rounding of q)
 PHASE = 0.5  # s simulated of a 1 s swing
@@ -359,11 +372,17 @@ def logged_phase(name: str, root: str, engine: str, grip_kind: str, anchor_offse
     else:  # different gains per component, so a swapped component shows
         grip = SpringDamperGrip(kp=[3000.0, 1500.0, 4.0e6], kc=[3000.0, 700.0, 2.0e6])
     anchor = None if anchor_offset is None else q0[:NX] + np.asarray(anchor_offset)
-    if engine == "fast":  # simulate_phase falls back quietly: make sure the compiled loop runs
-        assert fast.supports(law, traj, None)
-    res = simulate_phase(chain, q0=q0, v0=np.zeros(chain.nv), trajectory=traj, controller=law,
-                         servo=ComputedTorqueServo(), grip=grip, axis=axis, tangent_angle=tangent, duration=PHASE,
-                         settings=SimSettings(dt=DT), anchor=anchor, engine=engine)
+    kw = dict(q0=q0, v0=np.zeros(chain.nv), trajectory=traj, controller=law, servo=ComputedTorqueServo(), grip=grip,
+              axis=axis, tangent_angle=tangent, duration=PHASE, settings=SimSettings(dt=DT), anchor=anchor)
+    if engine == "planar":
+        res = simulate_phase(chain, engine="reference", **kw)
+    else:
+        phase = planar_phase(PlanarModels(robot), chain, **kw)
+        if engine == "fast":  # sim.simulate falls back quietly: make sure the compiled loop runs
+            assert compiled.supports(phase)
+        general, used = sim.simulate(phase, engine)
+        assert used == engine
+        res = planar_result(general, chain, traj, q0=q0, v0=kw["v0"])
     assert res.outcome == Outcome.COMPLETED, res.reason
     assert len(res.series) == round(PHASE / DT) + 1
     return robot, grip, (q0[:NX] if anchor is None else anchor), res
