@@ -724,31 +724,28 @@ def test_walk_starts_from_the_configured_joints(monkeypatch):
 
 
 def test_walk_simulates_each_step_with_the_documented_inputs(fast_walk, monkeypatch):
-    """Each swing is simulated (``planar_phase`` on the general core) on the chain rooted at the supporting gripper,
-    from the logged start state at rest, with the surface tangent at that gripper, the configured axis and engine,
-    for swing + settle time from the step's start, reaching the step's target within the tolerances from the end of
-    the swing on."""
-    from reactionless.sim import simulate as real_simulate
-    from reactionless.sim.planar import planar_phase as real_phase
+    """Each swing is simulated (``simulate_planar``, on the general core) on the chain rooted at the supporting
+    gripper, from the logged start state at rest, with the surface tangent at that gripper, the configured axis and
+    engine, for swing + settle time from the step's start, reaching the step's target within the tolerances from the
+    end of the swing on, logged as step k."""
+    from reactionless.sim.planar import simulate_planar as real
 
     calls, engines = [], []
 
     def recorder(models, chain, **kwargs):
         calls.append((chain, kwargs))
-        return real_phase(models, chain, **kwargs)
+        phase, used = real(models, chain, **kwargs)
+        engines.append(used)
+        return phase, used
 
-    def simulate(phase, engine):
-        engines.append(engine)
-        return real_simulate(phase, engine)
-
-    monkeypatch.setattr(gait, "planar_phase", recorder)
-    monkeypatch.setattr(gait, "simulate", simulate)
+    monkeypatch.setattr(gait, "simulate_planar", recorder)
     cfg = SHORT.with_engine("fast")
     res = walk(cfg, seed=0, run=2)
     assert res.record() == fast_walk.record()
     s = res.series
     assert len(calls) == 2 and engines == ["fast", "fast"]
     for k, (chain, kw) in enumerate(calls):
+        assert kw["engine"] == "fast" and kw["step_index"] == k
         st = res.steps[k]
         first = int(np.flatnonzero(s.step == k)[0])
         assert chain is res.chains["ab"[k]] and chain.root == "ab"[k]

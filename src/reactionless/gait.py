@@ -64,8 +64,7 @@ from .control import tip_error
 from .errors import SimulationError, TrajectoryError
 from .robot import Robot, resolve_robot
 from .records import Outcome, TimeSeries
-from .sim import simulate
-from .sim.planar import PlanarModels, planar_phase, planar_result
+from .sim.planar import PlanarModels, simulate_planar
 from .simulation import Reach
 from .surface import PolylineSurface, TerrainParams, generate_terrain
 from .trajectory import plan_swing
@@ -330,11 +329,10 @@ def walk(config: WalkConfig | None = None, *, seed: int = 0, run: int | None = N
                 break
             reach = Reach(target=target, pos_tol=cfg.pos_tol, ang_tol=ang_tol, t_from=t + cfg.step_time)
             tangent = float(terrain.slope_angle(q[0]))
-            general, _ = simulate(planar_phase(
+            phase, _ = simulate_planar(
                 models, chain, q0=q, v0=v, trajectory=traj, controller=rt.controller, servo=rt.servo, grip=rt.grip,
                 axis=cfg.control.axis, tangent_angle=tangent, duration=cfg.step_time + cfg.settle_time,
-                settings=settings, t0=t, reach=reach), cfg.simulation.engine)
-            phase = planar_result(general, chain, traj, step_index=k, q0=q, v0=v)
+                settings=settings, t0=t, reach=reach, engine=cfg.simulation.engine, step_index=k)
             parts.append(phase.series)
             x_end = phase.series.x_h[-1] if len(phase.series) else start
             if phase.outcome != Outcome.COMPLETED:

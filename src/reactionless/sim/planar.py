@@ -32,9 +32,11 @@ from ..model import rooted as R
 from ..model.tree import tree_from_planar
 from ..plan.swing import SpatialSwing
 from ..records import PhaseResult, SpatialResult, TimeSeries
+from .. import engines
+from . import simulate
 from .phase import PoseReach, SpatialPhase, planar_surface
 
-__all__ = ["PlanarModels", "planar_swing", "planar_phase", "planar_result"]
+__all__ = ["PlanarModels", "planar_swing", "planar_phase", "planar_result", "simulate_planar"]
 
 class PlanarModels:
     """The robot's tree rooted at either gripper, built once (``models[root]``)."""
@@ -128,3 +130,16 @@ def planar_result(result: SpatialResult, chain: dyn.ChainModel, trajectory, *, s
         v_end = np.asarray(v0, dtype=float).copy() if v0 is not None else np.full(chain.nv, np.nan)
     return PhaseResult(outcome=result.outcome, reason=result.reason, series=log, q=q_end, v=v_end,
                        t_end=result.t_end, reached=result.reached, info=dict(result.info))
+
+
+def simulate_planar(models: PlanarModels, chain: dyn.ChainModel, *, engine: str = engines.DEFAULT, step_index: int = 0,
+                    **phase) -> tuple[PhaseResult, str]:
+    """A planar phase on the general core: ``(PhaseResult, the engine that ran)``.
+
+    ``phase``: the arguments of :func:`planar_phase` (the chain's coordinates);
+    the run is :func:`reactionless.sim.simulate` on ``engine``, its record
+    mapped back by :func:`planar_result`.
+    """
+    general, used = simulate(planar_phase(models, chain, **phase), engine)
+    return planar_result(general, chain, phase["trajectory"], step_index=step_index, q0=phase["q0"],
+                         v0=phase["v0"]), used
