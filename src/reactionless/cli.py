@@ -132,13 +132,13 @@ def _walk(args: argparse.Namespace) -> int:
         cfg = _walk_config(args, spatial=True)
         t0 = time.perf_counter()
         result = spatial_walk(cfg, seed=args.seed)
-        out = result.write(args.out)
+        out = result.write(args.out, figures=not args.no_figures, animation=not args.no_figures)
         rec = result.record()
         print(f"walk {rec['robot']} (axis {rec['axis']}, seed {args.seed}): {rec['outcome']}"
               f"{' (' + rec['reason'] + ')' if rec['reason'] else ''}; {rec['steps_completed']} of "
               f"{rec['steps_planned']} steps in {time.perf_counter() - t0:.1f} s wall ({rec['engine']} engine)\n"
               f"  min w {rec['min_w']:.3g}; peak reaction along the axis {rec['peak_reaction_axis']:.3g}\n"
-              f"  wrote {out}/summary.json, timeseries.parquet")
+              f"  wrote {out}/summary.json, timeseries.parquet{'' if args.no_figures else ', figures and walk.gif'}")
         return EXIT_RUN_FAILED if args.strict and rec["outcome"] != "completed" else 0
     cfg = _walk_config(args)
     t0 = time.perf_counter()

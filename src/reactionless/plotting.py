@@ -1,7 +1,8 @@
 """Figures (matplotlib). Compute modules never import this one.
 
 Every ``plot_*`` function takes ``ax=`` (a new figure when None) and returns
-the axes it drew on. ``experiment_figures`` writes the experiment's PNGs.
+the axes it drew on. ``experiment_figures`` writes the experiment's PNGs; ``walk_figures``/``spatial_walk_figures`` and
+``walk_animation``/``spatial_walk_animation`` a walk's PNGs and GIF.
 """
 
 from __future__ import annotations
@@ -24,6 +25,10 @@ __all__ = [
     "plot_spatial_motion",
     "plot_spatial_reactions",
     "spatial_experiment_figures",
+    "spatial_walk_pose",
+    "plot_spatial_walk",
+    "spatial_walk_figures",
+    "spatial_walk_animation",
 ]
 
 
@@ -349,66 +354,110 @@ def controller_comparison(walks: dict, path, *, title: str = "") -> Path:
 
 
 # ---------------------------------------------------------------------------- spatial robots
-def _tree_segments(model, data, phi):
-    """Line segments (pairs of points) from each body's joint to its children's joints and grip points."""
-    q = np.concatenate([np.zeros(model.nx), phi])
+def _tree_points(model, data, phi, x_s=None):
+    """World positions at ``q = [x_s, phi]`` (``x_s`` zero when None): body frame origins (by body index) and
+    grip points (by gripper name).
+
+    A rooted model's root joint sits at its ``origin`` (the grip pose it holds at), so Pinocchio's placements
+    at the phase's own coordinates are world placements.
+    """
     import pinocchio as pin
 
-    pin.framesForwardKinematics(model.model, data, model.to_pinocchio(q))
-    origin = {b: data.oMf[f].translation.copy() for b, f in model.body_frames.items()}
-    tree = model.tree
-    segs = [(origin[j.parent], origin[j.child]) for j in tree.joints]
-    for g in tree.grippers:
-        segs.append((origin[g.body], data.oMf[model.grip_frames[g.name]].translation.copy()))
-    return segs
+    x_s = np.zeros(model.nx) if x_s is None else np.asarray(x_s, dtype=float)
+    pin.framesForwardKinematics(model.model, data, model.to_pinocchio(np.concatenate([x_s, phi])))
+    bodies = {b: data.oMf[f].translation.copy() for b, f in model.body_frames.items()}
+    grips = {g: data.oMf[f].translation.copy() for g, f in model.grip_frames.items()}
+    return bodies, grips
+
+
+def _segments(tree, bodies, grips):
+    """Line segments (pairs of points) from each body's joint to its children's joints and grip points."""
+    return ([(bodies[j.parent], bodies[j.child]) for j in tree.joints]
+            + [(bodies[g.body], grips[g.name]) for g in tree.grippers])
+
+
+def _tree_segments(model, data, phi, x_s=None):
+    """The robot's line segments at ``q = [x_s, phi]``, world positions (:func:`_tree_points`)."""
+    return _segments(model.tree, *_tree_points(model, data, phi, x_s))
+
+
+def _axes_3d(ax, figsize):
+    if ax is None:
+        fig = _plt().figure(figsize=figsize)
+        ax = fig.add_subplot(projection="3d")
+    return ax
+
+
+def _finish_3d(ax, title, *, elev=20.0, azim=-60.0, box=None, zoom=1.0):
+    """Labels, the view (from the front left, above the ground), equal aspect, ticks spaced by each axis' extent.
+
+    ``box``: ``(lo, hi)`` corners (3,) of the region to show (default: the data's); ``zoom`` enlarges the box in
+    the figure (mplot3d leaves a wide margin around a flat box)."""
+    from matplotlib.ticker import FixedLocator, MaxNLocator
+
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.view_init(elev=elev, azim=azim)
+    ax.set_proj_type("ortho")  # lengths along each axis to one scale, as the equal aspect means
+    if box is not None:
+        ax.set_xlim(box[0][0], box[1][0])
+        ax.set_ylim(box[0][1], box[1][1])
+        ax.set_zlim(box[0][2], box[1][2])
+    ax.set_aspect("equal")
+    if zoom != 1.0:
+        ax.set_box_aspect(ax.get_box_aspect(), zoom=zoom)
+    lims = (ax.get_xlim(), ax.get_ylim(), ax.get_zlim())
+    largest = max(abs(hi - lo) for lo, hi in lims)
+    for axis, (lo, hi) in zip((ax.xaxis, ax.yaxis, ax.zaxis), lims):  # a short axis gets fewer ticks: no overlaps
+        bins = round(5 * abs(hi - lo) / largest)
+        if bins >= 2:
+            axis.set_major_locator(MaxNLocator(bins, steps=[1, 2, 5, 10]))
+        else:  # one tick, a round number near the middle
+            ticks = [v for v in MaxNLocator(3).tick_values(lo, hi) if min(lo, hi) <= v <= max(lo, hi)]
+            axis.set_major_locator(FixedLocator([min(ticks, key=lambda v: abs(v - 0.5 * (lo + hi)))] if ticks else []))
+    ax.set_title(title)
+    return ax
 
 
 def plot_spatial_motion(result, *, frames: int = 5, ax=None, title=None):
     """3-D view: the robot at ``frames`` instants (light to dark), the desired and the actual tip path."""
-    plt = _plt()
-    if ax is None:
-        fig = plt.figure(figsize=(7, 6))
-        ax = fig.add_subplot(projection="3d")
+    ax = _axes_3d(ax, (7, 6))
     s = result.series
     model = result.model
     data = model.create_data()
     for i, k in enumerate(np.linspace(0, len(s) - 1, frames).astype(int)):
         alpha = 0.25 + 0.75 * i / max(frames - 1, 1)
-        for a, b in _tree_segments(model, data, s.phi[k]):
+        for a, b in _tree_segments(model, data, s.phi[k], s.x_s[k]):
             ax.plot(*zip(a, b), color="C0", alpha=alpha, lw=2)
     ax.plot(*s.desired_position.T, "--", color="C1", lw=1, label="desired tip path")
     ax.plot(*s.tip_position.T, color="C3", lw=1.2, label="tip")
-    ax.scatter(*np.zeros(3), color="k", marker="s", label="supporting grip")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_zlabel("z [m]")
-    ax.view_init(elev=20, azim=-60)  # from the front left, above the ground: swing and base both in view
-    ax.set_aspect("equal")
-    from matplotlib.ticker import MaxNLocator
-
-    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
-        axis.set_major_locator(MaxNLocator(4))
+    ax.scatter(*model.origin.translation, color="k", marker="s", label="supporting grip")
     ax.legend(loc="upper left", fontsize=8)
-    ax.set_title(title or "Motion")
-    return ax
+    return _finish_3d(ax, title or "Motion")
 
 
-def plot_spatial_reactions(result, *, title=None):
-    """Reaction on the supporting gripper in the surface frame: forces (t1, t2, n) and moments, two panels."""
+def _plot_wrench(series, *, title):
+    """A spatial series' rigid-grip reaction in the surface frame against time: forces (t1, t2, n), moments."""
     plt = _plt()
-    fig, (af, am) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
-    s = result.series
+    fig, (af, am) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    s = series
     for k, name in enumerate(("t1", "t2", "n")):
-        af.plot(s.t, s.reaction[:, k], label=f"F_{name}")
-        am.plot(s.t, s.reaction[:, 3 + k], label=f"M_{name}")
+        af.plot(s.t, s.reaction[:, k], lw=1.0, label=f"F_{name}")
+        am.plot(s.t, s.reaction[:, 3 + k], lw=1.0, label=f"M_{name}")
     af.set_ylabel("force [N]")
     am.set_ylabel("moment [N m]")
     am.set_xlabel("t [s]")
     for ax in (af, am):
         ax.grid(alpha=0.3)
         ax.legend(loc="best", fontsize=8)
-    af.set_title(title or "Rigid-grip reaction, surface frame")
+    af.set_title(title)
     return af
+
+
+def plot_spatial_reactions(result, *, title=None):
+    """Reaction on the supporting gripper in the surface frame: forces (t1, t2, n) and moments, two panels."""
+    return _plot_wrench(result.series, title=title or "Rigid-grip reaction, surface frame")
 
 
 def spatial_experiment_figures(result, out_dir) -> list[Path]:
@@ -416,17 +465,208 @@ def spatial_experiment_figures(result, out_dir) -> list[Path]:
     out = Path(out_dir)
     tag = f"{'RNS ' + str(result.config.control.axis) if result.reactionless else 'no RNS'}"
     s = result.series
-    paths = [
+    return [
         _save(plot_spatial_motion(result, title=f"{result.tree.name}: swing, {tag}"), out / "motion_3d.png"),
         _save(plot_spatial_reactions(result, title=f"Reaction on the supporting gripper, {tag}"), out / "reactions.png"),
+        _save(plot_manipulability(s, title=f"Manipulability, {tag}"), out / "manipulability.png"),
     ]
-    ax = _axes(None)
-    ax.semilogy(s.t, s.u, label="u")
-    ax.semilogy(s.t, s.v_m, label="v")
-    ax.semilogy(s.t, s.w, label="w")
-    ax.set_xlabel("t [s]")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    ax.set_title(f"Manipulability, {tag}")
-    paths.append(_save(ax, out / "manipulability.png"))
+
+
+# ---------------------------------------------------------------------------- spatial walks
+def spatial_walk_pose(result, k: int, i: int, *, data=None):
+    """The robot of a spatial walk's phase ``k`` at its sample ``i``, in the world: (segments, grip points).
+
+    Phase ``k``'s model (``result.models[k]``) is rooted at its supporting gripper with its root joint at
+    ``model.origin``, the grip pose where that gripper took hold; the sample's root coordinates ``x_s`` and
+    joint angles ``phi`` then give world placements directly (:func:`_tree_points`). ``data``: the model's
+    Pinocchio data, to reuse.
+    """
+    model, s = result.models[k], result.phases[k].series
+    data = model.create_data() if data is None else data
+    bodies, grips = _tree_points(model, data, s.phi[i], s.x_s[i])
+    return _segments(model.tree, bodies, grips), grips
+
+
+def _walk_series(result):
+    """A spatial walk's phases end to end, as one series."""
+    from dataclasses import fields
+
+    from .records import SpatialSeries
+
+    parts = [p.series for p in result.phases if len(p.series)]
+    return SpatialSeries(**{f.name: np.concatenate([getattr(s, f.name) for s in parts]) for f in fields(SpatialSeries)})
+
+
+def _walk_window(points, *, margin: float = 0.04):
+    """The (x, y) ranges of terrain to draw: around ``points`` (N, 3), ``margin`` beyond, at least 0.1 m across y."""
+    lo, hi = points.min(axis=0) - margin, points.max(axis=0) + margin
+    half = max(0.5 * (hi[1] - lo[1]), 0.05)
+    mid = 0.5 * (hi[1] + lo[1])
+    return (float(lo[0]), float(hi[0])), (mid - half, mid + half)
+
+
+def _plot_terrain_3d(ax, terrain, x_range, y_range):
+    """The facet terrain over a window, under everything else drawn later: a surface through every facet's
+    corners (the facets are planes, so it is exact on them), sand-coloured, each quad a little darker the
+    farther its normal turns from the light (the steep gaps between facets darkest). Returns its z range."""
+
+    def edges(starts, lo, hi):
+        e = np.concatenate([starts, starts + terrain.size])
+        return np.concatenate([[lo], np.sort(e[(e > lo) & (e < hi)]), [hi]])
+
+    X, Y = np.meshgrid(edges(terrain.x0, *x_range), edges(terrain.y0, *y_range))
+    Z = np.vectorize(terrain.height)(X, Y)
+    P = np.stack([X, Y, Z], axis=-1)
+    n = np.cross(P[1:, 1:] - P[:-1, :-1], P[1:, :-1] - P[:-1, 1:])
+    n *= np.sign(n[..., 2:]) / np.linalg.norm(n, axis=-1, keepdims=True)
+    light = np.array([-0.3, -0.5, 1.0]) / np.linalg.norm([-0.3, -0.5, 1.0])
+    shade = 0.62 + 0.38 * np.clip(n @ light, 0.0, 1.0)
+    colors = np.ones(X.shape + (4,))
+    colors[:-1, :-1, :3] = shade[..., None] * np.array([0.93, 0.90, 0.84])
+    ax.computed_zorder = False  # the terrain below, the robot and the paths drawn over it
+    ax.plot_surface(X, Y, Z, rstride=1, cstride=1, facecolors=colors, linewidth=0, antialiased=False, shade=False,
+                    zorder=0)
+    return float(Z.min()), float(Z.max())
+
+
+def _walk_scene(ax, result, points):
+    """The terrain around ``points`` (N, 3) and the box (lo, hi) that holds both."""
+    x_range, y_range = _walk_window(points)
+    z_lo, z_hi = _plot_terrain_3d(ax, result.terrain, x_range, y_range)
+    lo = np.array([x_range[0], y_range[0], min(z_lo, points[:, 2].min())])
+    hi = np.array([x_range[1], y_range[1], max(z_hi, points[:, 2].max()) + 0.01])
+    return lo, hi
+
+
+def _walk_title(result) -> str:
+    rec = result.record()
+    return (f"{rec['robot']} walk, axis {rec['axis']}, seed {result.seed}: {rec['outcome'].replace('_', ' ')} "
+            f"after {rec['steps_completed']} of {rec['steps_planned']} steps")
+
+
+def plot_spatial_walk(result, *, ax=None, title=None):
+    """3-D view of a spatial walk over its terrain: the robot at the start and end of every step (light to dark;
+    a step ends where the next starts), each swing's tip path, the base's path, the grip points."""
+    plt = _plt()
+    ax = _axes_3d(ax, (10, 6.5))
+    runs = [k for k, p in enumerate(result.phases) if len(p.series)]
+    picks = [(k, 0) for k in runs] + [(runs[-1], len(result.phases[runs[-1]].series) - 1)] if runs else []
+    datas = {k: result.models[k].create_data() for k in runs}
+    poses = [spatial_walk_pose(result, k, i, data=datas[k]) for k, i in picks]
+    points = [p for segs, _ in poses for seg in segs for p in seg]
+    points += [p for k in runs for p in result.phases[k].series.tip_position]
+    if not points:  # no step ran: the terrain at the start
+        points = [result.terrain.point(result.config.start_x, 0.0)]
+    box = _walk_scene(ax, result, np.array(points))
+    for j, (segs, _) in enumerate(poses):
+        color = plt.cm.Blues(0.3 + 0.7 * j / max(len(poses) - 1, 1))
+        for m, (a, b) in enumerate(segs):
+            ax.plot(*zip(a, b), color=color, lw=2, zorder=3,
+                    label="robot at each step's start and end (light to dark)" if j == m == 0 else None)
+    base = result.tree.bodies[0].name
+    for n, k in enumerate(runs):
+        s, model = result.phases[k].series, result.models[k]
+        ax.plot(*s.tip_position.T, color="C1", lw=1.2, zorder=4, label="tip path of each swing" if n == 0 else None)
+        idx = np.linspace(0, len(s) - 1, min(len(s), 60)).round().astype(int)
+        path = np.array([_tree_points(model, datas[k], s.phi[i], s.x_s[i])[0][0] for i in idx])
+        ax.plot(*path.T, color="C3", lw=1.2, zorder=4, label=f"{base} path" if n == 0 else None)
+    # where a gripper held: the idling one at the start, each phase's support, the last completed step's arrival
+    grips = np.array([result.phases[k].series.tip_position[0] for k in runs[:1]]
+                     + [result.models[k].origin.translation for k in runs]
+                     + [result.phases[k].series.tip_position[-1] for k in runs[-1:]
+                        if result.steps[k]["outcome"] == "completed"])
+    if len(grips):
+        ax.scatter(*grips.T, color="k", marker="s", s=18, zorder=5, depthshade=False, label="grip points")
+    failed = [st for st in result.steps if st["outcome"] != "completed" and "target" in st]
+    if failed:
+        ax.scatter(*np.array(failed[0]["target"]), color="C3", marker="x", s=40, zorder=5, depthshade=False,
+                   label="target not reached")
+    if runs:
+        ax.legend(loc="upper right", fontsize=8)  # above the box's low right side, where nothing is drawn
+    return _finish_3d(ax, title or _walk_title(result), elev=25.0, azim=-60.0, box=box, zoom=1.3)
+
+
+def _mark_steps(ax, result, *, labels: bool = True):
+    """A time axis' step boundaries (dotted) and, along its top, which gripper holds during each step."""
+    mids, names = [], []
+    for k, (step, phase) in enumerate(zip(result.steps, result.phases)):
+        s = phase.series
+        if not len(s):
+            continue
+        if k:
+            ax.axvline(s.t[0], color="0.4", lw=0.8, ls=":")
+        mids.append(0.5 * (s.t[0] + s.t[-1]))
+        names.append(f"step {k + 1}: {step['support']} holds")
+    if labels and mids:
+        top = ax.secondary_xaxis("top")
+        top.set_xticks(mids, names)
+        top.tick_params(length=0, labelsize=7, labelcolor="0.3")
+    return ax
+
+
+def spatial_walk_figures(result, out_dir) -> list[Path]:
+    """Write a spatial walk's figures into ``out_dir``: the 3-D view of the walk, the reaction on the supporting
+    gripper (surface frame) and u, v, w over the whole walk, step boundaries marked."""
+    out = Path(out_dir)
+    tag = f"axis {result.config.control.axis}, seed {result.seed}"
+    paths = [_save(plot_spatial_walk(result), out / "motion_3d.png")]
+    if any(len(p.series) for p in result.phases):
+        s = _walk_series(result)
+        af = _plot_wrench(s, title=f"Rigid-grip reaction on the supporting gripper (its surface frame), {tag}")
+        for j, ax in enumerate(af.figure.axes):
+            _mark_steps(ax, result, labels=j == 0)
+        paths.append(_save(af, out / "reactions.png"))
+        ax = _mark_steps(plot_manipulability(s, title=f"Manipulability, {tag}"), result)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)  # the walk's u, v, w fill the axes
+        paths.append(_save(ax, out / "manipulability.png"))
     return paths
+
+
+def spatial_walk_animation(result, path, *, fps: int = 8, speed: float = 8.0, max_frames: int = 60) -> Path | None:
+    """An animated GIF of a spatial walk in 3-D (Pillow), ``speed`` times real time; at most ``max_frames``
+    frames (a longer walk plays faster), the last one the walk's end.
+
+    Each frame is drawn once and handed to Pillow as it is (matplotlib's animation writers draw a 3-D frame
+    two or three times, which made this GIF cost about three times as much).
+    """
+    plt = _plt()
+    from PIL import Image
+
+    runs = [k for k, p in enumerate(result.phases) if len(p.series)]
+    t = np.concatenate([result.phases[k].series.t for k in runs]) if runs else np.zeros(0)
+    if len(t) < 2:
+        return None
+    phase = np.concatenate([np.full(len(result.phases[k].series), k) for k in runs])
+    sample = np.concatenate([np.arange(len(result.phases[k].series)) for k in runs])
+    times = np.arange(t[0], t[-1], speed / fps)
+    if len(times) >= max_frames:
+        times = np.linspace(t[0], t[-1], max_frames - 1, endpoint=False)
+    idx = np.append(np.searchsorted(t, times).clip(0, len(t) - 1), len(t) - 1)
+    datas = {k: result.models[k].create_data() for k in runs}
+    poses = [spatial_walk_pose(result, phase[j], sample[j], data=datas[phase[j]]) for j in idx]
+    points = np.array([p for segs, _ in poses for seg in segs for p in seg])
+    fig = plt.figure(figsize=(7, 4.5), dpi=80)
+    ax = fig.add_subplot(projection="3d")
+    box = _walk_scene(ax, result, points)
+    for k in runs:
+        ax.plot(*result.phases[k].series.tip_position.T, color="C1", lw=0.8, alpha=0.6, zorder=2)
+    (robot,) = ax.plot([], [], [], "-", color="C0", lw=2, zorder=3)
+    (grip,) = ax.plot([], [], [], "s", color="k", ms=5, zorder=4)
+    label = fig.text(0.5, 0.97, "", ha="center", va="top", fontsize=9)
+    _finish_3d(ax, "", elev=25.0, azim=-60.0, box=box, zoom=1.2)
+    fig.subplots_adjust(left=0, right=0.97, bottom=0.02, top=1)
+    frames = []
+    for j, (segs, grips) in enumerate(poses):
+        k, i = phase[idx[j]], sample[idx[j]]
+        robot.set_data_3d(*np.concatenate([np.vstack([a, b, np.full(3, np.nan)]) for a, b in segs]).T)
+        support = result.steps[k]["support"]
+        grip.set_data_3d(*np.array([grips[support]]).T)
+        s = result.phases[k].series
+        end = f"; {result.outcome.value.replace('_', ' ')}" if j == len(poses) - 1 else ""
+        label.set_text(f"{result.tree.name}, t = {s.t[i]:5.1f} s: step {k + 1}, {support} holds, "
+                       f"w = {s.w[i]:.2e}{end}")
+        fig.canvas.draw()
+        frames.append(Image.fromarray(np.asarray(fig.canvas.buffer_rgba())).convert("RGB"))
+    plt.close(fig)
+    frames[0].save(path, save_all=True, append_images=frames[1:], duration=round(1000 / fps), loop=0)
+    return Path(path)

@@ -117,6 +117,7 @@ class SpatialWalkResult:
     reason: str
     engine: str
     run: int | None = None
+    models: list[R.RootedModel] = field(default_factory=list)  # phase k's model, rooted where its support holds
 
     def record(self) -> dict[str, Any]:
         """The walk's one-row summary (the Monte Carlo table's row)."""
@@ -134,8 +135,9 @@ class SpatialWalkResult:
                                           if st["outcome"] == "completed"), default=0.0),
         }
 
-    def write(self, out_dir: str | Path) -> Path:
-        """``summary.json`` and ``timeseries.parquet`` (every step, with its index and supporting gripper)."""
+    def write(self, out_dir: str | Path, *, figures: bool = True, animation: bool = True) -> Path:
+        """``summary.json`` and ``timeseries.parquet`` (every step, with its index and supporting gripper); the
+        figures (:func:`reactionless.plotting.spatial_walk_figures`) and ``walk.gif``."""
         import pyarrow as pa
         import pyarrow.parquet as pq
 
@@ -162,6 +164,13 @@ class SpatialWalkResult:
                 cols.setdefault(key, []).append(np.asarray(val))
         table = pa.table({k: np.concatenate(v) for k, v in cols.items()} if cols else {})
         pq.write_table(table, out / "timeseries.parquet")
+        if figures or animation:
+            from . import plotting
+
+            if figures:
+                plotting.spatial_walk_figures(self, out)
+            if animation:
+                plotting.spatial_walk_animation(self, out / "walk.gif")
         return out
 
 
@@ -256,7 +265,7 @@ def spatial_walk(config: SpatialWalkConfig | None = None, *, seed: int = 0, run:
         origin = pin.SE3(_tilt(level, n0), p0)
         phi = place_second_gripper(tree, support, tip, origin, terrain)
         phid = np.zeros(tree.n_joints)
-        steps, phases = [], []
+        steps, phases, models = [], [], []
         outcome, reason = Outcome.COMPLETED, ""
         engine = "reference"
         t = 0.0
@@ -280,6 +289,7 @@ def spatial_walk(config: SpatialWalkConfig | None = None, *, seed: int = 0, run:
                                  grip=rt.grip)
             res, engine = simulate(phase, cfg.simulation.engine)
             phases.append(res)
+            models.append(model)
             s = res.series
             err = float(np.linalg.norm(s.tip_position[-1] - p1)) if len(s) else math.inf
             ang = float(np.linalg.norm(pin.log3(R1 @ s.tip_rotation[-1].T))) if len(s) else math.inf
@@ -302,4 +312,5 @@ def spatial_walk(config: SpatialWalkConfig | None = None, *, seed: int = 0, run:
             support, tip = tip, support
             t = res.t_end + rt.settings.dt
         return SpatialWalkResult(config=cfg, tree=tree, seed=seed, terrain=terrain, steps=steps, phases=phases,
-                                 outcome=outcome, reason=reason, engine=engine, run=run)
+                                 outcome=outcome, reason=reason, engine=engine, run=run,
+                                 models=models)
