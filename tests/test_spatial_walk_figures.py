@@ -47,7 +47,16 @@ def test_figures_and_animation_are_written_into_out_dir_only(walk, tmp_path, mon
             gif.load()
 
 
-def test_the_robot_is_drawn_where_the_walk_put_it(walk):
+@pytest.fixture(scope="module")
+def spring_walk():
+    result = spatial_walk(SHORT.replace(grip=dataclasses.replace(SHORT.grip, model="spring")), seed=SEED)
+    assert result.record()["outcome"] == "completed" and len(result.phases) == 2
+    assert np.max(np.abs(result.phases[0].series.x_s[-1][:3])) > 1e-7  # the spring is deflected at the swap
+    return result
+
+
+@pytest.mark.parametrize("which", ["walk", "spring_walk"])
+def test_the_robot_is_drawn_where_the_walk_put_it(which, request):
     """World placement: phase k's model is rooted at its support's grip pose, so [x_s, phi] give world points.
 
     The support's grip point must be where that gripper took hold: the terrain's grip point at ``start_x`` for
@@ -56,7 +65,10 @@ def test_the_robot_is_drawn_where_the_walk_put_it(walk):
     the same physical state (the joint angles carry over, the new root sits where the tip was) computed from
     the other end of the tree: about ten rigid transforms of at most 0.1 m, so rounding of order 1e-15 m;
     1e-12 m leaves three orders of margin, while a misplaced phase would be off by centimetres (the stride).
+    On the spring-damper grip, the next gripper takes hold where the tip is, its support's spring deflected
+    (about 10 um here, far above the tolerance).
     """
+    walk = request.getfixturevalue(which)
     terrain, cfg = walk.terrain, walk.config
     for k, (step, phase) in enumerate(zip(walk.steps, walk.phases)):
         s = phase.series

@@ -306,9 +306,10 @@ def spatial_walk(config: SpatialWalkConfig | None = None, *, seed: int = 0, run:
             if step_outcome != Outcome.COMPLETED:
                 outcome, reason = step_outcome, step_reason
                 break
-            # swap: the tip grips where it arrived, the support lets go; joint rates carry over
+            # swap: the tip grips where it arrived (on the spring, with the support's deflection x_s), the support
+            # lets go; joint rates carry over
             phi, phid = s.phi[-1].copy(), s.phid[-1].copy()
-            origin = R.frame_pose(model, data, np.concatenate([np.zeros(6), phi]), tip)
+            origin = R.frame_pose(model, data, np.concatenate([s.x_s[-1], phi]), tip)
             support, tip = tip, support
             t = res.t_end + rt.settings.dt
         return SpatialWalkResult(config=cfg, tree=tree, seed=seed, terrain=terrain, steps=steps, phases=phases,
