@@ -28,7 +28,7 @@ if(NOT EXISTS "${CMEEL_PREFIX}/include/eigen3/Eigen")
 endif()
 message(STATUS "cmeel prefix: ${CMEEL_PREFIX}")
 
-nanobind_add_module(_engine NB_STATIC cpp/engine.cpp cpp/spatial.cpp)
+nanobind_add_module(_engine NB_STATIC cpp/spatial.cpp)
 target_include_directories(_engine SYSTEM PRIVATE "${CMEEL_PREFIX}/include" "${CMEEL_PREFIX}/include/eigen3")
 target_compile_definitions(_engine PRIVATE
   BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS

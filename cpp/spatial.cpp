@@ -1,4 +1,4 @@
-// reactionless._engine, general part: one swing phase of any robot tree (reactionless.sim.phase).
+// reactionless._engine: the compiled loop of one swing phase of any robot tree (reactionless.sim.phase).
 //
 // The model is the one Python built (reactionless.model.rooted), passed in as its
 // joints, placements and inertias, and rebuilt here with Pinocchio's own API: no
@@ -9,10 +9,13 @@
 // words the reason, once. The supporting gripper is held rigidly (the joints are
 // integrated, ABA on the tree welded at the grip) or floats on the spring-damper
 // of eq. 24 (the whole tree is integrated, ABA with the spring's generalised
-// force on the root coordinates), as in the Python loop.
+// force on the root coordinates), as in the Python loop. The laws are the registry's
+// built-in ones (reactionless.laws, by their codes): eq. 13, the baseline without
+// reactionless control, and the three singularity-robust laws of reactionless.singular.
 //
 // Cost: a step is meant to cost little more than Pinocchio's own calls (CRBA, the
-// bias, the tip Jacobian, four ABA: `floor_us`). So the step allocates nothing
+// bias, the tip Jacobian, four ABA: `floor_us`; w-gradient adds, per joint, a CRBA, a tip
+// Jacobian at the perturbed joints and two small decompositions). So the step allocates nothing
 // (every work array is a member, sized once), Pinocchio's joint order is mapped
 // to the canonical one by index and sign (no permutation matrix products), the
 // held grip's root Jacobian is factored once, the first RK4 stage is the ABA the
@@ -156,6 +159,29 @@ class SmallSVD {
   // x = A^+ r with numpy's rule: singular values <= rcond * the largest are dropped.
   void solve(const CRef &r, double rcond, Vec &x) {
     weights(rcond);
+    apply(r, x);
+  }
+
+  // x = A^# r with the variable-damping inverse of reactionless.singular.damped_pinv:
+  // A^# = sum_i s_i / (s_i^2 + lam^2) v_i u_i^T, lam^2 = lambda_max^2 (1 - (s_min / sigma0)^2) when
+  // s_min < sigma0, else 0; a term whose s_i^2 + lam^2 is not above 1e-300 is dropped. As v_i = B_i^T / s_i,
+  // the weight of B's row i is 1 / (s_i^2 + lam^2). Returns lam. (The values are unsorted: s_min by minCoeff.)
+  double damped_solve(const CRef &r, double sigma0, double lambda_max, Vec &x) {
+    if (!has_u) throw std::logic_error("SmallSVD: the damped inverse needs U (compute(A, true))");
+    const double s_min = s.size() ? s.minCoeff() : 0.0;
+    const double ratio = s_min < sigma0 ? s_min / sigma0 : 0.0;
+    const double lam2 = s_min < sigma0 ? lambda_max * lambda_max * (1.0 - ratio * ratio) : 0.0;
+    wgt.resize(s.size());
+    for (int i = 0; i < s.size(); ++i) {
+      const double d = s[i] * s[i] + lam2;
+      wgt[i] = d > 1e-300 ? 1.0 / d : 0.0;
+    }
+    apply(r, x);
+    return std::sqrt(lam2);
+  }
+
+  // x = B^T W U^T r (wide) or U W B r (tall), with the weights W of the last solve or damped_solve.
+  void apply(const CRef &r, Vec &x) {
     x.resize(n);
     if (!s.size() || !B.cols()) {
       x.setZero();
@@ -313,7 +339,10 @@ struct SpatialSpec {
   double a = 0, b = 0, psi = 0, rx = 0, ry = 0, theta1 = 0, theta2 = 0, traj_t0 = 0, traj_duration = 1;
   Vec origin = Vec::Zero(3), rotvec = Vec::Zero(3);
   Mat basis = Mat::Identity(3, 3), R0 = Mat::Identity(3, 3);
-  // law and servo
+  // law and servo: the law's code (reactionless.laws.code: the enum Law below, bound as _engine.Law), the robust laws'
+  // settings (reactionless.singular), whether it keeps the reactionless constraint (the servo projects)
+  int law = 0;
+  double sigma0 = 0.02, lambda_max = 0.02, k_w = 20.0, h = 1e-6, max_rate = 0.2;
   bool reactionless = true, feedforward = false, project = true;
   Mat K;
   double kv = 50.0, km = 10.0;
@@ -330,6 +359,10 @@ struct SpatialSpec {
   Mat reach_R = Mat::Identity(3, 3);
   double reach_pos_tol = 0.0, reach_ang_tol = 0.0, reach_t_from = 0.0;
 };
+
+// the laws, by reactionless.laws' codes: control.TaskPriorityRNS, control.NoReactionless, singular.DampedRNS,
+// singular.SingularityRobustTP, singular.GradientRNS
+enum Law { PAPER = 0, NO_RNS = 1, DLS = 2, SR_TP = 3, W_GRADIENT = 4 };
 
 // outcome codes (Python words them: reactionless.sim.compiled)
 enum { COMPLETED = 0, NONFINITE_STATE = 1, NONFINITE_CONTROL = 2, CHECK_FAILED = 3, DETACHED = 4 };
@@ -367,10 +400,15 @@ class SpatialEngine {
         sp.phi0.size() != n || sp.phid0.size() != n || sp.surface.rows() != 3 || sp.surface.cols() != 3 ||
         (sp.limits.rows() && (sp.limits.rows() != n || sp.limits.cols() != 2)))
       throw std::invalid_argument("spatial spec: S, K, x_s, phi0, phid0, surface or limits of the wrong size");
+    if (sp.law < PAPER || sp.law > W_GRADIENT)
+      throw std::invalid_argument("spatial spec: unknown law code " + std::to_string(sp.law));
+    if (sp.reactionless != (sp.law != NO_RNS))
+      throw std::invalid_argument("spatial spec: reactionless must be false for law 1 (no-rns) and true otherwise");
     model = build_model(sp.model, frames);
     if (model.nv != nv) throw std::invalid_argument("spatial spec: the model's nv is not nx + n");
     data = pin::Data(model);
     data_plant = pin::Data(model);
+    data_eval = pin::Data(model);
     if (!sp.spring) {
       fixed = build_model(sp.fixed, fixed_frames);
       if (fixed.nv != n) throw std::invalid_argument("spatial spec: the welded model's nv is not n");
@@ -388,6 +426,11 @@ class SpatialEngine {
     r = Vec::Zero(nr), e = Vec::Zero(nr), xd_d = Vec::Zero(nr), phid_d = Vec::Zero(n);
     tmp_s = Vec::Zero(ns), tmp_s2 = Vec::Zero(ns);
     phidd_c = Vec::Zero(n), phidd_p = Vec::Zero(n), tau_p = Vec::Zero(n), tau = Vec::Zero(n), F_s = Vec::Zero(nx);
+    // w-gradient's work arrays: the dynamics at perturbed joints (Pinocchio's q, the tip Jacobian, the blocks)
+    qe = Vec::Zero(nv), J6e = pin::Data::Matrix6x::Zero(6, nv);
+    H_sm_e = Mat::Zero(nx, n), J_m_e = Mat::Zero(nr, n), Hhat_e = Mat::Zero(ns, n), Hpinv_e = Mat::Zero(n, ns);
+    JmHp_e = Mat::Zero(nr, ns), Jt_e = Mat::Zero(nr, n);
+    grad = Vec::Zero(n), extra = Vec::Zero(n), extra_t = Vec::Zero(n), rate_t = Vec::Zero(nr);
     // the grip point's Jacobian at the held pose (constant: the wrench map of every sample), factored once
     Vec q(nv);
     q << sp.x_s, Vec::Zero(n);
@@ -518,11 +561,13 @@ class SpatialEngine {
     twist.tail<3>() = inside ? Vec3(sp.R0 * rv / sp.traj_duration) : Vec3::Zero();
   }
 
-  // Stage: the law (control.TaskPriorityRNS / NoReactionless) from the terms' blocks. Leaves phid_d,
-  // Hhat, Hpinv (the projector R_rns = I - Hpinv Hhat is applied, never formed), u, v, w.
-  // One decomposition per matrix: Hhat (its pseudo-inverse and u), J_m (v; and J_m^+ without
-  // reactionless control), J~ = J_m R_rns (w; and J~^+ with it).
-  void law(const MRef &Hsm, const MRef &Jm, const CRef &err, const CRef &xdd) {
+  // Stage: the law (control.TaskPriorityRNS, NoReactionless; singular.DampedRNS, SingularityRobustTP,
+  // GradientRNS) from the terms' blocks. Leaves phid_d, Hhat, Hpinv (the projector R_rns = I - Hpinv Hhat
+  // is applied, never formed), u, v, w and the damping lam (0 but for the damped inverses).
+  // One decomposition per matrix: Hhat (its pseudo-inverse and u), J_m (v; and J_m^+ or J_m^# for no-rns
+  // and sr-tp), J~ = J_m R_rns (w; and J~^+ or J~^# for the others). q (canonical [x_s, phi]): where
+  // w-gradient evaluates the dynamics at perturbed joints (ControlInput.evaluate); the other laws ignore it.
+  void law(const MRef &Hsm, const MRef &Jm, const CRef &err, const CRef &xdd, const Vec *q) {
     Hhat.noalias() = sp.S * Hsm;
     r.noalias() = sp.K * err;
     if (sp.feedforward) r += xdd;
@@ -533,21 +578,90 @@ class SpatialEngine {
     } else {
       u = 1.0;
     }
-    svd_J.compute(Jm, !sp.reactionless);
+    const bool on_J = sp.law == NO_RNS || sp.law == SR_TP;  // the law inverts J_m itself, not J~
+    svd_J.compute(Jm, on_J);
     v = svd_J.product();
     Jt = Jm;
     if (ns) {  // J~ = J_m (I - Hpinv Hhat)
       JmHp.noalias() = Jm * Hpinv;
       Jt.noalias() -= JmHp * Hhat;
     }
-    svd_T.compute(Jt, sp.reactionless);
+    svd_T.compute(Jt, !on_J);
     w = svd_T.product();
-    if (sp.reactionless) {
-      svd_T.solve(r, 1e-15, phid_d);  // phid_d = R_rns J~^+ r
-      if (ns) project(phid_d);
-    } else {
-      svd_J.solve(r, 1e-15, phid_d);
+    lam = 0.0;
+    switch (sp.law) {
+      case PAPER:  // phid_d = R_rns J~^+ r
+        svd_T.solve(r, 1e-15, phid_d);
+        break;
+      case NO_RNS:  // phid_d = J_m^+ r
+        svd_J.solve(r, 1e-15, phid_d);
+        break;
+      case DLS:
+      case W_GRADIENT:  // phid_d = R_rns J~^# r
+        lam = svd_T.damped_solve(r, sp.sigma0, sp.lambda_max, phid_d);
+        break;
+      case SR_TP:  // phid_d = R_rns J_m^# r
+        lam = svd_J.damped_solve(r, sp.sigma0, sp.lambda_max, phid_d);
+        break;
     }
+    if (sp.reactionless && ns) project(phid_d);
+    if (sp.law == W_GRADIENT && sp.k_w > 0) {
+      if (!q) throw std::invalid_argument("law: w-gradient needs the state q (its gradient of w)");
+      climb_w(*q);
+    }
+  }
+
+  // w of the dynamics (H_sm, J_m) at perturbed joints: the law's own computation of w, on its own work arrays.
+  double w_at(const Mat &Hsm, const Mat &Jm) {
+    if (!ns) {
+      svd_We.compute(Jm, false);
+      return svd_We.product();
+    }
+    Hhat_e.noalias() = sp.S * Hsm;
+    svd_He.compute(Hhat_e, true);
+    svd_He.pinv(1e-12, Hpinv_e);
+    JmHp_e.noalias() = Jm * Hpinv_e;
+    Jt_e = Jm;
+    Jt_e.noalias() -= JmHp_e * Hhat_e;
+    svd_We.compute(Jt_e, false);
+    return svd_We.product();
+  }
+
+  // GradientRNS's forward-difference gradient of w over the joints (step h, the dynamics at q with
+  // phi_j + h: CRBA's H_sm and the tip Jacobian, as ControlInput.evaluate gives them; the root
+  // coordinates as in q, the held ones or the floating ones), in `grad`. w at q is the law's own.
+  void w_gradient(const Vec &q) {
+    to_pin(q, qe);
+    for (int j = 0; j < n; ++j) {
+      const int col = nx + inv[j];
+      const double s = isign[j];
+      qe[col] = s * (q[nx + j] + sp.h);  // canonical q[nx + j] += h
+      pin::crba(model, data_eval, qe, pin::Convention::LOCAL);
+      pin::computeFrameJacobian(model, data_eval, qe, frames[1], pin::LOCAL_WORLD_ALIGNED, J6e);
+      qe[col] = s * q[nx + j];
+      const Mat &M = data_eval.M;
+      for (int k = 0; k < n; ++k) {
+        const int c = nx + inv[k];
+        const double sk = isign[k];
+        for (int i = 0; i < nx; ++i) H_sm_e(i, k) = sk * M(i, c);  // rows < nx: the upper triangle
+        for (int i = 0; i < nr; ++i) J_m_e(i, k) = sk * J6e(sp.rows[i], c);
+      }
+      grad[j] = (w_at(H_sm_e, J_m_e) - w) / sp.h;
+    }
+  }
+
+  // phid_d += k_w N2 grad w, N2 = R_rns - J~^+ J~ (rcond 1e-10), the motion scaled to max |.| <= max_rate.
+  void climb_w(const Vec &q) {
+    w_gradient(q);
+    extra = grad;  // R_rns grad
+    if (ns) project(extra);
+    rate_t.noalias() = Jt * grad;  // J~^+ J~ grad
+    svd_T.solve(rate_t, 1e-10, extra_t);
+    extra -= extra_t;
+    extra *= sp.k_w;
+    const double norm = extra.cwiseAbs().maxCoeff();
+    if (norm > sp.max_rate) extra *= sp.max_rate / norm;
+    phid_d += extra;
   }
 
   // x <- R_rns x = x - Hpinv (Hhat x)
@@ -704,7 +818,7 @@ class SpatialEngine {
       desired(t, p_d, R_d, twist);
       pose_error(p_d, R_d, e);
       for (int i = 0; i < nr; ++i) xd_d[i] = twist[sp.rows[i]];
-      law(H_sm, J_m, e, xd_d);
+      law(H_sm, J_m, e, xd_d, &q);
       if (spring) spring_force(q.head(nx), vel.head(nx), F_s);
       servo(phid, spring ? &F_s : nullptr);
       if (!tau.allFinite() || !phid_d.allFinite()) {
@@ -801,7 +915,7 @@ class SpatialEngine {
 
   SpatialSpec sp;
   pin::Model model, fixed;
-  pin::Data data, data_plant, fdata;
+  pin::Data data, data_plant, fdata, data_eval;  // data_eval: w-gradient's dynamics at perturbed joints
   std::vector<pin::FrameIndex> frames, fixed_frames;
   int n = 0, nx = 6, nv = 6, nr = 6, ns = 0;  // joints, root, both; task rows; reactionless rows
   std::vector<int> inv;                       // canonical joint j is Pinocchio's joint coordinate nx + inv[j]
@@ -815,8 +929,13 @@ class SpatialEngine {
   // law
   Mat Hhat, Hpinv, JmHp, Jt;
   Vec r, e, xd_d, phid_d, tmp_s, tmp_s2;
-  double u = 1.0, v = 1.0, w = 1.0;
+  double u = 1.0, v = 1.0, w = 1.0, lam = 0.0;  // lam: the damping of the last law (info["damping"])
   SmallSVD svd_H, svd_J, svd_T;
+  // w-gradient: the dynamics at perturbed joints, their w, the gradient and the motion it adds
+  Vec qe, grad, extra, extra_t, rate_t;
+  pin::Data::Matrix6x J6e;
+  Mat H_sm_e, J_m_e, Hhat_e, Hpinv_e, JmHp_e, Jt_e;
+  SmallSVD svd_He, svd_We;
   // servo and plants
   Vec phidd_c, phidd_p, tau_p, tau, F_s, F_sa;
   Eigen::LLT<Mat6> hs_llt;
@@ -836,6 +955,13 @@ static void need(Eigen::Index rows, Eigen::Index cols, int want_rows, int want_c
 static void need(const Vec &x, int size, const char *what) { need(x.size(), 1, size, 1, what); }
 
 void bind_spatial(nb::module_ &m) {
+  // the law codes, so that Python's registry (reactionless.laws) is tested against them, not kept equal by hand
+  nb::enum_<Law>(m, "Law")
+      .value("PAPER", PAPER)
+      .value("NO_RNS", NO_RNS)
+      .value("DLS", DLS)
+      .value("SR_TP", SR_TP)
+      .value("W_GRADIENT", W_GRADIENT);
   nb::class_<ModelSpec>(m, "ModelSpec")
       .def(nb::init<>())
       .def_rw("parents", &ModelSpec::parents)
@@ -881,6 +1007,12 @@ void bind_spatial(nb::module_ &m) {
       .def_rw("rotvec", &SpatialSpec::rotvec)
       .def_rw("basis", &SpatialSpec::basis)
       .def_rw("R0", &SpatialSpec::R0)
+      .def_rw("law", &SpatialSpec::law)
+      .def_rw("sigma0", &SpatialSpec::sigma0)
+      .def_rw("lambda_max", &SpatialSpec::lambda_max)
+      .def_rw("k_w", &SpatialSpec::k_w)
+      .def_rw("h", &SpatialSpec::h)
+      .def_rw("max_rate", &SpatialSpec::max_rate)
       .def_rw("reactionless", &SpatialSpec::reactionless)
       .def_rw("feedforward", &SpatialSpec::feedforward)
       .def_rw("project", &SpatialSpec::project)
@@ -959,21 +1091,24 @@ void bind_spatial(nb::module_ &m) {
         e.desired(t, p, R, tw);
         return std::make_tuple(Vec(p), Mat(R), Vec(tw));
       }, nb::arg("t"), "Stage: desired (p, R, twist).")
-      .def("law", [](SpatialEngine &e, const Mat &H_sm, const Mat &J_m, const Vec &err, const Vec &xd_d) {
+      .def("law", [](SpatialEngine &e, const Mat &H_sm, const Mat &J_m, const Vec &err, const Vec &xd_d,
+                     std::optional<Vec> q) {
         need(H_sm.rows(), H_sm.cols(), e.nx, e.n, "law: H_sm");
         need(J_m.rows(), J_m.cols(), e.nr, e.n, "law: J_m");
         need(err, e.nr, "law: error");
         need(xd_d, e.nr, "law: xd_d");
-        e.law(H_sm, J_m, err, xd_d);
+        if (q) need(*q, e.nv, "law: q");
+        e.law(H_sm, J_m, err, xd_d, q ? &*q : nullptr);
         const int n = e.n;
         Mat R = Mat::Identity(n, n), Hp = Mat::Zero(n, 0);
         if (e.sp.reactionless && e.ns) {
           R.noalias() -= e.Hpinv * e.Hhat;
           Hp = e.Hpinv;
         }
-        return std::make_tuple(e.phid_d, R, Hp, e.u, e.v, e.w);
-      }, nb::arg("H_sm"), nb::arg("J_m"), nb::arg("error"), nb::arg("xd_d"),
-           "Stage: (phid_d, R_rns, Hhat^+, u, v, w).")
+        return std::make_tuple(e.phid_d, R, Hp, e.u, e.v, e.w, e.lam);
+      }, nb::arg("H_sm"), nb::arg("J_m"), nb::arg("error"), nb::arg("xd_d"), nb::arg("q") = nb::none(),
+           "Stage: (phid_d, R_rns, Hhat^+, u, v, w, damping); q (canonical [x_s, phi]): where w-gradient "
+           "evaluates the dynamics at perturbed joints (needed by it alone).")
       .def("servo", [](SpatialEngine &e, const Vec &q, const Vec &v, const Mat &H_sm, const Mat &J_m, const Vec &err,
                        const Vec &xd_d, std::optional<Vec> F_s) {
         need(q, e.nv, "servo: q");
@@ -984,7 +1119,7 @@ void bind_spatial(nb::module_ &m) {
         need(xd_d, e.nr, "servo: xd_d");
         if (F_s) need(*F_s, e.nx, "servo: F_s");
         e.terms(q, v);
-        e.law(H_sm, J_m, err, xd_d);
+        e.law(H_sm, J_m, err, xd_d, &q);
         e.servo(v.tail(e.n), F_s ? &*F_s : nullptr);
         return std::make_tuple(e.phidd_c, e.tau);
       }, nb::arg("q"), nb::arg("v"), nb::arg("H_sm"), nb::arg("J_m"), nb::arg("error"), nb::arg("xd_d"),
@@ -1012,3 +1147,8 @@ void bind_spatial(nb::module_ &m) {
 }
 
 }  // namespace reactionless
+
+NB_MODULE(_engine, m) {
+  m.doc() = "Compiled simulation loop of reactionless (see reactionless.sim.compiled)";
+  reactionless::bind_spatial(m);
+}

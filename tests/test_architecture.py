@@ -95,7 +95,7 @@ def test_the_graph_sees_lazy_imports():
     graph = _graph()
     assert "reactionless.sim.compiled" in graph["reactionless.sim"]
     assert "reactionless.singular" in graph["reactionless.laws"]
-    assert "reactionless.fast" in graph["reactionless.simulation"]
+    assert "reactionless.sim.phase" in graph["reactionless.sim"]
 
 
 def test_no_import_cycles():

@@ -538,7 +538,7 @@ def test_servo_gains_must_be_numbers_at_least_zero(field, bad):
 def test_the_registry_is_the_one_source_of_law_names():
     """Every registered law's key is its class's own ``name``; the CLI, the config and the comparison read it.
 
-    The planar engine's codes are distinct (a copied code would run the wrong law
+    The codes are the compiled engine's own enum (a copied code would run the wrong law
     there); a user's subclass of a built-in law is not taken for it.
     """
     from reactionless import cli, compare, laws, singular
@@ -548,16 +548,24 @@ def test_the_registry_is_the_one_source_of_law_names():
     for name, law in laws.LAWS.items():
         assert law.cls.name == name and law.name == name
         assert laws.law_of(law.cls()) is law
-    assert len({law.planar_code for law in laws.LAWS.values()}) == len(laws.LAWS)
-    assert {n for n, law in laws.LAWS.items() if law.general} == {"paper", "no-rns"}
+    try:  # the codes are the compiled engine's own (cpp/spatial.cpp's enum Law, bound as _engine.Law)
+        from reactionless import _engine
+    except ImportError:
+        _engine = None
+    if _engine is not None:
+        for name, law in laws.LAWS.items():
+            assert law.code == _engine.Law[name.upper().replace("-", "_")].value, name
+        assert len(_engine.Law.__members__) == len(laws.LAWS)
+    assert len({law.code for law in laws.LAWS.values()}) == len(laws.LAWS)
+    assert all(laws.runs_compiled(law.cls()) for law in laws.LAWS.values())
     assert compare.LAWS == laws.NAMES
 
     class MyDLS(singular.DampedRNS):
         pass
 
-    assert laws.law_of(MyDLS()) is None and laws.planar_code(MyDLS()) is None
-    assert not laws.runs_on_general_engine(MyDLS()) and laws.runs_on_general_engine(TaskPriorityRNS())
-    assert laws.planar_code(object()) is None
+    assert laws.law_of(MyDLS()) is None and laws.code(MyDLS()) is None
+    assert not laws.runs_compiled(MyDLS()) and laws.runs_compiled(TaskPriorityRNS())
+    assert laws.code(object()) is None and not laws.runs_compiled(object())
     parser = cli.build_parser()
     args = parser.parse_args(["walk", "--controller", "sr-tp"])
     assert args.controller == "sr-tp"

@@ -20,16 +20,15 @@ from functools import lru_cache
 
 import numpy as np
 import pytest
+from planar_engines import needs_engine
 
 from conftest import run_cli
 from reactionless import dynamics as dyn
-from reactionless import fast
 from reactionless.control import selection_matrix
 from reactionless.errors import ConfigError
 from reactionless.experiment import ExperimentConfig, load_experiment_config, run_experiment
 
-ENGINES = ("reference", pytest.param("fast", marks=pytest.mark.skipif(not fast.available(),
-                                                                     reason="compiled engine not built")))
+ENGINES = ("reference", pytest.param("fast", marks=needs_engine))  # the general core's two loops
 KV, KM = 50.0, 10.0  # the servo's documented gains [1/s] (docs/inferences.md, "Joint servo")
 
 

@@ -1,5 +1,8 @@
-"""The compiled engine against the reference engine, number for number.
+"""The compiled engine against the reference engine, number for number, on the planar scenarios.
 
+The planar scenarios run on the general core (:mod:`reactionless.sim.planar`),
+so both engines here are its own: the Python loop (``reference``) and the
+compiled loop (``fast``, ``cpp/spatial.cpp``).
 On the experiment (both laws) and on one full terrain walk (8 cycles, 16
 steps), every logged time series of the fast engine equals the reference's to
 1e-9 relative (to each signal's largest magnitude), and the outcomes and
@@ -11,13 +14,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from planar_engines import needs_engine
 
-from reactionless import fast
 from reactionless.control import ControlOutput, TaskPriorityRNS
 from reactionless.experiment import ExperimentConfig, run_experiment
 from reactionless.gait import WalkConfig, walk
 
-pytestmark = pytest.mark.skipif(not fast.available(), reason="compiled engine not built")
+pytestmark = needs_engine
 
 FIELDS = ("t", "q", "v", "tau", "phid_d", "reaction_rigid", "reaction_spring", "reaction_axis", "x_h", "x_d",
           "p_base", "u", "v_m", "w", "support", "step")
@@ -123,13 +126,9 @@ def test_python_controller_runs_on_reference():
     from reactionless import dynamics as dyn
     from reactionless.control import ComputedTorqueServo, ControlInput, selection_matrix
     from reactionless.reaction import RigidGrip
-    from reactionless.simulation import simulate_phase
-    from reactionless.trajectory import SwingTrajectory
-
-    traj = SwingTrajectory.__new__(SwingTrajectory)  # type only
-    assert fast.supports(TaskPriorityRNS(), traj, None)
-    assert not fast.supports(MyLaw(), traj, None)
-    assert not fast.supports(TaskPriorityRNS(), traj, lambda t, x: False)
+    from reactionless.sim import compiled
+    from reactionless.sim.planar import PlanarModels, planar_phase, simulate_planar
+    from reactionless.simulation import SimSettings
 
     calls = []
 
@@ -143,10 +142,20 @@ def test_python_controller_runs_on_reference():
     q0 = exp.series.q[0]
     K = np.diag([2.0, 2.0, 2.0])
 
+    models = PlanarModels(exp.robot)
+
+    def kwargs(law):
+        return dict(q0=q0, v0=np.zeros(chain.nv), trajectory=exp.trajectory, controller=law,
+                    servo=ComputedTorqueServo(), grip=RigidGrip(), axis="tangential",
+                    tangent_angle=math.radians(90.0), duration=0.2, settings=SimSettings())
+
     def run(law, engine):
-        return simulate_phase(chain, q0=q0, v0=np.zeros(chain.nv), trajectory=exp.trajectory, controller=law,
-                              servo=ComputedTorqueServo(), grip=RigidGrip(), axis="tangential",
-                              tangent_angle=math.radians(90.0), duration=0.2, engine=engine)
+        res, used = simulate_planar(models, chain, engine=engine, **kwargs(law))
+        assert used == ("fast" if engine == "fast" and type(law) is TaskPriorityRNS else "reference")
+        return res
+
+    assert compiled.supports(planar_phase(models, chain, **kwargs(TaskPriorityRNS(K=K))))
+    assert not compiled.supports(planar_phase(models, chain, **kwargs(MyLaw(K=K))))
 
     mine = run(CountingLaw(K=K), "fast")
     assert len(mine.series) == 201

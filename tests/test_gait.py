@@ -14,17 +14,16 @@ import math
 
 import numpy as np
 import pytest
+from planar_engines import needs_engine
 
 from reactionless import dynamics as dyn
-from reactionless import fast
 from reactionless.gait import WalkConfig, grip_x, place_robot, terrain_rng, walk
 from reactionless.robot import preset
 from reactionless.simulation import Outcome
 from reactionless.surface import TerrainParams, generate_terrain
 
 SHORT = WalkConfig(cycles=1, step_time=2.0, settle_time=1.0).with_control(axis="normal")
-ENGINES = ("reference", pytest.param("fast", marks=pytest.mark.skipif(not fast.available(),
-                                                                     reason="compiled engine not built")))
+ENGINES = ("reference", pytest.param("fast", marks=needs_engine))  # the general core's two loops
 engines = pytest.mark.parametrize("engine", ENGINES)
 
 
@@ -137,7 +136,6 @@ def test_tangential_axis_moves_the_base_backwards(engine):
 # for ``plan_swing``), the step records, the placement's failure, and the
 # three ways a walk ends early. Walks are one short cycle on the fast engine.
 
-import dataclasses  # noqa: E402
 import json  # noqa: E402
 import re  # noqa: E402
 from types import SimpleNamespace  # noqa: E402

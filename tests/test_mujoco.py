@@ -60,6 +60,8 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
+from planar_engines import needs_engine  # noqa: E402
+
 from reactionless import dynamics as dyn  # noqa: E402
 from reactionless import sim  # noqa: E402
 from reactionless.sim import compiled  # noqa: E402
@@ -75,18 +77,9 @@ DT = 1e-3
 EPS = np.finfo(float).eps
 ROBOTS = ("planar-6dof", "air-floating")
 ROOTS = ("a", "b")
-def _built() -> bool:
-    try:
-        from reactionless import _engine  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
 #: ``planar``: the planar chain's own loop (reactionless.simulation.simulate_phase); ``reference`` and ``fast``:
 #: the general core's Python and compiled loops, on the robot's tree (reactionless.sim.planar).
-ENGINES = ("planar", "reference", pytest.param("fast", marks=pytest.mark.skipif(not _built(),
-                                                                               reason="compiled engine not built")))
+ENGINES = ("planar", "reference", pytest.param("fast", marks=needs_engine))
 TERMS_RTOL = 1e-11  # H, c, accelerations (measured ~1e-14)
 STEP_RTOL = 1e-10  # one RK4 step, relative to the step's increment (measured <= 1e-13, plus rounding of q)
 PHASE = 0.5  # s simulated of a 1 s swing
@@ -375,7 +368,7 @@ def logged_phase(name: str, root: str, engine: str, grip_kind: str, anchor_offse
     kw = dict(q0=q0, v0=np.zeros(chain.nv), trajectory=traj, controller=law, servo=ComputedTorqueServo(), grip=grip,
               axis=axis, tangent_angle=tangent, duration=PHASE, settings=SimSettings(dt=DT), anchor=anchor)
     if engine == "planar":
-        res = simulate_phase(chain, engine="reference", **kw)
+        res = simulate_phase(chain, **kw)
     else:
         phase = planar_phase(PlanarModels(robot), chain, **kw)
         if engine == "fast":  # sim.simulate falls back quietly: make sure the compiled loop runs

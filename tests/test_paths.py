@@ -28,25 +28,22 @@ import os
 
 import numpy as np
 import pytest
-
 from conftest import count_computed_runs
+from planar_engines import ENGINES, planar_run
+
 from reactionless import dynamics as dyn
-from reactionless import fast, study
+from reactionless import study
 from reactionless.config import GripConfig
 from reactionless.control import ComputedTorqueServo, TaskPriorityRNS
 from reactionless.experiment import ExperimentConfig, run_experiment
 from reactionless.gait import WalkConfig, terrain_rng
 from reactionless.reaction import GripLimits, RigidGrip
 from reactionless.robot import preset, robot_from_dict, robot_to_dict
-from reactionless.simulation import Outcome, SimSettings, simulate_phase
+from reactionless.simulation import Outcome, SimSettings
 from reactionless.study import run_study
 from reactionless.surface import TerrainParams, generate_terrain
 
 NX = 3
-ENGINES = [
-    "reference",
-    pytest.param("fast", marks=pytest.mark.skipif(not fast.available(), reason="compiled engine not built")),
-]
 
 # ------------------------------------------------------------------ one short swing of the 4-DOF robot
 #
@@ -81,10 +78,10 @@ def _phase(robot, engine, *, root="a", settings=SimSettings()):
     """The swing on ``engine`` with the chain rooted at ``root``, a rigid grip and the paper's law (K = 2)."""
     chain = dyn.build_chain(robot, root=root)
     q0 = np.concatenate([SUPPORT, np.radians(PHI0_DEG)])
-    return simulate_phase(
-        chain, q0=q0, v0=np.zeros(chain.nv), trajectory=_swing(), controller=TaskPriorityRNS(K=np.diag([2.0, 2.0, 2.0])),
-        servo=ComputedTorqueServo(), grip=RigidGrip(), axis="tangential", tangent_angle=math.radians(90.0),
-        duration=DURATION, settings=settings, engine=engine)
+    return planar_run(
+        chain, engine, q0=q0, v0=np.zeros(chain.nv), trajectory=_swing(),
+        controller=TaskPriorityRNS(K=np.diag([2.0, 2.0, 2.0])), servo=ComputedTorqueServo(), grip=RigidGrip(),
+        axis="tangential", tangent_angle=math.radians(90.0), duration=DURATION, settings=settings)
 
 
 @functools.lru_cache(maxsize=None)
@@ -193,6 +190,8 @@ def test_run_rooted_at_b_checks_the_mapped_limit(engine):
     its joint 4 (35 -> ~50 deg) crosses: the run must stop there, naming
     joint 4. Catches any wrong map of the limits (not reversed: joint 1 with
     [-170, 45] would not fire; not negated/swapped: [-45, 170] would not).
+    The general core (``fast``) names the joint in the robot's own numbering
+    and angle: robot joint 1 at -45 deg (the chain's joint 4 at +45).
     """
     robot = _robot([[-45.0, 170.0], WIDE, WIDE, WIDE])
     chain_a, chain_b = dyn.build_chain(robot, root="a"), dyn.build_chain(robot, root="b")
@@ -204,7 +203,7 @@ def test_run_rooted_at_b_checks_the_mapped_limit(engine):
     phi4 = free.series.q[:, NX + 3]
     k = int(np.flatnonzero(phi4 > math.radians(45.0))[0])
     assert res.outcome == Outcome.DIVERGED and len(res.series) == k + 1
-    assert res.reason.startswith("joint 4 at ")
+    assert res.reason.startswith("joint 4 at " if engine == "reference" else "joint 1 at -45.")
     assert res.series.q[-1, NX + 3] > math.radians(45.0) >= res.series.q[-2, NX + 3]
     assert np.all(res.series.support == 1)
     # the same robot rooted at a: joint 1 (35 -> ~27 deg) stays inside [-45, 170]

@@ -45,7 +45,7 @@ def _case(root: str, duration: float):
 
 
 def _both(chain, kw, duration, reach=None):
-    ref = simulate_phase(chain, duration=duration, engine="reference", reach=reach, step_index=3, **kw)
+    ref = simulate_phase(chain, duration=duration, reach=reach, step_index=3, **kw)
     models = PlanarModels(chain.robot)
     phase = planar_phase(models, chain, duration=duration, reach=reach, **kw)
     general = simulate_spatial_phase(phase)

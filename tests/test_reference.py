@@ -41,6 +41,7 @@ import math
 
 import numpy as np
 import pytest
+from planar_engines import planar_run
 
 from reactionless import dynamics as dyn
 from reactionless.config import GripConfig
@@ -48,7 +49,7 @@ from reactionless.control import ComputedTorqueServo, TaskPriorityRNS
 from reactionless.gait import WalkConfig, place_robot, walk
 from reactionless.reaction import GripLimits, RigidGrip, SpringDamperGrip
 from reactionless.robot import robot_from_dict
-from reactionless.simulation import Outcome, SimSettings, simulate_phase
+from reactionless.simulation import Outcome, SimSettings
 from reactionless.surface import PolylineSurface
 from reactionless.trajectory import plan_swing
 
@@ -751,9 +752,9 @@ def tilted_rigid_phase(engine: str):
     target = np.array([x_t, plane.height(x_t), start[2]])  # same posture: the plane has one normal
     traj = plan_swing(start_pose=start, target_pose=target, depart_angle=start[2] + math.pi, arrive_angle=start[2],
                       duration=1.5, surface=plane)
-    res = simulate_phase(chain, q0=q0, v0=np.zeros(chain.nv), trajectory=traj, controller=TaskPriorityRNS(K=[12.0] * 3),
-                         servo=ComputedTorqueServo(), grip=RigidGrip(), axis="normal", tangent_angle=SLOPE,
-                         duration=1.5, settings=SimSettings(dt=DT), engine=engine)
+    res = planar_run(chain, engine, q0=q0, v0=np.zeros(chain.nv), trajectory=traj,
+                     controller=TaskPriorityRNS(K=[12.0] * 3), servo=ComputedTorqueServo(), grip=RigidGrip(),
+                     axis="normal", tangent_angle=SLOPE, duration=1.5, settings=SimSettings(dt=DT))
     assert res.outcome == Outcome.COMPLETED, res.reason
     return robot, plane, res
 

@@ -48,14 +48,19 @@ from functools import lru_cache
 
 import numpy as np
 import pytest
+from planar_engines import ENGINES, built, planar_run
 
 from reactionless import dynamics as dyn
-from reactionless import fast
-from reactionless.control import ComputedTorqueServo, NoReactionless, TaskPriorityRNS, selection_matrix
+from reactionless.control import (
+    ComputedTorqueServo,
+    NoReactionless,
+    TaskPriorityRNS,
+    selection_matrix,
+)
 from reactionless.errors import SimulationError
 from reactionless.reaction import RigidGrip, SpringDamperGrip
 from reactionless.robot import preset
-from reactionless.simulation import Outcome, SimSettings, rk4_step, simulate_phase
+from reactionless.simulation import Outcome, SimSettings, rk4_step
 from reactionless.trajectory import Ellipse, SwingTrajectory
 
 NX = 3
@@ -70,8 +75,6 @@ AXIS_INDEX = {"tangential": 0, "normal": 1}
 KV, KM = 50.0, 10.0  # 1/s
 R_ARC = 3.0  # radius of the arc that stands for the ramp on both engines [m]
 
-ENGINES = ("reference", pytest.param("fast", marks=pytest.mark.skipif(not fast.available(),
-                                                                     reason="compiled engine not built")))
 engines = pytest.mark.parametrize("engine", ENGINES)
 
 
@@ -140,15 +143,12 @@ def simulate(grip="rigid", axis="normal", controller="rns", *, dt=1e-3, duration
         start = dyn.tip_pose(chain, data, q_init)
         trajectory = arc_path(start) if path == "arc" else LinearTipPath(start, STRIDE, RAMP)
     law = make_controller(controller)
-    if engine == "fast":
-        # simulate_phase quietly runs what the compiled engine cannot take on the
-        # reference engine: make sure a "fast" test does run the compiled loop
-        assert fast.available() and fast.supports(law, trajectory, None)
-    return simulate_phase(
-        chain, q0=q0, v0=v0, trajectory=trajectory, controller=law,
+    return planar_run(
+        chain, engine, q0=q0, v0=v0, trajectory=trajectory, controller=law,
         servo=servo or ComputedTorqueServo(), grip=make_grip(grip), axis=axis, tangent_angle=0.0,
-        duration=duration, settings=settings or SimSettings(dt=dt), engine=engine,
+        duration=duration, settings=settings or SimSettings(dt=dt),
     )
+
 
 
 @lru_cache(maxsize=None)
@@ -307,7 +307,7 @@ def test_rns_holds_when_rooted_at_b(engine):
 
 
 @pytest.mark.parametrize("engine, path", [("reference", "ramp"), ("reference", "arc"),
-                                          pytest.param("fast", "arc", marks=pytest.mark.skipif(not fast.available(),
+                                          pytest.param("fast", "arc", marks=pytest.mark.skipif(not built(),
                                                                                               reason="not built"))])
 @pytest.mark.parametrize("controller", ["rns", "no-rns"])
 def test_tip_follows_the_ramp_with_type_1_lag(controller, engine, path):
@@ -987,12 +987,12 @@ def run(law=None, *, grip="rigid", duration=0.01, settings=None, q0=None, v0=Non
     if chain is None:
         chain = chain_for(root)[0]
     q_init, v_init = initial_state(root)
-    return simulate_phase(
-        chain, q0=q_init if q0 is None else q0, v0=v_init if v0 is None else v0,
+    return planar_run(
+        chain, engine, q0=q_init if q0 is None else q0, v0=v_init if v0 is None else v0,
         trajectory=trajectory or LinearTipPath(PATH_START, PATH_RATE, 1.0),
         controller=law or ScriptedLaw(), servo=servo or ComputedTorqueServo(),
         grip=make_grip(grip) if isinstance(grip, str) else grip, axis=axis, tangent_angle=tangent_angle,
-        duration=duration, settings=settings or SimSettings(), engine=engine, **kw)
+        duration=duration, settings=settings or SimSettings(), **kw)
 
 
 def joint_rates(**by_joint):
@@ -1458,90 +1458,6 @@ def test_joint_limits_inclusive_and_the_first_joint_outside_is_named():
     assert res.outcome is Outcome.COMPLETED and len(res.series) == 11
 
 
-# ---------------------------------------------------------------------------- simulate_phase: engine dispatch
-
-needs_fast = pytest.mark.skipif(not fast.available(), reason="compiled engine not built")
-
-
-@pytest.fixture
-def fake_fast(monkeypatch):
-    """Replace the compiled engine's entry point by a recorder returning a sentinel; yields the record."""
-    record: dict = {"calls": []}
-    sentinel = object()
-
-    def fake(chain, **kwargs):
-        record["calls"].append((chain, kwargs))
-        return sentinel
-
-    monkeypatch.setattr(fast, "simulate_phase_fast", fake)
-    record["sentinel"] = sentinel
-    return record
-
-
-@needs_fast
-def test_fast_engine_gets_every_argument(fake_fast):
-    """engine="fast", a built-in law and a swing ellipse: the phase goes, argument by argument, to the compiled loop.
-
-    S and T for the normal axis on a surface at 0.3 rad: ``S T = (-sin, cos, 0)``,
-    ``T = [[c, s, 0], [-s, c, 0], [0, 0, 1]]``; q0, v0 as float arrays (given as int lists).
-    """
-    chain, data = chain_for("a")
-    traj = arc_path(dyn.tip_pose(chain, data, Q0))
-    law, servo, grip = TaskPriorityRNS(K=[K, K, K]), ComputedTorqueServo(kv=20.0), SpringDamperGrip()
-    settings = SimSettings(dt=2e-3)
-    anchor = np.array([0.01, 0.02, 1.5])
-    reach = Reach(np.zeros(3), 1e-3, 1e-3, 0.5)
-    q0 = [0, 0, 2, 0, -2, 1, 1, -2, 0]
-    v0 = [0] * 9
-    res = simulate_phase(chain, q0=q0, v0=v0, trajectory=traj, controller=law, servo=servo, grip=grip, axis="normal",
-                         tangent_angle=0.3, duration=0.75, settings=settings, t0=1.5, anchor=anchor, reach=reach,
-                         step_index=4, engine="fast")
-    assert res is fake_fast["sentinel"]
-    [(got_chain, kw)] = fake_fast["calls"]
-    assert got_chain is chain
-    assert set(kw) == {"q0", "v0", "trajectory", "controller", "servo", "grip", "S", "T", "duration", "settings",
-                       "t0", "anchor", "reach", "step_index"}
-    assert kw["q0"].dtype == np.float64 and kw["v0"].dtype == np.float64
-    np.testing.assert_array_equal(kw["q0"], [0.0, 0.0, 2.0, 0.0, -2.0, 1.0, 1.0, -2.0, 0.0])
-    np.testing.assert_array_equal(kw["v0"], np.zeros(9))
-    assert kw["trajectory"] is traj and kw["controller"] is law and kw["servo"] is servo and kw["grip"] is grip
-    c, s = math.cos(0.3), math.sin(0.3)
-    np.testing.assert_allclose(kw["S"], [[-s, c, 0.0]], rtol=0, atol=1e-15)
-    np.testing.assert_allclose(kw["T"], [[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]], rtol=0, atol=1e-15)
-    assert kw["duration"] == 0.75 and kw["settings"] is settings and kw["t0"] == 1.5
-    assert kw["anchor"] is anchor and kw["reach"] is reach and kw["step_index"] == 4
-
-
-@needs_fast
-def test_default_engine_is_fast(fake_fast):
-    """Without ``engine`` a supported phase goes to the compiled loop."""
-    chain, data = chain_for("a")
-    res = simulate_phase(chain, q0=Q0, v0=np.zeros(9), trajectory=arc_path(dyn.tip_pose(chain, data, Q0)),
-                         controller=NoReactionless(K=[K, K, K]), servo=ComputedTorqueServo(), grip=RigidGrip(),
-                         axis="tangential", tangent_angle=0.0, duration=0.01)
-    assert res is fake_fast["sentinel"] and len(fake_fast["calls"]) == 1
-
-
-@needs_fast
-def test_reference_engine_and_unsupported_phases_do_not_use_the_compiled_loop(fake_fast):
-    """engine="reference", a ``stop`` callable, a Python path or a Python law run the reference loop."""
-    chain, data = chain_for("a")
-    arc = arc_path(dyn.tip_pose(chain, data, Q0))
-    law = TaskPriorityRNS(K=[K, K, K])
-    common = dict(q0=Q0, v0=np.zeros(9), servo=ComputedTorqueServo(), grip=RigidGrip(), axis="normal",
-                  tangent_angle=0.0, duration=0.005)
-    res = simulate_phase(chain, trajectory=arc, controller=law, engine="reference", **common)
-    assert isinstance(res, simulation.PhaseResult) and len(res.series) == 6
-    res = simulate_phase(chain, trajectory=arc, controller=law, engine="fast", stop=lambda t, x: t > 0.0021, **common)
-    assert res.reached is True and len(res.series) == 4
-    res = simulate_phase(chain, trajectory=LinearTipPath(dyn.tip_pose(chain, data, Q0), STRIDE, RAMP), controller=law,
-                         engine="fast", **common)
-    assert res.outcome is Outcome.COMPLETED and len(res.series) == 6
-    res = simulate_phase(chain, trajectory=arc, controller=ScriptedLaw(), engine="fast", **common)
-    assert res.outcome is Outcome.COMPLETED and len(res.series) == 6
-    assert fake_fast["calls"] == []
-
-
 # ---------------------------------------------------------------------------- refused settings and phases
 
 
@@ -1568,6 +1484,6 @@ def test_phase_refuses_a_negative_or_non_finite_time(engine, field, bad):
     q0, v0 = initial_state("a")
     kwargs = {"duration": 0.01, "t0": 0.0, field: bad}
     with pytest.raises(SimulationError, match=rf"^{field}: expected a finite time"):
-        simulate_phase(chain, q0=q0, v0=v0, trajectory=arc_path(dyn.tip_pose(chain, data, q0)),
-                       controller=TaskPriorityRNS(K=[K, K, K]), servo=ComputedTorqueServo(), grip=RigidGrip(),
-                       axis="normal", tangent_angle=0.0, engine=engine, **kwargs)
+        planar_run(chain, engine, q0=q0, v0=v0, trajectory=arc_path(dyn.tip_pose(chain, data, q0)),
+                   controller=TaskPriorityRNS(K=[K, K, K]), servo=ComputedTorqueServo(), grip=RigidGrip(),
+                   axis="normal", tangent_angle=0.0, settings=SimSettings(), **kwargs)

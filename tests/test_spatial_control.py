@@ -167,7 +167,7 @@ def test_general_loop_spring_grip_equals_the_planar_reference_loop():
     from reactionless.simulation import simulate_phase
 
     chain, kw = _swing_case()
-    ref = simulate_phase(chain, duration=1.0, engine="reference", **kw)
+    ref = simulate_phase(chain, duration=1.0, **kw)
     q0 = kw["q0"]
     phase = SpatialPhase(model=R.build_rooted(tree_from_planar(chain.robot), "a"), tip="b",
                          trajectory=PlanarSwing(kw["trajectory"]), controller=kw["controller"], servo=kw["servo"],

@@ -8,7 +8,9 @@ the held plant's ABA, the desired pose and twist (``plan.swing``), the law
 an outcome the C++ detects and Python words, the same as the Python loop's. The
 same for the spring-damper grip (eq. 24: the spring plant's ABA and RK4 step, the
 servo's eq. 2 with the spring's force, whole runs of both laws) and for a planar
-robot (the air-floating swing, rigid and on the spring).
+robot (the air-floating swing, rigid and on the spring). Then the singularity-robust laws
+(``singular.DampedRNS``/``SingularityRobustTP``/``GradientRNS``): the law stage at healthy and near-singular
+states (the damping on), and whole runs on the dual arm and on the walk's planar robot, rigid and on the spring.
 """
 
 from __future__ import annotations
@@ -17,17 +19,20 @@ import dataclasses
 import math
 
 import numpy as np
-import pinocchio as pin
 import pytest
 
-from reactionless.bench import general_case
+from reactionless import laws
+from reactionless.bench import _swing_case, general_case
 from reactionless.control import ComputedTorqueServo, ControlInput, NoReactionless, TaskPriorityRNS, pose_error
 from reactionless.errors import ConfigError, SimulationError
 from reactionless.model import rooted as R
-from reactionless.reaction import SpringDamperGrip
+from reactionless.reaction import RigidGrip, SpringDamperGrip
 from reactionless.sim.compiled import engine_for, simulate_compiled, supports
 from reactionless.sim.phase import PoseReach, root_jacobian, selection, simulate_spatial_phase
+from reactionless.sim.planar import PlanarModels
+from reactionless.sim.planar import planar_phase as chain_phase
 from reactionless.simulation import rk4_step
+from reactionless.singular import DampedRNS
 from test_spatial_control import _dual_arm_phase
 
 pytest.importorskip("reactionless._engine")
@@ -100,12 +105,12 @@ def test_law_and_servo_stages(phase, rng):
     p_d, R_d = phase.trajectory.desired(0.4)
     e = pose_error(p_d, R_d, terms.tip.translation, terms.tip.rotation)
     xd = phase.trajectory.desired_velocity(0.4)
-    phid_d, Rr, Hpinv, u, vv, w = eng.law(terms.H_sm, terms.J_m, e, xd)
+    phid_d, Rr, Hpinv, u, vv, w, damping = eng.law(terms.H_sm, terms.J_m, e, xd)
     inp = ControlInput(terms=terms, S=S, x_d=None, xd_d=xd, phid=phid, error=e)
     out = phase.controller(inp)
     np.testing.assert_allclose(phid_d, out.phid_d, atol=1e-12 * (1 + np.abs(out.phid_d).max()))
     np.testing.assert_allclose(Rr, out.R_rns, atol=1e-12)
-    assert (u, vv, w) == pytest.approx((out.u, out.v_m, out.w), rel=1e-10)
+    assert (u, vv, w) == pytest.approx((out.u, out.v_m, out.w), rel=1e-10) and damping == 0.0
     phidd, tau = eng.servo(q, v, terms.H_sm, terms.J_m, e, xd)
     servo = ComputedTorqueServo()
     phidd_ref = servo.acceleration(inp, out, reactionless=phase.controller.reactionless)
@@ -142,11 +147,12 @@ def test_an_outcome_found_in_cpp_is_worded_as_python_words_it(phase):
 
 
 def test_unsupported_phases_are_refused_clearly(phase):
-    from reactionless.singular import DampedRNS
+    class MyDLS(DampedRNS):  # a user's own law (it may change the law): the reference loop's
+        pass
 
-    other = dataclasses.replace(phase, controller=DampedRNS(K=np.full(6, 2.0)))
+    other = dataclasses.replace(phase, controller=MyDLS(K=np.full(6, 2.0)))
     assert not supports(other)
-    with pytest.raises(ConfigError, match="paper' and 'no-rns'"):
+    with pytest.raises(ConfigError, match="built-in laws"):
         simulate_compiled(other)
 
 
@@ -156,7 +162,8 @@ SERIES = ("phi", "phid", "tau", "phid_d", "x_s", "xd_s", "reaction", "reaction_s
           "reaction_axis", "tip_position", "tip_rotation", "desired_position", "desired_rotation", "u", "v_m", "w")
 
 
-def _assert_same_run(a, b, samples):
+def _assert_same_run(a, b, samples, noise=0.0):
+    """Every series to rtol 1e-9, atol 1e-12 (1 + max|x|) + ``noise`` max|x| (a law's own noise floor)."""
     assert a.outcome == b.outcome and a.reason == b.reason and len(a.series) == len(b.series) == samples
     assert b.t_end == a.t_end and b.reached == a.reached and b.info.keys() == a.info.keys()
     if a.info["min_grip_margin"] is None:
@@ -165,7 +172,8 @@ def _assert_same_run(a, b, samples):
         assert b.info["min_grip_margin"] == pytest.approx(a.info["min_grip_margin"], rel=1e-9, abs=1e-12)
     for name in SERIES:
         x, y = getattr(a.series, name), getattr(b.series, name)
-        np.testing.assert_allclose(y, x, rtol=1e-9, atol=1e-12 * (1 + np.abs(x).max()), err_msg=name)
+        scale = np.abs(x).max() if x.size else 0.0
+        np.testing.assert_allclose(y, x, rtol=1e-9, atol=1e-12 * (1 + scale) + noise * scale, err_msg=name)
 
 
 @pytest.fixture(scope="module", params=["paper", "no-rns"])
@@ -342,3 +350,128 @@ def test_a_grip_limit_detaches_both_loops_at_the_same_sample(grip):
     _assert_same_run(a, b, len(a.series))
     assert len(a.series) == int(np.flatnonzero(np.abs(force[:, 2]) > limit)[0]) + 1
     assert a.info["min_grip_margin"] < 0
+
+
+# --------------------------------------------------------------------------- the singularity-robust laws
+ROBUST = ("dls", "sr-tp", "w-gradient")
+
+
+@pytest.fixture(scope="module")
+def dual_phase():
+    """The dual arm's 1 s swing (its law replaced by each test)."""
+    return _dual_arm_phase(DampedRNS(K=np.full(6, 2.0)), duration=1.0)[0]
+
+
+def test_every_built_in_law_runs_on_the_general_engine(dual_phase):
+    phase = dual_phase
+    for name, law in laws.LAWS.items():
+        controller = law.cls(K=np.full(6, 2.0))
+        assert laws.runs_compiled(controller), name
+        assert supports(dataclasses.replace(phase, controller=controller)), name
+
+
+def _law_input(phase, q, t):
+    """The Python loop's ControlInput at q = [x_s, phi] (zero rates), with its ``evaluate`` at perturbed joints."""
+    rm = phase.model
+    nx, rows = rm.nx, list(phase.rows)
+    data, data_eval = rm.create_data(), rm.create_data()
+    S = selection(rm, phase.axis, phase.surface, root_jacobian(rm, data, np.concatenate([phase.x_s, np.zeros(rm.n)])))
+    terms = R.compute_terms(rm, data, q, np.zeros(rm.nv), phase.tip)
+    J_m = terms.J_m if rm.planar else terms.J_m[rows]
+
+    def evaluate(dphi):
+        q_eval = q.copy()
+        q_eval[nx:] += dphi
+        t_eval = R.compute_terms(rm, data_eval, q_eval, np.zeros(rm.nv), phase.tip)
+        return t_eval.H_sm, (t_eval.J_m if rm.planar else t_eval.J_m[rows])
+
+    p_d, R_d = phase.trajectory.desired(t)
+    e = pose_error(p_d, R_d, terms.tip.translation, terms.tip.rotation)[rows]
+    xd = np.asarray(phase.trajectory.desired_velocity(t))[rows]
+    return ControlInput(terms=dataclasses.replace(terms, J_m=J_m), S=S, x_d=None, xd_d=xd, phid=np.zeros(rm.n), t=t,
+                        evaluate=evaluate, error=e)
+
+
+def _stage_states(phase, planar_phase, rng):
+    """(phase, q): the dual arm near its start, held and with the root off x_s (w-gradient's evaluate keeps q's
+    root); the air-floating robot near the algorithmic singularity of joint 3 at phi0 + 35 deg (s_min(J~) ~ 5e-4)
+    and near the stretched posture (kinematic: J_m, J~ both singular)."""
+    n = phase.model.n
+    states = [(phase, np.concatenate([phase.x_s, np.asarray(phase.phi0) + rng.uniform(-0.2, 0.2, n)])),
+              (phase, np.concatenate([phase.x_s + rng.uniform(-1e-3, 1e-3, 6),
+                                      np.asarray(phase.phi0) + rng.uniform(-0.2, 0.2, n)]))]
+    air = planar_phase
+    states.append((air, np.concatenate([air.x_s, air.phi0 + np.radians([0.0, 0.0, 34.0, 0.0])])))
+    states.append((air, np.concatenate([air.x_s, np.radians([1.0, 0.5, 0.0, -0.5])])))
+    return states
+
+
+@pytest.mark.parametrize("name", ROBUST)
+def test_robust_law_stage_equals_the_python_law(name, dual_phase, planar_phase, rng):
+    """The C++ law stage = the Python law (phid_d, R_rns, Hhat^+, u, v_m, w, the damping), healthy and damped."""
+    dampings, extras = [], []
+    for ph, q in _stage_states(dual_phase, planar_phase, rng):
+        law = laws.get(name).cls(K=ph.controller.K)  # the defaults: sigma0 = lambda_max = 0.02
+        eng = engine_for(dataclasses.replace(ph, controller=law))
+        inp = _law_input(ph, q, 0.4)
+        out = law(inp)
+        phid_d, Rr, Hpinv, u, v, w, damping = eng.law(inp.terms.H_sm, inp.terms.J_m, inp.error, inp.xd_d, q)
+        scale = np.abs(out.phid_d).max()
+        np.testing.assert_allclose(phid_d, out.phid_d, rtol=0, atol=1e-9 * scale)
+        np.testing.assert_allclose(Rr, out.R_rns, atol=1e-12)
+        np.testing.assert_allclose(Hpinv, out.Hhat_pinv, atol=1e-12 * (1 + np.abs(out.Hhat_pinv).max()))
+        assert (u, v, w) == pytest.approx((out.u, out.v_m, out.w), rel=1e-9)
+        assert damping == pytest.approx(out.info["damping"], rel=1e-9, abs=1e-15)
+        dampings.append(damping)
+        extras.append(np.abs(out.phid_d - DampedRNS(K=law.K)(inp).phid_d).max() / scale)
+    assert dampings[0] == 0.0 and max(dampings) > 0.01  # healthy on the dual arm; damped near the singularities
+    if name == "w-gradient":
+        assert extras[0] > 1e-4 and extras[1] > 1e-4  # the dual arm's spare joints do move (5 of them)
+        with pytest.raises(ValueError, match="needs the state q"):
+            eng.law(inp.terms.H_sm, inp.terms.J_m, inp.error, inp.xd_d)
+
+
+#: the robust laws' settings in the whole runs: sigma0 above the smallest singular values of J~ and J_m along
+#: both swings (~0.04-0.08), so that every law damps all the way
+DAMPED = {"sigma0": 0.1, "lambda_max": 0.05}
+
+
+def _robust_phase(name, robot, grip):
+    """A 1 s swing under law ``name``: the dual arm's, or the planar walk's first swing (planar-6dof rooted at its
+    supporting gripper as the walk roots it), the gripper held or on the spring, pulled off its anchor and moving."""
+    if robot == "dual-arm":
+        phase = _dual_arm_phase(laws.get(name).cls(K=np.full(6, 2.0), **DAMPED), duration=1.0)[0]
+        if grip == "spring":
+            phase = dataclasses.replace(phase, grip=SpringDamperGrip(),
+                                        anchor=phase.x_s + np.r_[1e-4, -1e-4, 2e-4, 0.0, 1e-4, 1e-4],
+                                        xd_s0=np.r_[0.0, 1e-3, 0.0, 1e-3, 0.0, 0.0])
+        return phase
+    chain, kw = _swing_case()
+    kw = dict(kw, controller=laws.get(name).cls(K=kw["controller"].K, **DAMPED))
+    if grip == "rigid":
+        kw["grip"] = RigidGrip()
+    else:
+        kw["anchor"] = kw["q0"][:3] + np.r_[1e-4, -2e-4, 1e-3]
+        kw["v0"] = np.concatenate([[1e-4, 0.0, -1e-3], kw["v0"][3:]])
+    return chain_phase(PlanarModels(chain.robot), chain, duration=1.0, **kw)
+
+
+@pytest.mark.parametrize("grip", ["rigid", "spring"])
+@pytest.mark.parametrize("robot", ["dual-arm", "planar-6dof"])
+@pytest.mark.parametrize("name", ROBUST)
+def test_robust_law_whole_run_equals_the_python_loop(name, robot, grip):
+    phase = _robust_phase(name, robot, grip)
+    assert supports(phase)
+    # the law as it starts: damped; w-gradient adds a motion of the spare joints
+    inp = _law_input(phase, np.concatenate([phase.x_s, phase.phi0]), phase.t0)
+    out = phase.controller(inp)
+    assert out.info["damping"] > 0.01
+    if name == "w-gradient":
+        dls = DampedRNS(K=phase.controller.K, **DAMPED)(inp)
+        assert np.abs(out.phid_d - dls.phid_d).max() > 1e-4 * np.abs(out.phid_d).max()
+    a, b = simulate_spatial_phase(phase), simulate_compiled(phase)
+    # w-gradient's forward difference (h = 1e-6) divides rounding-level differences of w by h: its gradient's own
+    # noise floor (~1e-11 of w, as two Python forms of J~ also differ) reaches the series at ~1e-7 of their range
+    _assert_same_run(a, b, 1001, noise=1e-6 if name == "w-gradient" else 0.0)
+    if grip == "spring":  # the gripper floats: w-gradient's perturbed dynamics keep the floating root
+        assert np.abs(a.series.x_s - phase.x_s).max() > 1e-5

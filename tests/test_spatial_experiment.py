@@ -10,7 +10,6 @@ bad input with one line.
 from __future__ import annotations
 
 import json
-import math
 
 import numpy as np
 import pytest

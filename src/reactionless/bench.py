@@ -4,10 +4,11 @@ Measures, on this machine and in this process:
 
 * ``us_per_step``: microseconds per simulated 1 kHz step of the 6-DOF robot
   (spring-damper grip, the paper's law, normal axis, one 8 s swing on terrain
-  0) for the ``reference`` (Python) engine, the ``fast`` (compiled) engine,
-  and the ``floor``: Pinocchio's own C++ calls that one step needs
-  (computeAllTerms and the tip Jacobian once, ABA with the grip wrench four
-  times) and nothing else;
+  0, on the general core as the walks run it) for the ``reference`` (Python)
+  engine, the ``fast`` (compiled) engine, and the ``floor``: Pinocchio's own
+  C++ calls that one step needs (CRBA, the bias forces and the frame Jacobians
+  once, ABA with the grip wrench four times) and nothing else; ``--robot NAME``
+  the same for any preset (:func:`run_general_bench`);
 * ``montecarlo_s``: wall time of the 50-terrain study for both axes on the
   fast engine (a local Dask cluster, one worker per CPU).
 
@@ -32,13 +33,14 @@ from .control import ComputedTorqueServo, TaskPriorityRNS
 from .gait import WalkConfig, plan_step, place_robot, terrain_rng
 from .reaction import SpringDamperGrip
 from .robot import preset
-from .simulation import SimSettings, simulate_phase
+from .simulation import SimSettings
 from .surface import generate_terrain
 
 __all__ = ["run_bench", "run_general_bench", "general_case"]
 
 
 def _swing_case():
+    """The walk's first swing of ``planar-6dof`` on terrain 0, as the planar loop's arguments ``(chain, kwargs)``."""
     robot = preset("planar-6dof")
     cfg = WalkConfig()
     terrain = generate_terrain(cfg.terrain, terrain_rng(0, 0))
@@ -50,16 +52,6 @@ def _swing_case():
                   servo=ComputedTorqueServo(), grip=SpringDamperGrip(), axis="normal",
                   tangent_angle=float(terrain.slope_angle(q0[0])), settings=SimSettings())
     return chain, kwargs
-
-
-def _time_engine(chain, kwargs, engine: str, duration: float, repeats: int) -> list[float]:
-    with single_threaded():
-        out = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            res = simulate_phase(chain, duration=duration, engine=engine, **kwargs)
-            out.append((time.perf_counter() - t0) / len(res.series) * 1e6)
-        return out
 
 
 def machine() -> dict[str, Any]:
@@ -101,20 +93,25 @@ def general_case(name: str):
 
 def run_general_bench(name: str, *, repeats: int = 5, log=print) -> dict[str, Any]:
     """``us_per_step`` {reference, fast, floor} of preset ``name`` on the general core's engines."""
+    return _time_phase(name, general_case(name), repeats=repeats, log=log)
+
+
+def _time_phase(name: str, phase, *, repeats: int, log) -> dict[str, Any]:
+    """The engines' cost per step on ``phase``: the Python loop on its first second, the compiled loop on all of it,
+    and the floor (the Pinocchio calls of one compiled step), each the median of ``repeats``."""
     import dataclasses
 
     from .sim.compiled import engine_for, simulate_compiled
     from .sim.phase import simulate_spatial_phase
 
-    phase = general_case(name)
     short = dataclasses.replace(phase, duration=1.0)
     with single_threaded():
-        ref, fst, floor = [], [], []
+        ref, fst = [], []
         for _ in range(repeats):
             t0 = time.perf_counter()
             res = simulate_spatial_phase(short)
             ref.append((time.perf_counter() - t0) / len(res.series) * 1e6)
-        log(f"{name} reference: {statistics.median(ref):.1f} us/step (median of {repeats} x 1000 steps)")
+        log(f"{name} reference: {statistics.median(ref):.1f} us/step (median of {repeats} x {len(res.series)} steps)")
         for _ in range(repeats):
             t0 = time.perf_counter()
             res = simulate_compiled(phase)
@@ -138,46 +135,16 @@ def run_bench(*, repeats: int = 5, runs: int = 50, studies: bool = True, workers
               log=print, robot: str | None = None) -> dict[str, Any]:
     """Run the benchmark; returns the JSON-ready result.
 
-    ``robot`` None or ``planar-6dof``: the planar engines on the walk's swing (and the
-    studies); any other preset: :func:`run_general_bench`.
+    ``robot`` None or ``planar-6dof``: the engines on the walk's first swing (and
+    the studies); any other preset: :func:`run_general_bench`.
     """
-    from . import fast
+    from .sim.planar import PlanarModels, planar_phase
 
-    fast.require()
     if robot not in (None, "planar-6dof"):
         return run_general_bench(robot, repeats=repeats, log=log)
     chain, kwargs = _swing_case()
-    ref = _time_engine(chain, kwargs, "reference", 1.0, repeats)
-    log(f"reference: {statistics.median(ref):.1f} us/step (median of {repeats} x 1000 steps)")
-    fst = _time_engine(chain, kwargs, "fast", 8.0, repeats)
-    log(f"fast:      {statistics.median(fst):.2f} us/step (median of {repeats} x 8000 steps)")
-    floor = [fast.floor_us(chain, kwargs["q0"], kwargs["v0"], 20000) for _ in range(repeats)]
-    log(f"floor:     {statistics.median(floor):.2f} us/step (Pinocchio calls only)")
-    # the same swing through the general core (what the walks run on): its compiled loop and its floor
-    from .sim.compiled import engine_for, simulate_compiled
-    from .sim.planar import PlanarModels, planar_phase
-
     phase = planar_phase(PlanarModels(chain.robot), chain, duration=8.0, **kwargs)
-    gen = []
-    with single_threaded():
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            res = simulate_compiled(phase)
-            gen.append((time.perf_counter() - t0) / len(res.series) * 1e6)
-        gen_floor = [engine_for(phase).floor_us(20000) for _ in range(repeats)]
-    log(f"general fast:  {statistics.median(gen):.2f} us/step; its floor {statistics.median(gen_floor):.2f} us/step")
-    result: dict[str, Any] = {
-        "us_per_step": {"reference": statistics.median(ref), "fast": statistics.median(fst),
-                        "floor": statistics.median(floor), "general_fast": statistics.median(gen),
-                        "general_floor": statistics.median(gen_floor)},
-        "samples_us_per_step": {"reference": ref, "fast": fst, "floor": floor, "general_fast": gen,
-                                "general_floor": gen_floor},
-        "ratios": {"reference_over_fast": statistics.median(ref) / statistics.median(fst),
-                   "fast_over_floor": statistics.median(fst) / statistics.median(floor),
-                   "general_fast_over_general_floor": statistics.median(gen) / statistics.median(gen_floor),
-                   "general_fast_over_fast": statistics.median(gen) / statistics.median(fst)},
-        "machine": machine(),
-    }
+    result = _time_phase("planar-6dof (walk swing)", phase, repeats=repeats, log=log)
     if studies:
         from .study import run_study
 

@@ -1,16 +1,16 @@
 """The engine choice, in one place: which loop runs a phase.
 
-Two engines run every phase: ``reference``, the Python loop (the readable
-specification and the test oracle: :func:`reactionless.simulation.simulate_phase`
-for the planar chain, :func:`reactionless.sim.phase.simulate_spatial_phase` for
-the general core), and ``fast``, the compiled loop of the same phase
-(:mod:`reactionless.fast`, :mod:`reactionless.sim.compiled`). ``fast`` is the
+Two engines run every phase of the general core: ``reference``, the Python loop
+(the readable specification and the test oracle,
+:func:`reactionless.sim.phase.simulate_spatial_phase`), and ``fast``, the
+compiled loop of the same phase (:mod:`reactionless.sim.compiled`). ``fast`` is the
 default; a phase that the compiled loop does not run (a user's own law, a
 trajectory other than the swing ellipse) runs on the reference loop, with the
 same result, only slower, and the engine that ran is reported.
 
-:func:`choose` is the rule; :func:`reactionless.simulation.simulate_phase` (planar
-chain) and :func:`reactionless.sim.simulate` (general core) apply it.
+:func:`choose` is the rule; :func:`reactionless.sim.simulate` applies it. (The
+planar chain's own loop, :func:`reactionless.simulation.simulate_phase`, is a
+third, independent reference of the planar robots, used by the tests.)
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 Every place that needs a law by name reads it here: the CLI's ``--controller``
 choices, the configuration's check, the robust-laws comparison's rows, and the
-compiled engines' choice (:func:`planar_code`, :func:`runs_on_general_engine`).
+compiled engine's choice (:func:`code`, :func:`runs_compiled`).
 A user's own law is any :class:`reactionless.control.Controller`; it runs on
 the reference loops (the compiled engines take exact built-in types only,
 since a subclass may change the law).
@@ -19,7 +19,7 @@ from . import singular
 from .control import Controller, NoReactionless, TaskPriorityRNS
 from .errors import ConfigError
 
-__all__ = ["Law", "LAWS", "NAMES", "get", "make", "law_of", "planar_code", "runs_on_general_engine"]
+__all__ = ["Law", "LAWS", "NAMES", "get", "make", "law_of", "code", "runs_compiled"]
 
 
 @dataclass(frozen=True)
@@ -33,18 +33,16 @@ class Law:
     settings : tuple of str
         The law's own settings beyond ``K`` and ``feedforward`` (passed by
         :func:`make` when given; the class's defaults otherwise).
-    planar_code : int
-        The law's number in the planar compiled engine (``cpp/engine.cpp``).
-    general : bool
-        The general compiled engine (``cpp/spatial.cpp``) runs it.
+    code : int
+        The law's number in the compiled engine (``cpp/spatial.cpp``'s ``Law``), which runs
+        every built-in law.
     summary : str
         One line for help texts.
     """
 
     cls: type
     settings: tuple[str, ...]
-    planar_code: int
-    general: bool
+    code: int
     summary: str
 
     @property
@@ -54,12 +52,12 @@ class Law:
 
 #: The built-in laws, in the order of the robust-laws comparison's rows.
 LAWS: dict[str, Law] = {law.name: law for law in (
-    Law(TaskPriorityRNS, (), 0, True, "the paper's eq. 13: reaction null-space, then the tip task"),
-    Law(singular.DampedRNS, ("sigma0", "lambda_max"), 2, False, "eq. 13 with a variable-damping inverse of J~_m"),
-    Law(singular.SingularityRobustTP, ("sigma0", "lambda_max"), 3, False,
+    Law(TaskPriorityRNS, (), 0, "the paper's eq. 13: reaction null-space, then the tip task"),
+    Law(singular.DampedRNS, ("sigma0", "lambda_max"), 2, "eq. 13 with a variable-damping inverse of J~_m"),
+    Law(singular.SingularityRobustTP, ("sigma0", "lambda_max"), 3,
         "singularity-robust task priority (Chiaverini 1997)"),
-    Law(singular.GradientRNS, ("sigma0", "lambda_max", "k_w"), 4, False, "dls plus a climb of w's gradient"),
-    Law(NoReactionless, (), 1, True, "the baseline: the tip task alone, no reactionless constraint"),
+    Law(singular.GradientRNS, ("sigma0", "lambda_max", "k_w"), 4, "dls plus a climb of w's gradient"),
+    Law(NoReactionless, (), 1, "the baseline: the tip task alone, no reactionless constraint"),
 )}
 
 #: The laws' names (the CLI's ``--controller`` choices).
@@ -91,13 +89,12 @@ def law_of(controller) -> Law | None:
     return law if law is not None and type(controller) is law.cls else None
 
 
-def planar_code(controller) -> int | None:
-    """The planar compiled engine's code for ``controller``, or None if it runs only on the reference loop."""
+def code(controller) -> int | None:
+    """The compiled engine's code for ``controller``; None: a user's own law (the reference loop runs it)."""
     law = law_of(controller)
-    return None if law is None else law.planar_code
+    return None if law is None else law.code
 
 
-def runs_on_general_engine(controller) -> bool:
-    """Whether the general compiled engine runs ``controller``."""
-    law = law_of(controller)
-    return law is not None and law.general
+def runs_compiled(controller) -> bool:
+    """Whether the compiled engine runs ``controller`` (every built-in law, exactly; not a subclass)."""
+    return law_of(controller) is not None

@@ -1,8 +1,8 @@
 """The records of a run: how it ended (:class:`Outcome`), its samples, its result.
 
 One module for them, so that the loops (:mod:`reactionless.simulation`,
-:mod:`reactionless.sim.phase`) and the compiled engines
-(:mod:`reactionless.fast`, :mod:`reactionless.sim.compiled`) share the records
+:mod:`reactionless.sim.phase`) and the compiled engine
+(:mod:`reactionless.sim.compiled`) share the records
 without importing each other. Planar runs log :class:`TimeSeries` (one row per
 sample, the planar chain's coordinates); runs on the general core log
 :class:`SpatialSeries` (canonical joint order, 3-D quantities).

@@ -26,7 +26,6 @@ from typing import Callable
 import numpy as np
 
 from . import dynamics as dyn
-from . import engines, fast
 from ._threads import single_threaded
 from .checks import is_number
 from .control import ComputedTorqueServo, ControlInput, Controller, selection_matrix, surface_rotation, tip_error
@@ -36,7 +35,7 @@ from .reaction import GripLimits, RigidGrip, SpringDamperGrip
 from .records import Outcome, PhaseResult, TimeSeries
 
 __all__ = ["Outcome", "SimSettings", "Reach", "TimeSeries", "PhaseResult", "simulate_phase", "rk4_step", "rate_verdict",
-           "posture_verdict", "nonfinite_verdict"]
+           "posture_verdict", "nonfinite_verdict", "check_phase_times"]
 
 
 @dataclass(frozen=True)
@@ -205,6 +204,17 @@ def posture_verdict(t: float, w: float, phi: np.ndarray, limits: np.ndarray | No
     return None
 
 
+def check_phase_times(duration, t0) -> None:
+    """A phase's ``duration`` (finite, >= 0) and start time ``t0`` (finite), or a :class:`SimulationError` naming it.
+
+    The one check of both loops (this one and :mod:`reactionless.sim.phase`).
+    """
+    if not (is_number(duration) and math.isfinite(duration) and duration >= 0):
+        raise SimulationError(f"duration: expected a finite time >= 0 s, got {duration!r}")
+    if not (is_number(t0) and math.isfinite(t0)):
+        raise SimulationError(f"t0: expected a finite time [s], got {t0!r}")
+
+
 def simulate_phase(
     chain: ChainModel,
     *,
@@ -223,9 +233,13 @@ def simulate_phase(
     stop: Callable[[float, np.ndarray], bool] | None = None,
     reach: Reach | None = None,
     step_index: int = 0,
-    engine: str = "fast",
 ) -> PhaseResult:
-    """Simulate one swing of the idling arm.
+    """Simulate one swing of the idling arm on the planar chain (the planar robots' own loop).
+
+    The planar scenarios run on the general core (:mod:`reactionless.sim.planar`,
+    :func:`reactionless.sim.planar.simulate_planar`, on either engine); this loop
+    is its independent reference: the planar chain's own dynamics
+    (:mod:`reactionless.dynamics`, checked against MuJoCo), in its own coordinates.
 
     Parameters
     ----------
@@ -250,14 +264,9 @@ def simulate_phase(
         Grip point pose for the spring (default ``q0[:3]``).
     stop : callable, optional
         ``stop(t, x_h) -> bool``, checked at every sample; True ends the
-        phase as completed with ``reached=True`` (reference engine only).
+        phase as completed with ``reached=True``.
     reach : Reach, optional
-        The same, declared (both engines).
-    engine : {"fast", "reference"}
-        ``fast`` (default) runs the compiled loop of :mod:`reactionless.fast`
-        when it supports the phase (a built-in controller, a swing ellipse, no
-        ``stop`` callable) and this reference loop otherwise; ``reference``
-        always runs this loop.
+        The same, declared (the general core's engines take it too).
 
     Returns
     -------
@@ -270,19 +279,9 @@ def simulate_phase(
             raise SimulationError(f"initial state: expected q0 and v0 of size {chain.nv}")
         if not (np.all(np.isfinite(q0)) and np.all(np.isfinite(v0))):
             raise SimulationError("initial state: not finite")
-        if not (is_number(duration) and math.isfinite(duration) and duration >= 0):
-            raise SimulationError(f"duration: expected a finite time >= 0 s, got {duration!r}")
-        if not (is_number(t0) and math.isfinite(t0)):
-            raise SimulationError(f"t0: expected a finite time [s], got {t0!r}")
+        check_phase_times(duration, t0)
         if isinstance(grip, RigidGrip) and np.any(v0[:NX] != 0.0):
             raise SimulationError("initial state: a rigidly held gripper cannot move (v0[:3] must be 0)")
-        if engines.check(engine) == "fast":
-            fast.require()
-        if engines.choose(engine, fast.supports(controller, trajectory, stop)) == "fast":
-            return fast.simulate_phase_fast(
-                chain, q0=q0, v0=v0, trajectory=trajectory, controller=controller, servo=servo, grip=grip,
-                S=selection_matrix(axis, tangent_angle), T=surface_rotation(tangent_angle), duration=duration,
-                settings=settings, t0=t0, anchor=anchor, reach=reach, step_index=step_index)
         if reach is not None:
             if stop is not None:
                 raise ConfigError("simulate_phase: give stop or reach, not both")

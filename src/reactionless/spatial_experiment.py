@@ -18,9 +18,9 @@ components. It is the air-floating experiment's protocol on any robot tree:
 (4 cm forward, 2 cm sideways, turned 20 deg: a short step on the ground), the
 axis ``force`` (the three force components; ``--axis`` changes it) and K on
 the rotation rows. ``simulation.engine = "fast"`` (the default) runs the
-compiled general loop (:mod:`reactionless.sim.compiled`) for the laws it has
-(``paper``, ``no-rns``) and the Python loop (:mod:`reactionless.sim.phase`)
-otherwise; the summary says which.
+compiled loop (:mod:`reactionless.sim.compiled`) for every built-in law, and
+the Python loop (:mod:`reactionless.sim.phase`) for a user's own; the summary
+says which.
 """
 
 from __future__ import annotations

@@ -10,10 +10,13 @@ the samples and a code, and :func:`simulate_compiled` words the outcome with the
 Python loop's own checks (:func:`~reactionless.simulation.rate_verdict`,
 :func:`~reactionless.simulation.posture_verdict`).
 
-Supported: the laws ``paper`` and ``no-rns`` (others run in Python), a swing
-of :class:`reactionless.plan.swing.SpatialSwing`, the gripper held rigidly or on
-the spring-damper of eq. 24 (:class:`~reactionless.reaction.SpringDamperGrip`),
-no grip limit, no reach target (:class:`~reactionless.sim.phase.PoseReach`); spatial and planar robots alike.
+Supported: every built-in law of :mod:`reactionless.laws` (``paper``, ``no-rns``
+and the singularity-robust ``dls``, ``sr-tp``, ``w-gradient`` of
+:mod:`reactionless.singular`, chosen by the registry's code; a user's own law runs
+in Python), a swing of :class:`reactionless.plan.swing.SpatialSwing`, the gripper
+held rigidly or on the spring-damper of eq. 24
+(:class:`~reactionless.reaction.SpringDamperGrip`), grip limits (planar robots) and a
+reach target (:class:`~reactionless.sim.phase.PoseReach`); spatial and planar robots alike.
 """
 
 from __future__ import annotations
@@ -74,10 +77,11 @@ def model_spec(model: pin.Model, frames: list[int]):
 
 
 def supports(phase: SpatialPhase) -> bool:
-    """True if the compiled engine runs ``phase``: a law it has (:func:`reactionless.laws.runs_on_general_engine`),
-    a :class:`SpatialSwing`, a grip it has (rigid or the spring-damper); grip limits (planar robots, as the Python
-    loop) and a :class:`~reactionless.sim.phase.PoseReach` target are checked in C++ too."""
-    return (laws.runs_on_general_engine(phase.controller) and isinstance(phase.trajectory, SpatialSwing)
+    """True if the compiled engine runs ``phase``: a law it has (:func:`reactionless.laws.runs_compiled`:
+    every built-in law, not a user's own), a :class:`SpatialSwing`, a grip it has (rigid or the spring-damper);
+    grip limits (planar robots, as the Python loop) and a :class:`~reactionless.sim.phase.PoseReach` target are
+    checked in C++ too."""
+    return (laws.runs_compiled(phase.controller) and isinstance(phase.trajectory, SpatialSwing)
             and isinstance(phase.grip, (RigidGrip, SpringDamperGrip)))
 
 
@@ -119,7 +123,11 @@ def engine_for(phase: SpatialPhase):
     spec.origin, spec.basis, spec.R0 = sw.origin, sw.basis, sw.R0
     spec.rotvec = pin.log3(sw.R0.T @ sw.R1)
     law = phase.controller
+    spec.law = laws.code(law)
     spec.reactionless, spec.feedforward, spec.K = bool(law.reactionless), bool(law.feedforward), law.K
+    for name in ("sigma0", "lambda_max", "k_w", "h", "max_rate"):  # the robust laws' own settings
+        if hasattr(law, name):
+            setattr(spec, name, float(getattr(law, name)))
     spec.kv, spec.km, spec.project = float(phase.servo.kv), float(phase.servo.km), bool(phase.servo.project)
     st = phase.settings
     spec.dt, spec.t0, spec.max_joint_rate, spec.min_w = st.dt, float(phase.t0), st.max_joint_rate, st.min_w
@@ -141,8 +149,8 @@ def engine_for(phase: SpatialPhase):
 def simulate_compiled(phase: SpatialPhase) -> SpatialResult:
     """Run ``phase`` on the compiled engine; the same result as :func:`reactionless.sim.phase.simulate_spatial_phase`."""
     if not supports(phase):
-        raise ConfigError("engine 'fast': the compiled engine runs the laws 'paper' and 'no-rns' on a spatial swing, "
-                          "the gripper held rigidly or on the spring-damper")
+        raise ConfigError("engine 'fast': the compiled engine runs the built-in laws (not a user's own) on a "
+                          "spatial swing, the gripper held rigidly or on the spring-damper")
     out = engine_for(phase).run()
     N = out.samples
     # the engine's arrays, as they are (N rows each): views that keep `out` alive, no copies

@@ -42,7 +42,7 @@ from ..errors import ConfigError, SimulationError
 from ..model import rooted as R
 from ..reaction import RigidGrip, SpringDamperGrip
 from ..records import Outcome, SpatialResult, SpatialSeries
-from ..simulation import SimSettings, nonfinite_verdict, posture_verdict, rate_verdict, rk4_step
+from ..simulation import SimSettings, check_phase_times, nonfinite_verdict, posture_verdict, rate_verdict, rk4_step
 
 __all__ = ["selection", "root_jacobian", "welded_model", "initial_state", "spring_gains", "SpatialPhase", "PoseReach", "SpatialSeries", "SpatialResult", "simulate_spatial_phase", "TASKS", "PlanarSwing",
            "planar_surface"]
@@ -222,7 +222,8 @@ def initial_state(phase: SpatialPhase) -> tuple[np.ndarray, np.ndarray, np.ndarr
     """``(x_s, xd_s, anchor, phi, phid)`` of ``phase``, checked: the one gate of both loops.
 
     Refuses, with the field's name, a model not rooted at a gripping gripper,
-    an unknown tip or task, a grip model other than the two, initial arrays of
+    an unknown tip or task, a grip model other than the two, a negative or
+    non-finite duration or start time, initial arrays of
     the wrong size or not finite, a rigidly held gripper that moves, and grip
     limits on a spatial robot (not checked in space yet).
     """
@@ -235,6 +236,7 @@ def initial_state(phase: SpatialPhase) -> tuple[np.ndarray, np.ndarray, np.ndarr
         raise ConfigError(f"task: expected 'pose' or 'position', got {phase.task!r}")
     if not isinstance(phase.grip, (RigidGrip, SpringDamperGrip)):
         raise ConfigError(f"grip: expected RigidGrip or SpringDamperGrip, got {type(phase.grip).__name__}")
+    check_phase_times(phase.duration, phase.t0)
     n, nx = model.n, model.nx
     x_s = np.asarray(phase.x_s, dtype=float)
     xd_s = np.zeros(nx) if phase.xd_s0 is None else np.asarray(phase.xd_s0, dtype=float)

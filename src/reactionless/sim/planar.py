@@ -31,7 +31,9 @@ from ..dynamics import NX
 from ..model import rooted as R
 from ..model.tree import tree_from_planar
 from ..plan.swing import SpatialSwing
+from ..errors import ConfigError
 from ..records import PhaseResult, SpatialResult, TimeSeries
+from ..trajectory import SwingTrajectory
 from .. import engines
 from . import simulate
 from .phase import PoseReach, SpatialPhase, planar_surface
@@ -64,6 +66,9 @@ def _joints_to_chain(chain: dyn.ChainModel, x: np.ndarray) -> np.ndarray:
 
 def planar_swing(trajectory) -> SpatialSwing:
     """A planar :class:`~reactionless.trajectory.SwingTrajectory` as a swing in space (the plane z = 0)."""
+    if not isinstance(trajectory, SwingTrajectory):
+        raise ConfigError(f"trajectory: the general core takes a swing ellipse (SwingTrajectory), got "
+                          f"{type(trajectory).__name__}")
     return SpatialSwing(planar=trajectory, origin=np.zeros(3), basis=np.eye(3),
                         R0=pin.utils.rotate("z", trajectory.gamma0), R1=pin.utils.rotate("z", trajectory.gamma_f))
 
@@ -140,6 +145,7 @@ def simulate_planar(models: PlanarModels, chain: dyn.ChainModel, *, engine: str 
     the run is :func:`reactionless.sim.simulate` on ``engine``, its record
     mapped back by :func:`planar_result`.
     """
+    engines.check(engine)  # a bad name is refused before anything is built
     general, used = simulate(planar_phase(models, chain, **phase), engine)
     return planar_result(general, chain, phase["trajectory"], step_index=step_index, q0=phase["q0"],
                          v0=phase["v0"]), used
