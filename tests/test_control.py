@@ -36,8 +36,10 @@ from reactionless.control import (
     TaskPriorityRNS,
     axis_rows,
     manipulability,
+    pinv_and_w,
     reaction_null_space,
     selection_matrix,
+    sqrt_det_gram,
     surface_rotation,
     tip_error,
 )
@@ -576,3 +578,61 @@ def test_the_registry_is_the_one_source_of_law_names():
         ControlConfig(controller="pid")
     with pytest.raises(ConfigError, match="unknown controller"):
         laws.get(["paper"])
+
+
+# ---------------------------------------------------------------------------- edge cases with worked numbers
+
+
+def test_pinv_drops_the_rounding_level_singular_value_of_a_rank_one_matrix():
+    """A rank-one ``J = s a b^T`` (its second singular value is rounding, ~1e-16 s) has ``J^+ = b a^T / (s |a|^2 |b|^2)``.
+
+    At s = 1e3 the rounding singular value is ~1e-13: above ``rcond / s_max`` but below
+    ``rcond * s_max`` (1e-12), so only the documented relative cut-off drops it; kept, it would
+    add ~1e13 to the inverse. ``w`` is the product of the singular values: rounding, ~0.
+    """
+    a, b = np.array([0.3, -1.1, 0.7]), np.array([0.9, 0.2, -0.4, 1.3])
+    for s in (1.0, 1e3):
+        J = s * np.outer(a, b)
+        sv = np.linalg.svd(J, compute_uv=False)
+        assert 0.0 < sv[1] < 1e-15 * sv[0] * 10  # the rounding-level value the cut-off must drop
+        J_plus, w = pinv_and_w(J, rcond=1e-12)
+        np.testing.assert_allclose(J_plus, np.outer(b, a) / (s * (a @ a) * (b @ b)), rtol=1e-10, atol=0)
+        assert abs(w) < 1e-12 * s * s
+
+
+def test_pinv_keeps_only_values_strictly_above_the_cut_off():
+    """``rcond = 1`` on the identity: every singular value equals the cut-off ``1 * s_max`` and is dropped."""
+    J_plus, w = pinv_and_w(np.eye(3), rcond=1.0)
+    np.testing.assert_array_equal(J_plus, np.zeros((3, 3)))
+    assert w == 1.0
+    J_plus, _ = pinv_and_w(np.diag([2.0, 1.0]), rcond=0.5)  # 1.0 is at the cut-off 0.5 * 2: dropped
+    np.testing.assert_array_equal(J_plus, np.diag([0.5, 0.0]))
+
+
+def test_empty_matrices_have_an_empty_inverse_and_a_unit_product():
+    """No row (no reactionless axis): ``J^+`` is n x 0, ``w`` and ``sqrt(det(A A^T))`` the empty product 1."""
+    J_plus, w = pinv_and_w(np.zeros((0, 4)))
+    assert J_plus.shape == (4, 0) and w == 1.0
+    assert sqrt_det_gram(np.zeros((0, 4))) == 1.0
+    assert sqrt_det_gram(np.array([[3.0, 4.0]])) == pytest.approx(5.0, rel=1e-15)
+
+
+def test_axis_messages_list_the_components_of_the_plane_or_of_space():
+    """An unknown axis names the components it could have used: (t, n, m) in the plane, six in space."""
+    with pytest.raises(ConfigError, match=r"or a direction \[t1, t2, n, m1, m2, mn\]\)$"):
+        axis_rows("sideways", 6)
+    with pytest.raises(ConfigError, match=r"or a direction \[t, n, m\]\)$"):
+        axis_rows("sideways", 3)
+    # in the plane a comma is not a list separator: the whole string is one (unknown) name
+    with pytest.raises(ConfigError, match=r"^axis: unknown reactionless axis 'tangential,normal' "):
+        axis_rows("tangential,normal", 3)
+    np.testing.assert_array_equal(axis_rows("t1, n", 6), [[1.0, 0, 0, 0, 0, 0], [0, 0, 1.0, 0, 0, 0]])
+
+
+def test_a_gain_of_the_wrong_size_for_the_task_is_refused_by_name():
+    """K 3x3 on a 6-row pose error: the message gives both sizes."""
+    law = TaskPriorityRNS(K=[12.0, 12.0, 12.0])
+    inp = ControlInput(terms=None, S=np.zeros((1, 6)), x_d=None, xd_d=np.zeros(6), phid=np.zeros(7), t=0.0,
+                       error=np.zeros(6))
+    with pytest.raises(ConfigError, match=r"^gains: K is 3x3 but the tip task has 6 rows$"):
+        law.task_rate(inp)
