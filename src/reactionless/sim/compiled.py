@@ -153,13 +153,17 @@ def simulate_compiled(phase: SpatialPhase) -> SpatialResult:
                           "spatial swing, the gripper held rigidly or on the spring-damper")
     out = engine_for(phase).run()
     N = out.samples
-    # the engine's arrays, as they are (N rows each): views that keep `out` alive, no copies
+    # the engine's arrays (N rows each), copied out: a view would keep the engine's output object alive, and one
+    # still held in a reference cycle at interpreter exit (matplotlib's figures are full of them) makes nanobind
+    # report a leak; the copies cost about 1 % of the run
+    c = np.array
     series = SpatialSeries(
-        t=out.t[:, 0], phi=out.phi, phid=out.phid, tau=out.tau, phid_d=out.phid_d, x_s=out.x_s, xd_s=out.xd_s,
-        reaction=out.reaction, reaction_spring=out.reaction_spring, reaction_world=out.reaction_world,
-        reaction_axis=out.reaction_axis[:, 0], tip_position=out.tip_position,
-        tip_rotation=out.tip_rotation.reshape(N, 3, 3), desired_position=out.desired_position,
-        desired_rotation=out.desired_rotation.reshape(N, 3, 3), u=out.u[:, 0], v_m=out.v_m[:, 0], w=out.w[:, 0])
+        t=c(out.t[:, 0]), phi=c(out.phi), phid=c(out.phid), tau=c(out.tau), phid_d=c(out.phid_d), x_s=c(out.x_s),
+        xd_s=c(out.xd_s), reaction=c(out.reaction), reaction_spring=c(out.reaction_spring),
+        reaction_world=c(out.reaction_world), reaction_axis=c(out.reaction_axis[:, 0]),
+        tip_position=c(out.tip_position), tip_rotation=c(out.tip_rotation).reshape(N, 3, 3),
+        desired_position=c(out.desired_position), desired_rotation=c(out.desired_rotation).reshape(N, 3, 3),
+        u=c(out.u[:, 0]), v_m=c(out.v_m[:, 0]), w=c(out.w[:, 0]))
     outcome, reason = Outcome.COMPLETED, ""
     if out.code == 1:  # the state stopped being finite before sample N
         outcome, reason = nonfinite_verdict(out.t_stop)
