@@ -84,6 +84,7 @@ def test_cli_runs_the_spatial_experiment_and_writes_figures(tmp_path):
                    "--out", str(tmp_path / "out"))
     assert proc.returncode == 0, proc.stderr
     assert "along the axis" in proc.stdout
+    assert proc.stderr == ""  # nothing at exit either (a compiled result kept alive made nanobind report a leak)
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["axis"] == "t1,t2" and summary["outcome"] == "completed"
     for png in ("motion_3d.png", "reactions.png", "manipulability.png"):
