@@ -8,11 +8,18 @@ starts with ``where``. :func:`wrap_angle` is the one angle-wrap of the package.
 
 Pinocchio accepts any inertia silently (a negative moment, one that breaks the
 triangle inequality); :func:`check_inertia` is the gate that keeps them out.
+
+:func:`read_toml_file` is the one reader of the package's TOML files (robots,
+sidecars, configurations): whatever is wrong with the file (missing,
+unreadable, not UTF-8, not TOML, nested too deeply for the parser) is one
+error naming it.
 """
 
 from __future__ import annotations
 
 import math
+import tomllib
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -26,6 +33,9 @@ __all__ = [
     "check_inertia",
     "check_rotation",
     "check_axis",
+    "check_whole",
+    "check_seed",
+    "read_toml_file",
     "wrap_angle",
 ]
 
@@ -82,16 +92,20 @@ def check_inertia(value: Any, where: str, *, error: type[Exception] = ConfigErro
     I = np.array([[check_number(x, f"{where}[{i}][{j}]", error=error) for j, x in enumerate(row)]
                   for i, row in enumerate(rows)])
     scale = float(np.max(np.abs(I)))
-    if scale == 0.0 or not np.allclose(I, I.T, rtol=0.0, atol=1e-9 * scale):
-        raise error(f"{where}: the inertia matrix must be symmetric and non-zero")
-    moments = np.linalg.eigvalsh(0.5 * (I + I.T))
-    if moments[0] <= 0.0:
-        raise error(f"{where}: the inertia matrix must be positive definite "
-                    f"(principal moments {', '.join(f'{m:.6g}' for m in moments)})")
-    if moments[0] + moments[1] < moments[2] * (1.0 - 1e-9):
-        raise error(f"{where}: the principal moments {', '.join(f'{m:.6g}' for m in moments)} "
-                    "break the triangle inequality (I1 + I2 >= I3): no rigid body has them")
-    return 0.5 * (I + I.T)
+    with np.errstate(over="ignore", invalid="ignore"):  # entries near the largest float: refused below
+        sym = 0.5 * (I + I.T)
+        if not np.all(np.isfinite(sym)):
+            raise error(f"{where}: the inertia matrix is too large to compute with (entries up to {scale:.6g})")
+        if scale == 0.0 or not np.allclose(I, I.T, rtol=0.0, atol=1e-9 * scale):
+            raise error(f"{where}: the inertia matrix must be symmetric and non-zero")
+        moments = np.linalg.eigvalsh(sym)
+        if moments[0] <= 0.0:
+            raise error(f"{where}: the inertia matrix must be positive definite "
+                        f"(principal moments {', '.join(f'{m:.6g}' for m in moments)})")
+        if moments[0] + moments[1] < moments[2] * (1.0 - 1e-9):
+            raise error(f"{where}: the principal moments {', '.join(f'{m:.6g}' for m in moments)} "
+                        "break the triangle inequality (I1 + I2 >= I3): no rigid body has them")
+    return sym
 
 
 def check_rotation(value: Any, where: str, *, error: type[Exception] = ConfigError) -> np.ndarray:
@@ -111,6 +125,38 @@ def check_axis(value: Any, where: str, *, error: type[Exception] = ConfigError) 
     if norm < 1e-12:
         raise error(f"{where}: the axis must be non-zero")
     return a / norm
+
+
+def check_whole(value: Any, where: str, *, minimum: int = 0, error: type[Exception] = ConfigError) -> int:
+    """``value`` as an ``int``: a whole number (not a bool, not a float) >= ``minimum``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise error(f"{where}: expected a whole number, got {value!r}")
+    if value < minimum:
+        raise error(f"{where}: must be a whole number >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def check_seed(value: Any, where: str = "seed", *, error: type[Exception] = ConfigError) -> int:
+    """A random seed: a whole number >= 0 (numpy's ``SeedSequence`` takes no negative one)."""
+    return check_whole(value, where, minimum=0, error=error)
+
+
+def read_toml_file(path: str | Path, *, what: str = "configuration file",
+                   error: type[Exception] = ConfigError) -> dict:
+    """The parsed TOML file ``path``; any problem reading it raises ``error`` naming the file and ``what`` it is."""
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise error(f"{path}: {what} not found") from None
+    except OSError as exc:
+        raise error(f"{path}: cannot read {what} ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: not a {what}: not UTF-8 text (byte {exc.start})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{path}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise error(f"{path}: not a {what}: arrays or tables nested too deeply to read") from None
 
 
 def wrap_angle(angle):

@@ -1,25 +1,96 @@
 """Command line: ``reactionless experiment|robot ...``.
 
-Bad input (a wrong robot or configuration file, an infeasible trajectory, a
-bad flag) prints one line naming the problem and exits with status 2; no
-traceback. A run that ends diverged is not an error of the command: it is
-reported in ``summary.json`` (exit status 0), unless ``--strict`` is given.
+No traceback, ever: every error is one line on stderr, and the exit status says which kind it was:
+
+* ``0``: done. A run that ends diverged is not an error of the command: it is
+  reported in ``summary.json`` (exit status 0), unless ``--strict`` is given.
+* ``1``: an internal error (a bug): one line naming the command and the
+  exception, with the hint to run again with ``--debug`` for the traceback.
+* ``2``: bad input: a wrong robot or configuration file, an infeasible
+  trajectory, a bad flag or value (argparse's own errors included), an output
+  folder that cannot be made, a file that cannot be read or written, an
+  unreachable ``--scheduler``. The line names the file, field or flag.
+* ``3``: a failed run under ``--strict`` (the run did not complete).
+* ``130``: interrupted (Ctrl-C).
+* ``141`` (128 + SIGPIPE, what a shell reports for a tool killed by a closed
+  pipe): stdout was closed early (``reactionless robot X | head``); nothing is
+  printed.
+
+``--debug`` (before or after the command) lets any error propagate with its traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import sys
 import time
+import warnings
 from pathlib import Path
 
+from .checks import check_seed, check_whole
 from .engines import ENGINES
 from .errors import ReactionlessError
 from .laws import NAMES as LAW_NAMES
 
+EXIT_INTERNAL = 1
 EXIT_BAD_INPUT = 2
 EXIT_RUN_FAILED = 3
+EXIT_INTERRUPTED = 130
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE
+
+DEBUG_HINT = "run again with --debug to see the traceback"
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors on one line (the usage is one ``--help`` away); still exit status 2."""
+
+    def error(self, message: str):
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {_one_line(message)} (see {self.prog} --help)\n")
+
+
+def _one_line(text: str) -> str:
+    return " ".join(part.strip() for part in str(text).splitlines() if part.strip())
+
+
+def _whole_arg(check, what: str):
+    """An argparse ``type``: a whole number that ``check`` accepts (its error: ``expected WHAT, got 'TEXT'``)."""
+
+    def parse(text: str) -> int:
+        try:
+            return check(int(text))
+        except (ValueError, ReactionlessError):
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+
+    return parse
+
+
+_seed_arg = _whole_arg(check_seed, "a whole number >= 0")
+_log_every_arg = _whole_arg(lambda n: check_whole(n, "--log-every", minimum=1), "a whole number >= 1")
+
+
+def _seconds_arg(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a number of seconds > 0, got {text!r}")
+    return value
+
+
+def _check_out_dir(path, flag: str = "--out") -> None:
+    """Refuse, before anything runs and without creating anything, an output folder that cannot be made."""
+    p = Path(path)
+    for folder in (p, *p.parents):
+        if folder.exists() or folder.is_symlink():
+            if not folder.is_dir():
+                raise ReactionlessError(f"{flag} {path}: cannot create this folder: {folder} is not a folder")
+            if not os.access(folder, os.W_OK | os.X_OK):
+                raise ReactionlessError(f"{flag} {path}: cannot create this folder: no permission to write in {folder}")
+            return
 
 
 def _is_spatial(spec: str | None) -> bool:
@@ -42,7 +113,11 @@ def _spatial_experiment(args: argparse.Namespace) -> int:
         cfg = cfg.with_control(axis=args.axis)
     t0 = time.perf_counter()
     result = run_spatial_experiment(cfg)
-    out = result.write(args.out, figures=not args.no_figures)
+    out = result.write(args.out, figures=not args.no_figures, log_every=args.log_every)
+    if not args.no_figures:
+        from .viewer import write_animation
+
+        write_animation(result, out / "animation.html")
     s = result.summary()
     pk = s["peak_reaction"]
     print(
@@ -52,7 +127,7 @@ def _spatial_experiment(args: argparse.Namespace) -> int:
         f"  peak rigid-grip reaction: force (t1, t2, n) {pk['t1']:.3e}, {pk['t2']:.3e}, {pk['n']:.3e} N; "
         f"moment {max(pk['m1'], pk['m2'], pk['mn']):.3e} N m; along the axis {s['peak_reaction_axis']:.3e}\n"
         f"  final tip error {1000 * s['final_tip_error_m']:.3f} mm, rotation error {s['final_rotation_error_deg']:.3f} deg\n"
-        f"  wrote {out}/summary.json, timeseries.parquet{'' if args.no_figures else ' and figures'}"
+        f"  wrote {out}/summary.json, timeseries.parquet{'' if args.no_figures else ', figures and animation.html'}"
     )
     if args.strict and s["outcome"] != "completed":
         return EXIT_RUN_FAILED
@@ -79,7 +154,11 @@ def _experiment(args: argparse.Namespace) -> int:
         cfg = cfg.with_engine(args.engine)
     t0 = time.perf_counter()
     result = run_experiment(cfg)
-    out = result.write(args.out, figures=not args.no_figures)
+    out = result.write(args.out, figures=not args.no_figures, log_every=args.log_every)
+    if not args.no_figures:
+        from .viewer import write_animation
+
+        write_animation(result, out / "animation.html")
     s = result.summary()
     pk = s["peak_reaction"]
     print(
@@ -88,7 +167,7 @@ def _experiment(args: argparse.Namespace) -> int:
         f"  peak rigid-grip reaction: tangential {pk['tangential']:.3e} N, normal {pk['normal']:.3e} N, "
         f"moment {pk['moment']:.3e} N m\n"
         f"  final tip error {1000 * s['final_tip_error_m']:.3f} mm, posture error {s['final_posture_error_deg']:.3f} deg\n"
-        f"  wrote {out}/summary.json, timeseries.csv{'' if args.no_figures else ' and figures'}"
+        f"  wrote {out}/summary.json, timeseries.csv{'' if args.no_figures else ', figures and animation.html'}"
     )
     if args.strict and s["outcome"] != "completed":
         return EXIT_RUN_FAILED
@@ -123,6 +202,18 @@ def _walk_config(args: argparse.Namespace, *, spatial: bool = False):
     return cfg
 
 
+WALK_PAGES = ", figures, walk.gif, animation.html and report.html"
+
+
+def _walk_pages(result, out: Path) -> None:
+    """A walk's pages beside its figures: the interactive animation, then the report (which links it)."""
+    from .report import write_walk_report
+    from .viewer import write_animation
+
+    write_animation(result, out / "animation.html")
+    write_walk_report(out)
+
+
 def _walk(args: argparse.Namespace) -> int:
     from .gait import walk
 
@@ -132,18 +223,24 @@ def _walk(args: argparse.Namespace) -> int:
         cfg = _walk_config(args, spatial=True)
         t0 = time.perf_counter()
         result = spatial_walk(cfg, seed=args.seed)
-        out = result.write(args.out, figures=not args.no_figures, animation=not args.no_figures)
+        out = result.write(args.out, figures=not args.no_figures, animation=not args.no_figures,
+                           log_every=args.log_every)
+        if not args.no_figures:
+            _walk_pages(result, out)
         rec = result.record()
         print(f"walk {rec['robot']} (axis {rec['axis']}, seed {args.seed}): {rec['outcome']}"
               f"{' (' + rec['reason'] + ')' if rec['reason'] else ''}; {rec['steps_completed']} of "
               f"{rec['steps_planned']} steps in {time.perf_counter() - t0:.1f} s wall ({rec['engine']} engine)\n"
               f"  min w {rec['min_w']:.3g}; peak reaction along the axis {rec['peak_reaction_axis']:.3g}\n"
-              f"  wrote {out}/summary.json, timeseries.parquet{'' if args.no_figures else ', figures and walk.gif'}")
+              f"  wrote {out}/summary.json, timeseries.parquet{'' if args.no_figures else WALK_PAGES}")
         return EXIT_RUN_FAILED if args.strict and rec["outcome"] != "completed" else 0
     cfg = _walk_config(args)
     t0 = time.perf_counter()
     result = walk(cfg, seed=args.seed)
-    out = result.write(args.out, figures=not args.no_figures, animation=not args.no_figures)
+    out = result.write(args.out, figures=not args.no_figures, animation=not args.no_figures,
+                       log_every=args.log_every)
+    if not args.no_figures:
+        _walk_pages(result, out)
     rec = result.record()
     print(
         f"walk (axis {rec['axis']}, seed {args.seed}): {rec['outcome']}"
@@ -151,7 +248,7 @@ def _walk(args: argparse.Namespace) -> int:
         f"{rec['steps_planned']} steps in {time.perf_counter() - t0:.1f} s wall\n"
         f"  min w {rec['min_w']:.3g}; peak spring reaction: tangential {rec['peak_spring_tangential']:.3g} N, "
         f"normal {rec['peak_spring_normal']:.3g} N\n"
-        f"  wrote {out}/summary.json, timeseries.csv{'' if args.no_figures else ', figures and walk.gif'}"
+        f"  wrote {out}/summary.json, timeseries.csv{'' if args.no_figures else WALK_PAGES}"
     )
     if args.strict and rec["outcome"] != "completed":
         return EXIT_RUN_FAILED
@@ -167,12 +264,17 @@ def _montecarlo(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 0:
         raise ReactionlessError(f"--workers: must be >= 0, got {args.workers}")
     out = Path(args.out or f"out/montecarlo-{cfg.control.axis}")
+    _check_out_dir(out)
     result = run_study(cfg, runs=args.runs, seed=args.seed, out=out, workers=args.workers,
-                       scheduler=args.scheduler, progress=not args.no_progress)
+                       scheduler=args.scheduler, scheduler_timeout=args.scheduler_timeout,
+                       progress=not args.no_progress)
+    from .report import write_study_report
+
+    write_study_report(out, result.summary(), result.rows)
     counts = ", ".join(f"{k} {v}" for k, v in result.outcomes().items())
     print(f"montecarlo (axis {cfg.control.axis}, {args.runs} runs, seed {args.seed}): {counts}; "
           f"{result.computed} computed, {args.runs - result.computed} resumed, {result.wall_s:.1f} s wall\n"
-          f"  wrote {out}/summary.json and runs.csv")
+          f"  wrote {out}/summary.json, runs.csv and report.html")
     return 0
 
 
@@ -182,7 +284,7 @@ def _add_walk_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--axis", metavar="AXIS", help="reactionless axis: planar tangential|normal|moment (default: "
                    "tangential); spatial e.g. normal (default), force, t1,t2")
     p.add_argument("--controller", choices=LAW_NAMES, help="control law (default: paper, eq. 13)")
-    p.add_argument("--seed", type=int, default=0, help="terrain seed (default: %(default)s)")
+    p.add_argument("--seed", type=_seed_arg, default=0, help="terrain seed, a whole number >= 0 (default: %(default)s)")
     p.add_argument("--cycles", type=int, help="motion cycles, one step of each arm (default: 8)")
     p.add_argument("--config", metavar="FILE", help="TOML configuration overriding the defaults")
     p.add_argument("--engine", choices=ENGINES, help="compiled (fast, default) or Python reference loop")
@@ -195,8 +297,8 @@ def _paper(args: argparse.Namespace) -> int:
         raise ReactionlessError(f"--runs: must be >= 1, got {args.runs}")
     t0 = time.perf_counter()
     run_paper(args.out, runs=args.runs, cycles=args.cycles, workers=args.workers, scheduler=args.scheduler,
-              progress=not args.no_progress)
-    print(f"paper: wrote {args.out}/index.md in {time.perf_counter() - t0:.1f} s wall")
+              scheduler_timeout=args.scheduler_timeout, log_every=args.log_every, progress=not args.no_progress)
+    print(f"paper: wrote {args.out}/index.md and report.html in {time.perf_counter() - t0:.1f} s wall")
     return 0
 
 
@@ -249,14 +351,25 @@ def _robot(args: argparse.Namespace) -> int:
     return 0
 
 
+DEBUG_HELP = "on an error, show the Python traceback instead of one line"
+LOG_EVERY_HELP = ("write every N-th sample of the time series, the first always (default: %(default)s, every "
+                  "sample); the summary, its peaks and the figures still use every sample")
+SCHEDULER_TIMEOUT_HELP = ("seconds to wait for --scheduler to answer before giving up with exit status 2 "
+                          "(default: %(default)s)")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="reactionless",
         description="Reactionless gaits for ground-gripping robots: simulate, control, study.",
+        epilog="Exit status: 0 done; 1 internal error (one line; --debug shows the traceback); 2 bad input "
+               "(one line naming the file, field or flag); 3 the run did not complete (--strict); "
+               "141 stdout closed early.",
     )
     from . import __version__
 
     parser.add_argument("--version", action="version", version=f"reactionless {__version__}")
+    parser.add_argument("--debug", action="store_true", help=DEBUG_HELP)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
@@ -270,14 +383,16 @@ def build_parser() -> argparse.ArgumentParser:
                    "spatial e.g. force, normal, t1,t2, moment, all (default: tangential / force)")
     p.add_argument("--engine", choices=ENGINES, help="compiled (fast, default) or Python reference loop")
     p.add_argument("--out", metavar="DIR", default="out/experiment", help="output folder (default: %(default)s)")
-    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures and the animation")
+    p.add_argument("--log-every", type=_log_every_arg, default=1, metavar="N", help=LOG_EVERY_HELP)
     p.add_argument("--strict", action="store_true", help="exit 3 unless the run completed")
     p.set_defaults(func=_experiment)
 
     p = sub.add_parser("walk", help="walk the 6-DOF robot over one random terrain (section 5)")
     _add_walk_args(p)
     p.add_argument("--out", metavar="DIR", default="out/walk", help="output folder (default: %(default)s)")
-    p.add_argument("--no-figures", action="store_true", help="skip the figures and the animation")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures, the animations and the report")
+    p.add_argument("--log-every", type=_log_every_arg, default=1, metavar="N", help=LOG_EVERY_HELP)
     p.add_argument("--strict", action="store_true", help="exit 3 unless the walk completed")
     p.set_defaults(func=_walk)
 
@@ -287,6 +402,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, help="worker processes of the local Dask cluster; 0 = serial "
                                                "(default: one per CPU)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="send the runs to this existing Dask scheduler")
+    p.add_argument("--scheduler-timeout", type=_seconds_arg, default=5.0, metavar="SECONDS",
+                   help=SCHEDULER_TIMEOUT_HELP)
     p.add_argument("--out", metavar="DIR", help="output folder (default: out/montecarlo-AXIS)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_montecarlo)
@@ -297,6 +414,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cycles", type=int, default=8, help="motion cycles per walk (default: %(default)s)")
     p.add_argument("--workers", type=int, help="Dask worker processes (default: one per CPU; 0 = serial)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="existing Dask scheduler")
+    p.add_argument("--scheduler-timeout", type=_seconds_arg, default=5.0, metavar="SECONDS",
+                   help=SCHEDULER_TIMEOUT_HELP)
+    p.add_argument("--log-every", type=_log_every_arg, default=1, metavar="N",
+                   help="the experiments' and walks' timeseries.csv: " + LOG_EVERY_HELP)
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=_paper)
 
@@ -322,20 +443,80 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("spec", nargs="?", metavar="NAME|FILE")
     p.add_argument("--list", action="store_true", help="list the shipped presets (planar and spatial)")
     p.set_defaults(func=_robot)
+    for p in sub.choices.values():  # --debug also after the command (`reactionless walk --debug`)
+        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=DEBUG_HELP)
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+def _error(message: str) -> None:
+    print(f"reactionless: error: {_one_line(message)}", file=sys.stderr)
+
+
+def _warning_line(message, category, filename, lineno, file=None, line=None) -> None:
+    """A Python warning as one line (not the source line under it): ``reactionless: warning: ...``."""
     try:
-        return args.func(args)
-    except ReactionlessError as exc:
-        print(f"reactionless: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        print(f"reactionless: warning: {category.__name__}: {_one_line(message)}", file=file or sys.stderr)
+    except OSError:  # pragma: no cover - stderr gone
+        pass
+
+
+def _silence_stdout() -> None:
+    """After a closed pipe: point stdout at /dev/null, so that the interpreter's last flush is quiet too."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):  # no real file descriptor (a test's capture)
+        pass
+
+
+def _run(raw: list[str], running: dict) -> int:
+    """Parse and run; ``running["command"]`` says which command, for the message of an internal error."""
+    args = build_parser().parse_args(raw)  # argparse's own errors: one line, SystemExit(2)
+    running["command"] = f"reactionless {args.command}"
+    if getattr(args, "out", None) is not None:
+        _check_out_dir(args.out)
+    status = args.func(args)
+    sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's last flush
+    return status
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit status (the module's docstring gives the rule)."""
+    raw = sys.argv[1:] if argv is None else list(argv)
+    debug = "--debug" in raw
+    running = {"command": "reactionless"}
+    try:
+        with warnings.catch_warnings():
+            if not debug:
+                warnings.showwarning = _warning_line
+            return _run(raw, running)
+    except BrokenPipeError:
+        _silence_stdout()
+        return EXIT_BROKEN_PIPE
     except KeyboardInterrupt:
         print("reactionless: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    except ReactionlessError as exc:
+        if debug:
+            raise
+        _error(str(exc))
+        return EXIT_BAD_INPUT
+    except OSError as exc:  # a file or folder the command was given cannot be read or written
+        if debug:
+            raise
+        if exc.filename is None:
+            _error(f"{running['command']} failed: {type(exc).__name__}: {exc} ({DEBUG_HINT})")
+            return EXIT_INTERNAL
+        what = exc.strerror or type(exc).__name__
+        other = f" -> {exc.filename2}" if exc.filename2 is not None else ""
+        _error(f"{exc.filename}{other}: {what}")
+        return EXIT_BAD_INPUT
+    except Exception as exc:  # a bug: one line, the traceback behind --debug
+        if debug:
+            raise
+        _error(f"internal error in {running['command']}: {type(exc).__name__}: {exc} ({DEBUG_HINT})")
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":  # pragma: no cover

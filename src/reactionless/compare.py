@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from . import laws
+from .checks import check_seed
 from .gait import WalkConfig, walk
 from .study import run_study
 
@@ -80,6 +81,7 @@ def markdown(table: list[dict], runs: int) -> str:
 def run_compare(out: str | Path = "out/compare", *, runs: int = 50, seed: int = 0, cycles: int = 8,
                 workers: int | None = None, hard_run: int | None = None, progress: bool = True,
                 log=print) -> dict[str, Any]:
+    check_seed(seed, "seed")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows_by = {}

@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 import types
 import typing
 from pathlib import Path
 from typing import Any, Mapping
 
 from . import engines, laws
-from .checks import check_number
+from .checks import check_number, read_toml_file
 from .control import ComputedTorqueServo
 from .reaction import SpringDamperGrip, make_grip
 from .simulation import SimSettings
@@ -256,10 +255,16 @@ def _convert(value: Any, hint: Any, where: str) -> Any:
         if not isinstance(value, bool):
             raise ConfigError(f"{where}: expected true or false, got {value!r}")
         return value
-    if hint is float:
+    if hint is float:  # TOML has nan and inf; no setting takes them (None is "no limit")
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{where}: expected a number, got {value!r}")
-        return float(value)
+        try:
+            value = float(value)
+        except OverflowError:  # an integer beyond the floats
+            raise ConfigError(f"{where}: expected a finite number, got {value!r}") from None
+        if not math.isfinite(value):
+            raise ConfigError(f"{where}: expected a finite number, got {value!r}")
+        return value
     if hint is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"{where}: expected a whole number, got {value!r}")
@@ -295,8 +300,26 @@ def _convert(value: Any, hint: Any, where: str) -> Any:
     return value
 
 
-def from_mapping(cls, data: Any, where: str):
+def _field_default(cls, name: str, base: Any):
+    """The value field ``name`` takes when a file does not give it: ``base``'s, else the field's default."""
+    if base is not None:
+        return getattr(base, name)
+    f = next(f for f in dataclasses.fields(cls) if f.name == name)
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    return None
+
+
+def from_mapping(cls, data: Any, where: str, base: Any = None):
     """Build dataclass ``cls`` from a mapping, checking keys and types.
+
+    The merge rule: a key the mapping does not give keeps its default, at every
+    level. A section (a field that is itself a dataclass, such as ``[grip]``)
+    given in part is merged onto *that field's* default in ``cls`` (or in
+    ``base``, an instance of ``cls`` to update): a walk's partial ``[grip]``
+    keeps the walk's spring model, not the grip section's own class defaults.
 
     Raises
     ------
@@ -312,9 +335,16 @@ def from_mapping(cls, data: Any, where: str):
     unknown = sorted(set(data) - set(names))
     if unknown:
         raise ConfigError(f"{where}: unknown key(s) {', '.join(map(repr, unknown))} (allowed: {', '.join(names)})")
-    kwargs = {k: _convert(v, hints[k], f"{where}.{k}") for k, v in data.items()}
+    kwargs = {}
+    for k, v in data.items():
+        hint = hints[k]
+        if dataclasses.is_dataclass(hint) and isinstance(v, Mapping):
+            default = _field_default(cls, k, base)
+            kwargs[k] = from_mapping(hint, v, f"{where}.{k}", base=default if isinstance(default, hint) else None)
+        else:
+            kwargs[k] = _convert(v, hint, f"{where}.{k}")
     try:
-        return cls(**kwargs)
+        return dataclasses.replace(base, **kwargs) if base is not None else cls(**kwargs)
     except TypeError as exc:  # pragma: no cover - defensive
         raise ConfigError(f"{where}: {exc}") from None
 
@@ -333,13 +363,6 @@ def to_dict(obj: Any) -> Any:
 
 
 def read_toml(path: str | Path) -> dict:
-    """Read a configuration file; a missing or malformed file is a :class:`ConfigError`."""
-    path = Path(path)
-    try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: configuration file not found") from None
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read configuration file ({exc.strerror})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    """Read a configuration file; a missing or malformed file is a :class:`ConfigError`
+    (see :func:`reactionless.checks.read_toml_file`)."""
+    return read_toml_file(path, what="configuration file", error=ConfigError)

@@ -35,6 +35,7 @@ import numpy as np
 
 from . import dynamics as dyn
 from ._threads import single_threaded
+from .checks import check_whole
 from .config import (
     ControlConfig,
     Scenario,
@@ -183,11 +184,13 @@ class ExperimentResult:
             out["peak_spring_reaction"] = self.peak_reaction(spring=True)
         return out
 
-    def write(self, out_dir: str | Path, *, figures: bool = True) -> Path:
-        """Write ``summary.json``, ``timeseries.csv`` and (optionally) the figures."""
+    def write(self, out_dir: str | Path, *, figures: bool = True, log_every: int = 1) -> Path:
+        """Write ``summary.json``, ``timeseries.csv`` (every ``log_every``-th sample; the summary and the
+        figures use every sample) and (optionally) the figures."""
+        log_every = check_whole(log_every, "log_every", minimum=1)
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        self.series.write_csv(out / "timeseries.csv")
+        self.series.write_csv(out / "timeseries.csv", every=log_every)
         (out / "summary.json").write_text(json.dumps(self.summary(), indent=2) + "\n", encoding="utf-8")
         if figures:
             from . import plotting

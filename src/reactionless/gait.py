@@ -45,7 +45,7 @@ from scipy.optimize import least_squares
 
 from . import dynamics as dyn
 from ._threads import single_threaded
-from .checks import wrap_angle
+from .checks import check_seed, check_whole, wrap_angle
 from .config import (
     ControlConfig,
     Scenario,
@@ -117,9 +117,13 @@ def terrain_rng(seed: int, run: int | None = None) -> np.random.Generator:
     ``(seed, i)``, not on how many runs there are or in which order they finish.
     A single walk (``run=None``) uses ``[seed]``, which numpy's ``SeedSequence``
     pads with zeros into the same key as ``[seed, 0]``: ``walk --seed S`` walks
-    the terrain of run 0 of the study with seed S.
+    the terrain of run 0 of the study with seed S. A negative seed or run is a
+    :class:`~reactionless.errors.ConfigError`.
     """
-    return np.random.default_rng([int(seed)] if run is None else [int(seed), int(run)])
+    seed = check_seed(int(seed), "seed")
+    if run is None:
+        return np.random.default_rng([seed])
+    return np.random.default_rng([seed, check_seed(int(run), "run")])
 
 
 @dataclass(frozen=True)
@@ -193,10 +197,13 @@ class WalkResult:
         out["config"] = to_dict(self.config)
         return out
 
-    def write(self, out_dir: str | Path, *, figures: bool = True, animation: bool = True) -> Path:
+    def write(self, out_dir: str | Path, *, figures: bool = True, animation: bool = True, log_every: int = 1) -> Path:
+        """``summary.json``, ``timeseries.csv`` (every ``log_every``-th sample; the summary and the figures
+        use every sample), the figures and ``walk.gif``."""
+        log_every = check_whole(log_every, "log_every", minimum=1)
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        self.series.write_csv(out / "timeseries.csv")
+        self.series.write_csv(out / "timeseries.csv", every=log_every)
         (out / "summary.json").write_text(json.dumps(self.summary(), indent=2) + "\n", encoding="utf-8")
         if figures or animation:
             from . import plotting

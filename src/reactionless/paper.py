@@ -11,7 +11,10 @@ Writes, under ``DIR``:
   study (Figs. 8-13) with its animation;
 * ``outcomes.png``: outcome counts of both studies;
 * ``index.md``: each figure beside the paper's claim it tests, and the
-  comparison table.
+  comparison table;
+* ``report.html``: the same as one self-contained page (figures embedded, the
+  configuration, every study's runs, the software versions), and a
+  ``report.html`` in each walk and study folder (:mod:`reactionless.report`).
 """
 
 from __future__ import annotations
@@ -21,19 +24,26 @@ import time
 from pathlib import Path
 from typing import Any
 
+from .checks import check_seed, check_whole
 from .experiment import ExperimentConfig, run_experiment
 from .gait import WalkConfig, walk
 from .study import run_study
 
-__all__ = ["run_paper"]
+__all__ = ["run_paper", "paper_sections"]
 
 PAPER_COUNTS = {"tangential": {"diverged": 50, "runs": 50}, "normal": {"diverged": 8, "runs": 50}}
 
 
 def run_paper(out: str | Path = "out/paper", *, runs: int = 50, cycles: int = 8, seed: int = 0,
               workers: int | None = None, scheduler: str | None = None, progress: bool = True,
-              log=print) -> dict[str, Any]:
-    """Regenerate the paper's results into ``out``; returns the index's data."""
+              log=print, scheduler_timeout: float = 5.0, log_every: int = 1) -> dict[str, Any]:
+    """Regenerate the paper's results into ``out``; returns the index's data.
+
+    ``log_every``: the experiments' and walks' ``timeseries.csv`` keep every ``log_every``-th sample
+    (figures and summaries use every sample). ``scheduler_timeout``: see :func:`reactionless.study.run_study`.
+    """
+    check_seed(seed, "seed")
+    check_whole(log_every, "log_every", minimum=1)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     from . import plotting
@@ -44,7 +54,7 @@ def run_paper(out: str | Path = "out/paper", *, runs: int = 50, cycles: int = 8,
     for tag, cfg in (("rns", ExperimentConfig()), ("no-rns", ExperimentConfig().with_control(controller="no-rns"))):
         t = time.perf_counter()
         exp[tag] = run_experiment(cfg)
-        exp[tag].write(out / f"experiment-{tag}")
+        exp[tag].write(out / f"experiment-{tag}", log_every=log_every)
         timings[f"experiment-{tag}"] = time.perf_counter() - t
         log(f"experiment {tag}: {exp[tag].outcome.value}, peak tangential "
             f"{exp[tag].peak_reaction()['tangential']:.3e} N")
@@ -56,17 +66,17 @@ def run_paper(out: str | Path = "out/paper", *, runs: int = 50, cycles: int = 8,
         cfg = WalkConfig(cycles=cycles).with_control(axis=axis)
         t = time.perf_counter()
         studies[axis] = run_study(cfg, runs=runs, seed=seed, out=out / f"montecarlo-{axis}", workers=workers,
-                                  scheduler=scheduler, progress=progress)
+                                  scheduler=scheduler, scheduler_timeout=scheduler_timeout, progress=progress)
         timings[f"montecarlo-{axis}"] = time.perf_counter() - t
         log(f"montecarlo {axis}: {studies[axis].outcomes()}")
         t = time.perf_counter()
         walks[axis] = walk(cfg, seed=seed, run=0)
-        walks[axis].write(out / f"walk-{axis}")
+        walks[axis].write(out / f"walk-{axis}", log_every=log_every)
         timings[f"walk-{axis}"] = time.perf_counter() - t
     plotting.study_outcomes({a: s.outcomes() for a, s in studies.items()}, PAPER_COUNTS, out / "outcomes.png")
     timings["total"] = time.perf_counter() - t0
-    index = _index(exp, studies, walks, timings, runs)
-    (out / "index.md").write_text(index, encoding="utf-8")
+    sections = paper_sections(exp, studies, walks, timings, runs)
+    (out / "index.md").write_text(_index(sections), encoding="utf-8")
     data = {
         "experiment": {k: v.summary() for k, v in exp.items()},
         "montecarlo": {k: v.summary() for k, v in studies.items()},
@@ -74,75 +84,108 @@ def run_paper(out: str | Path = "out/paper", *, runs: int = 50, cycles: int = 8,
         "timings_s": timings,
     }
     (out / "paper.json").write_text(json.dumps(data, indent=2, default=str) + "\n", encoding="utf-8")
+    _write_reports(out, sections, data, studies)
     return data
+
+
+def _write_reports(out: Path, sections: list[dict], data: dict, studies: dict) -> None:
+    """``report.html`` of each walk, of each study (run 0 links to the walk of its terrain), and of the whole."""
+    from .report import write_paper_report, write_study_report, write_walk_report
+
+    for axis, study in studies.items():
+        write_walk_report(out / f"walk-{axis}", back="../report.html")
+        write_study_report(out / f"montecarlo-{axis}", study.summary(), study.rows,
+                           run_links={0: f"../walk-{axis}/report.html"})
+    write_paper_report(out, sections, data, studies={a: s.rows for a, s in studies.items()},
+                       run_links={a: {0: f"walk-{a}/report.html"} for a in studies})
 
 
 def _fmt(x: float) -> str:
     return f"{x:.3g}"
 
 
-def _index(exp, studies, walks, timings, runs) -> str:
+def paper_sections(exp, studies, walks, timings, runs) -> list[dict]:
+    """The paper's claims beside this run's numbers and figures, as data: ``index.md`` (:func:`_index`) and
+    ``report.html`` (:func:`reactionless.report.write_paper_report`) are both rendered from it.
+
+    A section is ``{"title", "level", "blocks"}`` (the first one, level 1, is the page's title and preamble). A
+    block is ``{"text": str}`` (a paragraph; Markdown's inline code allowed), ``{"table": [header, *rows]}``,
+    or ``{"claim": str, "figures": [(path, caption), ...]}``: the figures, relative to the output folder, that
+    test the claim.
+    """
     rns, base = exp["rns"], exp["no-rns"]
     pr, pb = rns.peak_reaction(), base.peak_reaction()
     ratio = pr["tangential"] / pb["tangential"] if pb["tangential"] else float("nan")
-    lines = [
-        "# The paper's results, regenerated",
-        "",
-        "Generated by `reactionless paper`. Numbers are this run's; the paper's claims are quoted beside them.",
-        "",
-        "## Air-floating experiment (paper section 4)",
-        "",
-        "| | paper | this run, no RNS | this run, RNS |",
-        "|---|---|---|---|",
-        f"| peak reaction along the reactionless axis (F_y) | about 0.5 N without, near zero with (hardware) | "
-        f"{_fmt(pb['tangential'])} N | {_fmt(pr['tangential'])} N (ratio {ratio:.2e}) |",
-        f"| peak normal reaction | not given | {_fmt(pb['normal'])} N | {_fmt(pr['normal'])} N |",
-        f"| peak moment | not given | {_fmt(pb['moment'])} N m | {_fmt(pr['moment'])} N m |",
-        f"| final tip error | tip follows the ellipse | {1000 * base.final_errors()[0]:.3f} mm | "
-        f"{1000 * rns.final_errors()[0]:.3f} mm |",
-        f"| final posture error | posture follows | {base.final_errors()[1] * 57.2958:.3f} deg | "
-        f"{rns.final_errors()[1] * 57.2958:.3f} deg |",
-        "",
-        "Claim (Fig. 6): reactionless control keeps F_y near zero. Test:",
-        "",
-        "![reactions without and with RNS](experiment-comparison.png)",
-        "",
-        "Claim (Fig. 5, 7): the tip follows the ellipse and the posture with RNS. Test:",
-        "",
-        "![motion](experiment-rns/motion_sequence.png) ![tip](experiment-rns/tip_path.png)",
-        "![posture](experiment-rns/posture.png)",
-        "",
-        "Our reactions are those of a rigid simulated robot: no joint elasticity, so no vibration, and the",
-        "no-RNS peak is far below the paper's 0.5 N measured on hardware (see docs/paper-comparison.md).",
-        "",
-        f"## Rough-terrain study (paper section 5), {runs} terrains, seed 0",
-        "",
-        "| axis | paper: diverged | this run: completed | diverged | target not reached |",
-        "|---|---|---|---|---|",
+    sections = [
+        {"title": "The paper's results, regenerated", "level": 1, "blocks": [
+            {"text": "Generated by `reactionless paper`. Numbers are this run's; the paper's claims are quoted "
+                     "beside them."}]},
+        {"title": "Air-floating experiment (paper section 4)", "level": 2, "blocks": [
+            {"table": [
+                ["", "paper", "this run, no RNS", "this run, RNS"],
+                ["peak reaction along the reactionless axis (F_y)", "about 0.5 N without, near zero with (hardware)",
+                 f"{_fmt(pb['tangential'])} N", f"{_fmt(pr['tangential'])} N (ratio {ratio:.2e})"],
+                ["peak normal reaction", "not given", f"{_fmt(pb['normal'])} N", f"{_fmt(pr['normal'])} N"],
+                ["peak moment", "not given", f"{_fmt(pb['moment'])} N m", f"{_fmt(pr['moment'])} N m"],
+                ["final tip error", "tip follows the ellipse", f"{1000 * base.final_errors()[0]:.3f} mm",
+                 f"{1000 * rns.final_errors()[0]:.3f} mm"],
+                ["final posture error", "posture follows", f"{base.final_errors()[1] * 57.2958:.3f} deg",
+                 f"{rns.final_errors()[1] * 57.2958:.3f} deg"],
+            ]},
+            {"claim": "Claim (Fig. 6): reactionless control keeps F_y near zero. Test:",
+             "figures": [("experiment-comparison.png", "reactions without and with RNS")]},
+            {"claim": "Claim (Fig. 5, 7): the tip follows the ellipse and the posture with RNS. Test:",
+             "figures": [("experiment-rns/motion_sequence.png", "motion"), ("experiment-rns/tip_path.png", "tip"),
+                         ("experiment-rns/posture.png", "posture")]},
+            {"text": "Our reactions are those of a rigid simulated robot: no joint elasticity, so no vibration, and "
+                     "the no-RNS peak is far below the paper's 0.5 N measured on hardware (see "
+                     "docs/paper-comparison.md)."},
+        ]},
     ]
+    table = [["axis", "paper: diverged", "this run: completed", "diverged", "target not reached"]]
     for axis in ("tangential", "normal"):
         o = studies[axis].outcomes()
-        lines.append(f"| {axis} | {PAPER_COUNTS[axis]['diverged']} of {PAPER_COUNTS[axis]['runs']} | "
-                     f"{o.get('completed', 0)} | {o.get('diverged', 0)} | {o.get('target_not_reached', 0)} |")
-    lines += [
-        "",
-        "Claim: the reactionless axis decides whether the robot can keep walking; tangential diverges, normal",
-        "mostly completes. Test:",
-        "",
-        "![outcomes](outcomes.png)",
-        "",
-    ]
-    for axis, fig in (("tangential", "8-10"), ("normal", "11-13")):
+        table.append([axis, f"{PAPER_COUNTS[axis]['diverged']} of {PAPER_COUNTS[axis]['runs']}",
+                      str(o.get("completed", 0)), str(o.get("diverged", 0)), str(o.get("target_not_reached", 0))])
+    sections.append({"title": f"Rough-terrain study (paper section 5), {runs} terrains, seed 0", "level": 2,
+                     "blocks": [{"table": table},
+                                {"claim": "Claim: the reactionless axis decides whether the robot can keep walking; "
+                                          "tangential diverges, normal mostly completes. Test:",
+                                 "figures": [("outcomes.png", "outcomes")]}]})
+    for axis, (fa, fb, fc) in (("tangential", (8, 9, 10)), ("normal", (11, 12, 13))):
         rec = walks[axis].record()
-        lines += [
-            f"### One walk, axis {axis} (paper Figs. {fig}), terrain 0: {rec['outcome']} after "
-            f"{rec['steps_completed']} of {rec['steps_planned']} steps, min w {rec['min_w']:.3g}",
-            "",
-            f"![sequence](walk-{axis}/motion_sequence.png)",
-            f"![reactions](walk-{axis}/reactions.png) ![manipulability](walk-{axis}/manipulability.png)",
-            f"![animation](walk-{axis}/walk.gif)",
-            "",
-        ]
-    lines += ["## Wall time", "", "| part | s |", "|---|---|"]
-    lines += [f"| {k} | {v:.1f} |" for k, v in timings.items()]
-    return "\n".join(lines) + "\n"
+        sections.append({
+            "title": f"One walk, axis {axis} (paper Figs. {fa}-{fc}), terrain 0: {rec['outcome']} after "
+                     f"{rec['steps_completed']} of {rec['steps_planned']} steps, min w {rec['min_w']:.3g}",
+            "level": 3, "blocks": [
+                {"claim": f"Claim (Fig. {fa}): the robot walks the terrain by alternating its grippers. Test:",
+                 "figures": [(f"walk-{axis}/motion_sequence.png", "sequence")]},
+                {"claim": f"Claim (Figs. {fb}, {fc}): the reaction along the axis stays near zero; the walk ends "
+                          "where w falls to zero. Test:",
+                 "figures": [(f"walk-{axis}/reactions.png", "reactions"),
+                             (f"walk-{axis}/manipulability.png", "manipulability")]},
+                {"claim": "", "figures": [(f"walk-{axis}/walk.gif", "animation")]},
+            ]})
+    sections.append({"title": "Wall time", "level": 2,
+                     "blocks": [{"table": [["part", "s"]] + [[k, f"{v:.1f}"] for k, v in timings.items()]}]})
+    return sections
+
+
+def _index(sections: list[dict]) -> str:
+    """``index.md``: the sections of :func:`paper_sections` in Markdown."""
+    lines: list[str] = []
+    for section in sections:
+        lines += ["#" * section["level"] + " " + section["title"], ""]
+        for block in section["blocks"]:
+            if "table" in block:
+                header, *rows = block["table"]
+                lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+                lines += ["| " + " | ".join(row) + " |" for row in rows]
+            elif "figures" in block:
+                if block["claim"]:
+                    lines += [block["claim"], ""]
+                lines += [" ".join(f"![{alt}]({path})" for path, alt in block["figures"])]
+            else:
+                lines.append(block["text"])
+            lines.append("")
+    return "\n".join(lines)

@@ -26,9 +26,11 @@ __all__ = [
     "plot_spatial_reactions",
     "spatial_experiment_figures",
     "spatial_walk_pose",
+    "walk_chain_and_q",
     "plot_spatial_walk",
     "spatial_walk_figures",
     "spatial_walk_animation",
+    "study_runs",
 ]
 
 
@@ -197,7 +199,9 @@ def experiment_figures(result, out_dir) -> list[Path]:
     return paths
 
 
-def _walk_chain_and_q(result, i):
+def walk_chain_and_q(result, i):
+    """A planar walk's sample ``i``: the chain rooted at the arm that supports then, and its configuration
+    ``q`` (world placements by forward kinematics of that chain)."""
     root = "a" if result.series.support[i] == 0 else "b"
     return result.chains[root], result.series.q[i]
 
@@ -209,7 +213,7 @@ def plot_walk_sequence(result, *, frames_per_step: int = 1, ax=None, title=None)
     starts = [int(np.flatnonzero(s.step == k)[0]) for k in np.unique(s.step)] + [len(s) - 1]
     datas = {}
     for j, i in enumerate(starts):
-        chain, q = _walk_chain_and_q(result, i)
+        chain, q = walk_chain_and_q(result, i)
         data = datas.setdefault(chain.root, chain.create_data())
         plot_robot(chain, q, ax=ax, color=_plt().cm.viridis(j / max(len(starts) - 1, 1)), data=data, lw=1.5)
     for j, k in enumerate(np.unique(s.step)):
@@ -274,7 +278,7 @@ def walk_animation(result, path, *, fps: int = 15, speed: float = 8.0) -> Path |
 
     def draw(j):
         i = idx[j]
-        chain, q = _walk_chain_and_q(result, i)
+        chain, q = walk_chain_and_q(result, i)
         pts = dyn.body_positions(chain, datas[chain.root], q)
         line.set_data(pts[:, 0], pts[:, 1])
         title.set_text(f"t = {s.t[i]:5.1f} s, step {s.step[i]}, w = {s.w[i]:.2e}")
@@ -669,4 +673,34 @@ def spatial_walk_animation(result, path, *, fps: int = 8, speed: float = 8.0, ma
         frames.append(Image.fromarray(np.asarray(fig.canvas.buffer_rgba())).convert("RGB"))
     plt.close(fig)
     frames[0].save(path, save_all=True, append_images=frames[1:], duration=round(1000 / fps), loop=0)
+    return Path(path)
+
+
+def study_runs(rows: list[dict], path) -> Path:
+    """A study's runs at a glance: the steps each completed (bars) and its smallest w (log scale), by outcome."""
+    plt = _plt()
+    colours = {"completed": "C2", "diverged": "C3", "target_not_reached": "C1"}
+    runs = np.array([r["run"] for r in rows])
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    for outcome in dict.fromkeys(r["outcome"] for r in rows):
+        m = np.array([r["outcome"] == outcome for r in rows])
+        colour = colours.get(outcome, "0.4")
+        label = outcome.replace("_", " ")
+        top.bar(runs[m], [r["steps_completed"] for r, k in zip(rows, m) if k], color=colour, label=label)
+        w = np.array([r.get("min_w", np.nan) for r, k in zip(rows, m) if k], dtype=float)
+        bottom.semilogy(runs[m], np.maximum(w, 1e-12), "o", color=colour, ms=4, label=label)
+    top.axhline(rows[0]["steps_planned"], color="0.5", lw=0.8, ls=":", label="steps planned")
+    top.set_ylabel("steps completed")
+    top.legend(fontsize=8, loc="lower right")
+    top.set_title(f"{len(rows)} runs: steps completed and the smallest w of each")
+    bottom.set_ylabel("min w (algorithmic)")
+    bottom.set_xlabel("run (terrain)")
+    from matplotlib.ticker import MaxNLocator
+
+    bottom.xaxis.set_major_locator(MaxNLocator(integer=True))
+    for ax in (top, bottom):
+        ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
     return Path(path)

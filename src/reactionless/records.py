@@ -106,10 +106,13 @@ class TimeSeries:
         cols["u"], cols["v"], cols["w"] = self.u, self.v_m, self.w
         return cols
 
-    def write_csv(self, path) -> None:
-        """Write one row per sample, with a header (see :meth:`columns`)."""
-        cols = self.columns()
-        data = np.column_stack([np.asarray(c, dtype=float) for c in cols.values()]) if len(self) else np.zeros((0, len(cols)))
+    def write_csv(self, path, *, every: int = 1) -> None:
+        """Write one row per sample, with a header (see :meth:`columns`).
+
+        ``every``: write every ``every``-th sample only (rows 0, N, 2N, ...; the first is always kept).
+        """
+        cols = {k: np.asarray(c, dtype=float)[::every] for k, c in self.columns().items()}
+        data = np.column_stack(list(cols.values())) if len(self) else np.zeros((0, len(cols)))
         np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.10g")
 
 

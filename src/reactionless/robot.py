@@ -64,7 +64,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .checks import check_number
+from .checks import check_number, read_toml_file
 from .errors import RobotFileError
 
 __all__ = [
@@ -416,16 +416,7 @@ def load_robot(path: str | Path) -> Robot:
         If the file cannot be read, is not valid TOML, or fails validation.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise RobotFileError(f"{path}: robot file not found") from None
-    except OSError as exc:
-        raise RobotFileError(f"{path}: cannot read robot file ({exc.strerror})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise RobotFileError(f"{path}: not valid TOML ({exc})") from None
+    data = read_toml_file(path, what="robot file", error=RobotFileError)
     return robot_from_dict(data, source=str(path))
 
 

@@ -35,6 +35,7 @@ import numpy as np
 import pinocchio as pin
 
 from ._threads import single_threaded
+from .checks import check_whole
 from .config import (ControlConfig, GripConfig, Scenario, ServoConfig, SimulationConfig, TrajectoryConfig,
                      build_runtime, from_mapping, read_toml, to_dict)
 from .errors import ConfigError, SimulationError
@@ -202,14 +203,19 @@ class SpatialExperimentResult:
         cols["u"], cols["v"], cols["w"] = s.u, s.v_m, s.w
         return cols
 
-    def write(self, out_dir: str | Path, *, figures: bool = True, csv: bool = False) -> Path:
-        """Write ``summary.json``, ``timeseries.parquet`` (and ``timeseries.csv`` with ``csv``), the figures."""
+    def write(self, out_dir: str | Path, *, figures: bool = True, csv: bool = False, log_every: int = 1) -> Path:
+        """Write ``summary.json``, ``timeseries.parquet`` (and ``timeseries.csv`` with ``csv``), the figures.
+
+        ``log_every``: the time series keep every ``log_every``-th sample (the first always); the summary and
+        the figures use every sample.
+        """
         import pyarrow as pa
         import pyarrow.parquet as pq
 
+        log_every = check_whole(log_every, "log_every", minimum=1)
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        cols = self.columns()
+        cols = {k: v[::log_every] for k, v in self.columns().items()}
         table = pa.table(cols)
         table = table.replace_schema_metadata({"robot": self.tree.name, "units": "SI (m, rad, s, N, N m)",
                                                "frames": "world; reaction_t1..mn in the surface frame at the grip"})
@@ -272,9 +278,9 @@ def spatial_experiment_phase(cfg: SpatialExperimentConfig):
         start = R.frame_pose(model, data, q0, tip)
         p1 = start.translation + np.asarray(cfg.target_offset, dtype=float)
         R1 = pin.utils.rotate("z", math.radians(cfg.target_turn_deg)) @ start.rotation
-        if np.linalg.norm(p1) > _reach(tree, cfg.support, tip):
+        if math.hypot(*p1) > _reach(tree, cfg.support, tip):  # hypot: no overflow for a target 1e300 m away
             raise SimulationError(f"target ({p1[0]:.3f}, {p1[1]:.3f}, {p1[2]:.3f}) m is out of reach: "
-                                  f"{np.linalg.norm(p1):.3f} m from the grip point, the limbs reach "
+                                  f"{math.hypot(*p1):.3f} m from the grip point, the limbs reach "
                                   f"{_reach(tree, cfg.support, tip):.3f} m at most")
         tcfg = cfg.trajectory
         normal = np.array([0.0, 0.0, 1.0])

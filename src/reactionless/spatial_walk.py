@@ -35,6 +35,7 @@ import numpy as np
 import pinocchio as pin
 
 from ._threads import single_threaded
+from .checks import check_whole
 from .config import (ControlConfig, GripConfig, Scenario, ServoConfig, SimulationConfig, TrajectoryConfig,
                      build_runtime, check_walk_timing, from_mapping, read_toml, to_dict)
 from .errors import ConfigError, TrajectoryError
@@ -135,12 +136,14 @@ class SpatialWalkResult:
                                           if st["outcome"] == "completed"), default=0.0),
         }
 
-    def write(self, out_dir: str | Path, *, figures: bool = True, animation: bool = True) -> Path:
-        """``summary.json`` and ``timeseries.parquet`` (every step, with its index and supporting gripper); the
-        figures (:func:`reactionless.plotting.spatial_walk_figures`) and ``walk.gif``."""
+    def write(self, out_dir: str | Path, *, figures: bool = True, animation: bool = True, log_every: int = 1) -> Path:
+        """``summary.json`` and ``timeseries.parquet`` (every step, with its index and supporting gripper; every
+        ``log_every``-th sample of the whole walk, the first always); the figures
+        (:func:`reactionless.plotting.spatial_walk_figures`, from every sample) and ``walk.gif``."""
         import pyarrow as pa
         import pyarrow.parquet as pq
 
+        log_every = check_whole(log_every, "log_every", minimum=1)
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         summary = self.record() | {"steps": self.steps, "config": to_dict(self.config)}
@@ -162,7 +165,7 @@ class SpatialWalkResult:
             part["u"], part["v"], part["w"] = s.u, s.v_m, s.w
             for key, val in part.items():
                 cols.setdefault(key, []).append(np.asarray(val))
-        table = pa.table({k: np.concatenate(v) for k, v in cols.items()} if cols else {})
+        table = pa.table({k: np.concatenate(v)[::log_every] for k, v in cols.items()} if cols else {})
         pq.write_table(table, out / "timeseries.parquet")
         if figures or animation:
             from . import plotting

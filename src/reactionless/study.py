@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
+from .checks import check_number, check_seed
 from .config import to_dict
 from .errors import ConfigError
 from .gait import WalkConfig, walk
@@ -137,6 +138,7 @@ def run_study(
     out: str | Path | None = None,
     workers: int | None = None,
     scheduler: str | None = None,
+    scheduler_timeout: float = 5.0,
     progress: bool = True,
     on_result: Callable[[int, dict], None] | None = None,
 ) -> StudyResult:
@@ -156,6 +158,9 @@ def run_study(
         the number of CPUs).
     scheduler : str, optional
         Address of an existing Dask scheduler (overrides ``workers``).
+    scheduler_timeout : float
+        Seconds to wait for that scheduler to answer (default 5); then a
+        :class:`~reactionless.errors.ConfigError` naming the address.
     on_result : callable, optional
         Called as ``on_result(i, row)`` for each run computed here.
     """
@@ -163,6 +168,8 @@ def run_study(
         raise ConfigError(f"runs: must be a whole number >= 1, got {runs!r}")
     if workers is not None and (not isinstance(workers, int) or workers < 0):
         raise ConfigError(f"workers: must be a whole number >= 0, got {workers!r}")
+    check_seed(seed, "seed")
+    check_number(scheduler_timeout, "scheduler_timeout", positive=True)
     key = study_key(config, seed)
     t0 = time.perf_counter()
     out_path = Path(out) if out is not None else None
@@ -190,7 +197,8 @@ def run_study(
                 for i in todo:
                     finish(i, run_one(config, seed, i))
             else:
-                _run_dask(config, seed, todo, finish, workers=workers, scheduler=scheduler)
+                _run_dask(config, seed, todo, finish, workers=workers, scheduler=scheduler,
+                          scheduler_timeout=scheduler_timeout)
     finally:
         if bar is not None:
             bar.close()
@@ -202,11 +210,24 @@ def run_study(
     return result
 
 
-def _run_dask(config, seed, todo, finish, *, workers, scheduler) -> None:
+def _connect(Client, address: str, timeout: float):
+    """A client of the scheduler at ``address``, or a ConfigError naming it after ``timeout`` seconds."""
+    import dask
+
+    try:
+        with dask.config.set({"distributed.comm.timeouts.connect": f"{timeout}s"}):
+            return Client(address)
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(f"scheduler {address!r}: not a Dask scheduler address ({' '.join(str(exc).split())})") from None
+    except (OSError, TimeoutError):
+        raise ConfigError(f"scheduler {address}: no Dask scheduler answered within {timeout:g} s") from None
+
+
+def _run_dask(config, seed, todo, finish, *, workers, scheduler, scheduler_timeout: float = 5.0) -> None:
     from dask.distributed import Client, LocalCluster, as_completed
 
     if scheduler is not None:
-        client = Client(scheduler)
+        client = _connect(Client, scheduler, scheduler_timeout)
         cluster = None
     else:
         n = workers or os.cpu_count() or 1

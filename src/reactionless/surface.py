@@ -259,6 +259,9 @@ class PolylineSurface:
 
 
 # --------------------------------------------------------------------- terrain
+MAX_TERRAIN_LINES = 1_000_000  # a bound on the lines of a terrain (the paper's has 100)
+
+
 @dataclass(frozen=True)
 class TerrainParams:
     """Parameters of the random rough terrain (SPEC section 5, paper sec. 5.1).
@@ -318,6 +321,9 @@ class TerrainParams:
             raise ConfigError(f"max_height_step: must be non-negative, got {self.max_height_step!r}")
         if not self.length > 0.0:
             raise ConfigError(f"length: must be positive, got {self.length!r}")
+        if self.n_lines > MAX_TERRAIN_LINES:
+            raise ConfigError(f"length: {self.length!r} m in lines of {self.line_length!r} m needs {self.n_lines:.3g} "
+                              f"lines, more than a terrain may have ({MAX_TERRAIN_LINES})")
 
     @property
     def n_lines(self) -> int:

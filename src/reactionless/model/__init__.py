@@ -39,7 +39,7 @@ def load_tree(spec) -> RobotTree:
         raise RobotFileError(f"robot {text!r}: neither a preset ({', '.join(preset_names())}) nor a file that exists")
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError):
         data = {}  # the loaders below say what is wrong
     if "urdf" in data:
         return load_sidecar(path)

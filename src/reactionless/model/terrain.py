@@ -40,6 +40,9 @@ from ..errors import ConfigError
 __all__ = ["TerrainParams3D", "FacetTerrain", "generate_terrain_3d", "terrain_3d_from_seed", "surface_frame"]
 
 
+MAX_FACETS = 1_000_000  # a bound on the facets of a terrain (the default has 6000)
+
+
 @dataclass(frozen=True)
 class TerrainParams3D:
     """Parameters of the facet terrain; defaults are the paper's ranges (sec. 5.1).
@@ -75,6 +78,10 @@ class TerrainParams3D:
                 continue
             if not 0.0 <= check_number(value, f"terrain.{name}") < 90.0:
                 raise ConfigError(f"terrain.{name}: must lie in [0, 90), got {value!r}")
+        facets = self.count(self.length) * self.count(self.width)
+        if facets > MAX_FACETS:
+            raise ConfigError(f"terrain: {self.length!r} m by {self.width!r} m in facets of {self.facet!r} m needs "
+                              f"{facets:.3g} facets, more than a terrain may have ({MAX_FACETS})")
 
     @property
     def cross_inclination_deg(self) -> float:

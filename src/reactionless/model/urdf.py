@@ -33,8 +33,11 @@ inertia (positive definite, triangle inequality), the joint types we support
 
 from __future__ import annotations
 
+import contextlib
 import math
-import tomllib
+import os
+import sys
+import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any, Mapping
@@ -42,7 +45,7 @@ from typing import Any, Mapping
 import numpy as np
 import pinocchio as pin
 
-from ..checks import check_inertia, check_number
+from ..checks import check_inertia, check_number, read_toml_file
 from ..errors import RobotFileError
 from .tree import RobotTree, TreeBody, TreeGripper, TreeJoint
 
@@ -136,6 +139,32 @@ def _check_xml(text: str, source: str) -> dict[str, str]:
 
 
 # --------------------------------------------------------------------------- URDF -> tree
+@contextlib.contextmanager
+def _stderr_captured():
+    """Capture what C++ code writes to the process's stderr (file descriptor 2), as a callable giving its lines.
+
+    urdfdom, under Pinocchio's URDF parser, reports a bad URDF there in several lines before Pinocchio
+    raises; a command line that prints one line per error needs them out of the way. Without a real
+    descriptor 2 nothing is captured.
+    """
+    lines: list[str] = []
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError, AttributeError):
+        yield lambda: lines
+        return
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield lambda: lines
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            lines.extend(line.rstrip() for line in tmp.read().decode("utf-8", "replace").splitlines() if line.strip())
+
+
 _ALIGNED = {"RX": ("revolute", 0), "RY": ("revolute", 1), "RZ": ("revolute", 2),
             "RUBX": ("continuous", 0), "RUBY": ("continuous", 1), "RUBZ": ("continuous", 2),
             "PX": ("prismatic", 0), "PY": ("prismatic", 1), "PZ": ("prismatic", 2)}
@@ -171,11 +200,24 @@ def tree_from_urdf(urdf: str | Path, grippers: Mapping[str, str], *, name: str |
         raise RobotFileError(f"{source}: URDF file not found") from None
     except OSError as exc:
         raise RobotFileError(f"{source}: cannot read the URDF ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise RobotFileError(f"{source}: the URDF is not UTF-8 text (byte {exc.start})") from None
     movable = _check_xml(text, source)
-    try:
-        model = pin.buildModelFromXML(text, pin.JointModelFreeFlyer())
-    except (RuntimeError, ValueError) as exc:
-        raise RobotFileError(f"{source}: Pinocchio cannot parse the URDF ({str(exc).strip().splitlines()[0]})") from None
+    with _stderr_captured() as said:
+        try:
+            model = pin.buildModelFromXML(text, pin.JointModelFreeFlyer())
+        except (RuntimeError, ValueError) as exc:
+            failure = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        else:
+            failure = None
+    # urdfdom says what is wrong on the process's stderr, in several lines, and may then go on without the
+    # element it could not read (an <inertial> with a bad <origin>: the link has no mass): any error it
+    # reports refuses the file, its first error is the detail
+    errors = [line.split(":", 1)[1].strip() for line in said() if line.startswith("Error:")]
+    if failure is not None or errors:
+        raise RobotFileError(f"{source}: Pinocchio cannot parse the URDF ({errors[0] if errors else failure})")
+    for line in said():  # a success's warnings, if any, are not hidden
+        print(line, file=sys.stderr)
     root_link = ET.fromstring(text)
     child_links = {j.find("child").get("link") for j in root_link.findall("joint")}
     root_name = next(link.get("name") for link in root_link.findall("link") if link.get("name") not in child_links)
@@ -251,14 +293,7 @@ def _table(data: Any, where: str, allowed: set[str]) -> Mapping[str, Any]:
 def load_sidecar(path: str | Path) -> RobotTree:
     """Read a sidecar TOML (see the module's docstring) and the URDF it names."""
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise RobotFileError(f"{path}: robot file not found") from None
-    except OSError as exc:
-        raise RobotFileError(f"{path}: cannot read robot file ({exc.strerror})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise RobotFileError(f"{path}: not valid TOML ({exc})") from None
+    data = read_toml_file(path, what="robot file", error=RobotFileError)
     return tree_from_sidecar(data, base=path.parent, source=str(path))
 
 
