@@ -21,7 +21,10 @@
 // held grip's root Jacobian is factored once, the first RK4 stage is the ABA the
 // log already needs, and the singular value decompositions are one-sided Jacobi
 // (SmallSVD below), one per matrix, each giving its pseudo-inverse and its
-// product of singular values.
+// product of singular values. The paper's law skips the SVDs of J_m and J~ where
+// it is safe: a Cholesky factor of J J^T (SmallChol) gives the product and J~^+,
+// while J~'s smallest singular value is provably at least dls's sigma0 and the
+// condition number is small (normal_ok); near a singularity it takes the SVD.
 
 #include <pinocchio/multibody.hpp>
 #include <pinocchio/algorithm/aba.hpp>
@@ -579,16 +582,31 @@ class SpatialEngine {
       u = 1.0;
     }
     const bool on_J = sp.law == NO_RNS || sp.law == SR_TP;  // the law inverts J_m itself, not J~
-    svd_J.compute(Jm, on_J);
-    v = svd_J.product();
+    const bool chol = sp.law == PAPER && !svd_always;        // the paper law: the normal equations where safe
+    if (chol) chol_J.compute(Jm);
+    if (chol && normal_ok(chol_J, 0.0)) {
+      v = chol_J.prod;
+    } else {
+      svd_J.compute(Jm, on_J);
+      v = svd_J.product();
+    }
     Jt = Jm;
     if (ns) {  // J~ = J_m (I - Hpinv Hhat)
       JmHp.noalias() = Jm * Hpinv;
       Jt.noalias() -= JmHp * Hhat;
     }
+    lam = 0.0;
+    if (chol) {
+      chol_T.compute(Jt);
+      if (normal_ok(chol_T, sp.sigma0)) {  // w and phid_d = R_rns J~^+ r without the SVD
+        w = chol_T.prod;
+        chol_T.solve(Jt, r, phid_d);
+        if (sp.reactionless && ns) project(phid_d);
+        return;
+      }
+    }
     svd_T.compute(Jt, !on_J);
     w = svd_T.product();
-    lam = 0.0;
     switch (sp.law) {
       case PAPER:  // phid_d = R_rns J~^+ r
         svd_T.solve(r, 1e-15, phid_d);
@@ -610,6 +628,87 @@ class SpatialEngine {
       climb_w(*q);
     }
   }
+
+  // The Cholesky factor of G = A A^T for a wide A (m x n, m <= min(n, 6)), its inverse and what tells whether
+  // the normal equations may stand in for the SVD: L L^T = G (by hand, on the stack), Li = L^-1,
+  // prod = prod L_ii = sqrt(det G) = the product of A's singular values, t = trace(G^-1) = |L^-1|_F^2
+  // = sum 1 / s_i^2 (so s_min^2 >= 1 / t) and k2 = trace(G) t >= kappa(A)^2 = s_max^2 / s_min^2 (each trace
+  // over-estimates its extreme eigenvalue by at most a factor m). `ok` false: a tall or empty A, or a pivot
+  // not positive (A numerically rank deficient).
+  struct SmallChol {
+    double L[6][6], Li[6][6];
+    double prod = 1.0, t = 0.0, k2 = 0.0;
+    int m = 0;
+    bool ok = false;
+
+    void compute(const MRef &A) {
+      m = (int)A.rows();
+      ok = false;
+      if (m == 0 || m > 6 || m > A.cols()) return;
+      double trG = 0.0;
+      for (int j = 0; j < m; ++j) {
+        for (int i = j; i < m; ++i) {
+          double g = A.row(i).dot(A.row(j));
+          for (int k = 0; k < j; ++k) g -= L[i][k] * L[j][k];
+          if (i == j) {
+            trG += A.row(j).squaredNorm();
+            if (!(g > 0.0)) return;
+            L[j][j] = std::sqrt(g);
+          } else {
+            L[i][j] = g / L[j][j];
+          }
+        }
+      }
+      t = 0.0;
+      prod = 1.0;
+      for (int j = 0; j < m; ++j) {  // L^-1, column by column
+        prod *= L[j][j];
+        Li[j][j] = 1.0 / L[j][j];
+        t += Li[j][j] * Li[j][j];
+        for (int i = j + 1; i < m; ++i) {
+          double acc = 0.0;
+          for (int k = j; k < i; ++k) acc += L[i][k] * Li[k][j];
+          Li[i][j] = -acc / L[i][i];
+          t += Li[i][j] * Li[i][j];
+        }
+      }
+      k2 = trG * t;
+      ok = true;
+    }
+
+    // x = A^T G^-1 r = A^T L^-T (L^-1 r) = A^+ r (A of full row rank), into x (sized n: allocates nothing)
+    void solve(const MRef &A, const CRef &r, Vec &x) const {
+      double z[6], y[6];
+      for (int i = 0; i < m; ++i) {
+        double acc = 0.0;
+        for (int k = 0; k <= i; ++k) acc += Li[i][k] * r[k];
+        z[i] = acc;
+      }
+      for (int i = 0; i < m; ++i) {
+        double acc = 0.0;
+        for (int k = i; k < m; ++k) acc += Li[k][i] * z[k];
+        y[i] = acc;
+      }
+      x.setZero(A.cols());
+      for (int i = 0; i < m; ++i) x.noalias() += y[i] * A.row(i).transpose();
+    }
+  };
+
+  // Whether the normal equations of `c` may replace the SVD (the paper law's J~^+ r and w, and its v):
+  //   (1) with sigma0 > 0 (J~: sp.sigma0, dls's threshold, singular.DampedRNS.sigma0): t sigma0^2 <= 1, so
+  //       s_min >= sigma0: no singular value is near the threshold where dls would start damping, and none
+  //       anywhere near numpy's rcond 1e-15 cut, so the SVD path would drop none and compute the same
+  //       J~^+ r = J~^T (J~ J~^T)^-1 r (sigma0 = 0, for v: only the product is used, no threshold);
+  //   (2) k2 <= kappa2_max = 1e4: forming G squares the condition number, so the normal equations' error is
+  //       about kappa^2 eps relative against the SVD's kappa eps (det G's too: its relative condition is
+  //       trace(G^-1 dG) <= m kappa^2 eps); capping the bound on kappa^2 at 1e4 keeps the difference at
+  //       rounding level, below the stage tests' 1e-12 (measured on the presets' swings: k2 up to 9e3,
+  //       J~^+ r within 1e-14 of the exact value in rational arithmetic, as the SVD's; det within 7e-15).
+  // Otherwise (near a singularity, a tall or rank-deficient matrix) the law takes the SVD, as before.
+  static bool normal_ok(const SmallChol &c, double sigma0) {
+    return c.ok && c.k2 <= kappa2_max && c.t * sigma0 * sigma0 <= 1.0;
+  }
+  static constexpr double kappa2_max = 1e4;
 
   // w of the dynamics (H_sm, J_m) at perturbed joints: the law's own computation of w, on its own work arrays.
   double w_at(const Mat &Hsm, const Mat &Jm) {
@@ -931,6 +1030,8 @@ class SpatialEngine {
   Vec r, e, xd_d, phid_d, tmp_s, tmp_s2;
   double u = 1.0, v = 1.0, w = 1.0, lam = 0.0;  // lam: the damping of the last law (info["damping"])
   SmallSVD svd_H, svd_J, svd_T;
+  SmallChol chol_J, chol_T;  // the paper law's normal equations (J_m J_m^T for v, J~ J~^T for w and J~^+)
+  bool svd_always = false;   // the paper law on the SVD at every step (tests, timing)
   // w-gradient: the dynamics at perturbed joints, their w, the gradient and the motion it adds
   Vec qe, grad, extra, extra_t, rate_t;
   pin::Data::Matrix6x J6e;
@@ -1143,7 +1244,9 @@ void bind_spatial(nb::module_ &m) {
       }, nb::arg("y"), nb::arg("tau"), "Stage: one RK4 step of [x_s, phi, xd_s, phid] on the spring-damper grip.")
       .def("run", &SpatialEngine::run, "The whole phase.")
       .def("floor_us", &SpatialEngine::floor_us, nb::arg("steps"),
-           "Microseconds per step of Pinocchio's own calls for one step (the floor).");
+           "Microseconds per step of Pinocchio's own calls for one step (the floor).")
+      .def_rw("svd_always", &SpatialEngine::svd_always,
+              "The paper law's J~^+ by the SVD at every step (False: by Cholesky of J~ J~^T where safe).");
 }
 
 }  // namespace reactionless

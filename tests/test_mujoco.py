@@ -1,7 +1,7 @@
 """The package's dynamics and both engines against an independent simulator, MuJoCo.
 
 Nothing here goes through the package's Pinocchio model to build the reference:
-:func:`mjcf` writes an MJCF model of the planar chain straight from a
+:func:`reactionless.mjcf.mjcf` writes an MJCF model of the planar chain straight from a
 :class:`reactionless.robot.Robot` (``robot.chain(root)``: each body's mass,
 inertia, length and ``com_from_proximal``), and MuJoCo computes its own mass
 matrix (CRB), bias forces (RNE), forward dynamics and RK4 step from it.
@@ -63,6 +63,7 @@ mujoco = pytest.importorskip("mujoco")
 from planar_engines import needs_engine  # noqa: E402
 
 from reactionless import dynamics as dyn  # noqa: E402
+from reactionless.mjcf import mjcf  # noqa: E402
 from reactionless import sim  # noqa: E402
 from reactionless.sim import compiled  # noqa: E402
 from reactionless.sim.planar import PlanarModels, planar_phase, planar_result  # noqa: E402
@@ -86,60 +87,6 @@ PHASE = 0.5  # s simulated of a 1 s swing
 
 
 # ================================================================================ the MJCF model
-
-
-def _num(x) -> str:
-    return repr(float(x))
-
-
-def mjcf(robot, root: str, *, gripping: bool = True, kp=0.0, kc=0.0, anchor=(0.0, 0.0, 0.0), fixed_pose=None) -> str:
-    """MJCF of ``robot`` rooted at gripper ``root``, from ``robot.chain(root)`` only.
-
-    ``fixed_pose=None``: planar root (slide-x, slide-y, hinge-z at the grip
-    point) with joint stiffness ``kp``, damping ``kc`` and ``springref`` =
-    ``anchor`` per component (eq. 24; 0 gives a free-floating root). Otherwise
-    the supporting gripper is welded to the world at ``fixed_pose`` (x, y, theta)
-    and only the arm joints move. ``gripping`` gives the supporting gripper the
-    virtual grip inertia (ignored when it is welded: it does not move).
-    """
-    bodies = robot.chain(root)
-    kp, kc, anchor = (np.broadcast_to(np.asarray(a, dtype=float), (3,)) for a in (kp, kc, anchor))
-    xml = [
-        f'<mujoco model="{robot.name}@{root}">',
-        '  <compiler angle="radian" inertiafromgeom="false" autolimits="false"/>',
-        f'  <option timestep="{_num(DT)}" integrator="RK4" gravity="0 0 0" viscosity="0" density="0">',
-        '    <flag contact="disable"/>',
-        '  </option>',
-        '  <default>',
-        '    <joint armature="0" damping="0" frictionloss="0" stiffness="0" limited="false"/>',
-        '    <geom contype="0" conaffinity="0"/>',
-        '    <motor gear="1" ctrllimited="false" forcelimited="false"/>',
-        '  </default>',
-        '  <worldbody>',
-    ]
-    for k, body in enumerate(bodies):
-        mass, inertia = body.mass, body.inertia
-        if k == 0 and fixed_pose is not None:
-            x, y, th = fixed_pose
-            xml.append(f'<body name="body0" pos="{_num(x)} {_num(y)} 0" axisangle="0 0 1 {_num(th)}">')
-        elif k == 0:
-            xml.append('<body name="body0" pos="0 0 0">')
-            for j, (name, kind, axis) in enumerate((("root_x", "slide", "1 0 0"), ("root_y", "slide", "0 1 0"),
-                                                    ("root_theta", "hinge", "0 0 1"))):
-                xml.append(f'<joint name="{name}" type="{kind}" axis="{axis}" pos="0 0 0" stiffness="{_num(kp[j])}" '
-                           f'springref="{_num(anchor[j])}" damping="{_num(kc[j])}"/>')
-            if gripping:
-                mass, inertia = robot.grip_mass, robot.grip_inertia
-        else:
-            xml.append(f'<body name="body{k}" pos="{_num(bodies[k - 1].length)} 0 0">')
-            xml.append(f'<joint name="phi{k}" type="hinge" axis="0 0 1" pos="0 0 0"/>')
-        xml.append(f'<inertial pos="{_num(body.com_from_proximal)} 0 0" mass="{_num(mass)}" '
-                   f'diaginertia="{_num(inertia)} {_num(inertia)} {_num(inertia)}"/>')
-    xml += ["</body>"] * len(bodies)
-    xml += ["  </worldbody>", "  <actuator>"]
-    xml += [f'    <motor name="tau{k}" joint="phi{k}"/>' for k in range(1, len(bodies))]
-    xml += ["  </actuator>", "</mujoco>"]
-    return "\n".join(xml)
 
 
 def mj_model(robot, root, **kw):

@@ -9,6 +9,12 @@ Measures, on this machine and in this process:
   C++ calls that one step needs (CRBA, the bias forces and the frame Jacobians
   once, ABA with the grip wrench four times) and nothing else; ``--robot NAME``
   the same for any preset (:func:`run_general_bench`);
+* ``us_per_step["mujoco_rk4"]`` (``planar-6dof`` only, when MuJoCo is installed:
+  the ``bench`` extra): MuJoCo's own ``mj_step`` of the same chain
+  (:func:`reactionless.mjcf.mjcf`, rooted at ``a``, RK4 at 1 ms, the same
+  spring-damper root, zero controls, no controller at all), timed in the same
+  repeats as ``fast``, one beside the other, and ``ratios["fast_over_mujoco_rk4"]``;
+  without MuJoCo, one line says so and the key is left out;
 * ``montecarlo_s``: wall time of the 50-terrain study for both axes on the
   fast engine (a local Dask cluster, one worker per CPU).
 
@@ -36,7 +42,7 @@ from .robot import preset
 from .simulation import SimSettings
 from .surface import generate_terrain
 
-__all__ = ["run_bench", "run_general_bench", "general_case"]
+__all__ = ["run_bench", "run_general_bench", "general_case", "mujoco_rk4_timer"]
 
 
 def _swing_case():
@@ -96,15 +102,50 @@ def run_general_bench(name: str, *, repeats: int = 5, log=print) -> dict[str, An
     return _time_phase(name, general_case(name), repeats=repeats, log=log)
 
 
-def _time_phase(name: str, phase, *, repeats: int, log) -> dict[str, Any]:
+def mujoco_rk4_timer(chain, q0, grip, *, steps: int = 8000):
+    """A timer of MuJoCo's bare RK4 step of ``chain``'s robot, or None (with the reason) when MuJoCo is missing.
+
+    The model is :func:`reactionless.mjcf.mjcf` of the robot rooted at ``chain``'s
+    root (RK4, 1 ms), the root on ``grip``'s spring-damper anchored at the start
+    pose ``q0[:3]``; started at ``q0`` at rest with zero controls. The timer runs
+    ``steps`` calls of ``mj_step`` and returns microseconds per step.
+    """
+    try:
+        import mujoco
+    except ImportError as exc:
+        return None, f"{exc.__class__.__name__}: {exc}"
+    from .mjcf import mjcf
+
+    q0 = np.asarray(q0, dtype=float)
+    model = mujoco.MjModel.from_xml_string(mjcf(chain.robot, chain.root, kp=grip.kp, kc=grip.kc, anchor=q0[:3]))
+    data = mujoco.MjData(model)
+    step = mujoco.mj_step
+
+    def timer() -> float:
+        data.qpos[:] = q0
+        data.qvel[:] = 0.0
+        data.ctrl[:] = 0.0
+        data.time = 0.0
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            step(model, data)
+        return (time.perf_counter() - t0) / steps * 1e6
+
+    return timer, None
+
+
+def _time_phase(name: str, phase, *, repeats: int, log, extra: dict | None = None) -> dict[str, Any]:
     """The engines' cost per step on ``phase``: the Python loop on its first second, the compiled loop on all of it,
-    and the floor (the Pinocchio calls of one compiled step), each the median of ``repeats``."""
+    and the floor (the Pinocchio calls of one compiled step), each the median of ``repeats``; ``extra`` {key: timer}:
+    more timers (microseconds per step), each run right after the compiled loop in every repeat, reported beside it
+    (key in ``us_per_step``, ``fast_over_<key>`` in ``ratios``)."""
     import dataclasses
 
     from .sim.compiled import engine_for, simulate_compiled
     from .sim.phase import simulate_spatial_phase
 
-    short = dataclasses.replace(phase, duration=1.0)
+    extra = extra or {}
+    short = dataclasses.replace(phase, duration=min(1.0, phase.duration))
     with single_threaded():
         ref, fst = [], []
         for _ in range(repeats):
@@ -112,15 +153,20 @@ def _time_phase(name: str, phase, *, repeats: int, log) -> dict[str, Any]:
             res = simulate_spatial_phase(short)
             ref.append((time.perf_counter() - t0) / len(res.series) * 1e6)
         log(f"{name} reference: {statistics.median(ref):.1f} us/step (median of {repeats} x {len(res.series)} steps)")
+        more: dict[str, list[float]] = {key: [] for key in extra}
         for _ in range(repeats):
             t0 = time.perf_counter()
             res = simulate_compiled(phase)
             fst.append((time.perf_counter() - t0) / len(res.series) * 1e6)
+            for key, timer in extra.items():
+                more[key].append(timer())
         log(f"{name} fast:      {statistics.median(fst):.2f} us/step (median of {repeats} x {len(res.series)} steps)")
+        for key, samples in more.items():
+            log(f"{name} {key}: {statistics.median(samples):.2f} us/step (median of {repeats}, beside fast)")
         engine = engine_for(phase)
         floor = [engine.floor_us(5000) for _ in range(repeats)]
         log(f"{name} floor:     {statistics.median(floor):.2f} us/step (Pinocchio calls only)")
-    return {
+    result = {
         "robot": name, "engine": "general core (reactionless.sim)",
         "us_per_step": {"reference": statistics.median(ref), "fast": statistics.median(fst),
                         "floor": statistics.median(floor)},
@@ -129,22 +175,34 @@ def _time_phase(name: str, phase, *, repeats: int, log) -> dict[str, Any]:
                    "fast_over_floor": statistics.median(fst) / statistics.median(floor)},
         "machine": machine(),
     }
+    for key, samples in more.items():
+        result["us_per_step"][key] = statistics.median(samples)
+        result["samples_us_per_step"][key] = samples
+        result["ratios"][f"fast_over_{key}"] = statistics.median(fst) / statistics.median(samples)
+    return result
 
 
 def run_bench(*, repeats: int = 5, runs: int = 50, studies: bool = True, workers: int | None = None,
-              log=print, robot: str | None = None) -> dict[str, Any]:
+              log=print, robot: str | None = None, swing_s: float = 8.0, mujoco_steps: int = 8000) -> dict[str, Any]:
     """Run the benchmark; returns the JSON-ready result.
 
     ``robot`` None or ``planar-6dof``: the engines on the walk's first swing (and
-    the studies); any other preset: :func:`run_general_bench`.
+    the studies), and MuJoCo's bare RK4 step of the same chain beside the
+    compiled loop (``mujoco_steps`` steps a repeat), when MuJoCo is installed; any
+    other preset: :func:`run_general_bench`. ``swing_s``: the simulated time of
+    the compiled loop's swing (the Python loop's: at most 1 s of it).
     """
     from .sim.planar import PlanarModels, planar_phase
 
     if robot not in (None, "planar-6dof"):
         return run_general_bench(robot, repeats=repeats, log=log)
     chain, kwargs = _swing_case()
-    phase = planar_phase(PlanarModels(chain.robot), chain, duration=8.0, **kwargs)
-    result = _time_phase("planar-6dof (walk swing)", phase, repeats=repeats, log=log)
+    phase = planar_phase(PlanarModels(chain.robot), chain, duration=swing_s, **kwargs)
+    timer, missing = mujoco_rk4_timer(chain, kwargs["q0"], kwargs["grip"], steps=mujoco_steps)
+    if timer is None:
+        log(f"bench: MuJoCo is not installed (pip install 'reactionless[bench]'), no mujoco_rk4 timing ({missing})")
+    extra = {} if timer is None else {"mujoco_rk4": timer}
+    result = _time_phase("planar-6dof (walk swing)", phase, repeats=repeats, log=log, extra=extra)
     if studies:
         from .study import run_study
 

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from .. import laws
+from .. import laws, singular
 from ..errors import ConfigError
 from ..plan.swing import SpatialSwing
 from ..reaction import RigidGrip, SpringDamperGrip
@@ -125,6 +125,9 @@ def engine_for(phase: SpatialPhase):
     law = phase.controller
     spec.law = laws.code(law)
     spec.reactionless, spec.feedforward, spec.K = bool(law.reactionless), bool(law.feedforward), law.K
+    # the Cholesky path of eq. 13 (cpp: SmallChol, normal_ok) is taken only while J~'s smallest singular value is
+    # provably above the dls threshold; a law without its own threshold gets dls's default
+    spec.sigma0 = float(singular.DampedRNS.sigma0)
     for name in ("sigma0", "lambda_max", "k_w", "h", "max_rate"):  # the robust laws' own settings
         if hasattr(law, name):
             setattr(spec, name, float(getattr(law, name)))

@@ -1,0 +1,58 @@
+"""``reactionless bench``: MuJoCo's bare RK4 step timed beside the compiled engine, when MuJoCo is installed.
+
+Tiny runs only (a few steps, one repeat): nothing here is a timing, and nothing asserts on speed.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+import pytest
+from planar_engines import needs_engine
+
+from reactionless import bench
+
+TINY = dict(repeats=1, studies=False, swing_s=0.02, mujoco_steps=5)
+
+
+@needs_engine
+def test_bench_times_mujoco_rk4_beside_fast():
+    """With MuJoCo: ``us_per_step["mujoco_rk4"]`` (one sample a repeat) and ``ratios["fast_over_mujoco_rk4"]``."""
+    pytest.importorskip("mujoco")
+    lines: list[str] = []
+    res = bench.run_bench(log=lines.append, **TINY)
+    us = res["us_per_step"]
+    assert set(us) == {"reference", "fast", "floor", "mujoco_rk4"}
+    assert math.isfinite(us["mujoco_rk4"]) and us["mujoco_rk4"] > 0
+    assert len(res["samples_us_per_step"]["mujoco_rk4"]) == TINY["repeats"]
+    assert res["ratios"]["fast_over_mujoco_rk4"] == pytest.approx(us["fast"] / us["mujoco_rk4"])
+    assert any("mujoco_rk4" in line for line in lines)
+    assert not any("not installed" in line for line in lines)
+
+
+def test_mujoco_rk4_timer_steps_the_chain():
+    """The timer's model is the walk's chain (9 dofs, 6 motors, RK4 at 1 ms, the grip's spring-damper on the root)."""
+    mujoco = pytest.importorskip("mujoco")
+    from reactionless.mjcf import mjcf
+
+    chain, kwargs = bench._swing_case()
+    timer, missing = bench.mujoco_rk4_timer(chain, kwargs["q0"], kwargs["grip"], steps=3)
+    assert missing is None and timer() > 0
+    grip = kwargs["grip"]
+    m = mujoco.MjModel.from_xml_string(mjcf(chain.robot, chain.root, kp=grip.kp, kc=grip.kc, anchor=kwargs["q0"][:3]))
+    assert (m.nv, m.nu, m.opt.timestep, m.opt.integrator) == (9, 6, 1e-3, mujoco.mjtIntegrator.mjINT_RK4)
+    assert list(m.jnt_stiffness[:3]) == list(grip.kp * np.ones(3))
+
+
+@needs_engine
+def test_bench_without_mujoco_says_so_and_omits_the_key(monkeypatch):
+    """MuJoCo's import made to fail: one line says so; no ``mujoco_rk4`` key, no ratio; the rest as usual."""
+    monkeypatch.setitem(sys.modules, "mujoco", None)  # `import mujoco` raises ImportError
+    lines: list[str] = []
+    res = bench.run_bench(log=lines.append, **TINY)
+    assert set(res["us_per_step"]) == {"reference", "fast", "floor"}
+    assert "fast_over_mujoco_rk4" not in res["ratios"]
+    notices = [line for line in lines if "MuJoCo is not installed" in line]
+    assert len(notices) == 1
