@@ -106,7 +106,7 @@ def plot_motion_sequence(chain, series, *, frames: int = 7, ax=None, trajectory=
             plot_surface(surface, ax=inset, x_range=(lo[0] - pad, hi[0] + pad), label=None)
         inset.set_xlim(lo[0] - pad, hi[0] + pad)
         inset.set_ylim(lo[1] - pad, hi[1] + pad)
-        inset.set_aspect("equal", adjustable="datalim")
+        inset.set_aspect("equal", adjustable="box")  # its limits are fixed: the box takes the aspect
         inset.tick_params(labelsize=6)
         inset.set_title("swing (zoom)", fontsize=7)
     return ax
