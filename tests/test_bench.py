@@ -37,7 +37,7 @@ def test_mujoco_rk4_timer_steps_the_chain():
     mujoco = pytest.importorskip("mujoco")
     from reactionless.mjcf import mjcf
 
-    chain, kwargs = bench._swing_case()
+    chain, kwargs = bench.walk_swing_case()
     timer, missing = bench.mujoco_rk4_timer(chain, kwargs["q0"], kwargs["grip"], steps=3)
     assert missing is None and timer() > 0
     grip = kwargs["grip"]

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from reactionless import dynamics as dyn
-from reactionless.bench import _swing_case
+from reactionless.bench import walk_swing_case
 from reactionless.gait import WalkConfig, plan_step, terrain_rng
 from reactionless.surface import generate_terrain
 from reactionless.records import Outcome, SpatialResult, SpatialSeries
@@ -30,7 +30,7 @@ FIELDS = ("q", "v", "tau", "phid_d", "reaction_rigid", "reaction_spring", "react
 
 def _case(root: str, duration: float):
     """The walk's first swing (spring-damper grip, normal axis), or a step of arm a from the same stance."""
-    chain, kw = _swing_case()
+    chain, kw = walk_swing_case()
     kw = dict(kw)
     if root == "b":
         cfg = WalkConfig()

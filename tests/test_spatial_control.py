@@ -163,10 +163,10 @@ def test_rigid_grip_reaction_against_rnea_on_the_free_floating_model():
 
 def test_general_loop_spring_grip_equals_the_planar_reference_loop():
     """The walk's first swing (planar-6dof, spring-damper grip, normal axis), 1 s: general = planar core."""
-    from reactionless.bench import _swing_case
+    from reactionless.bench import walk_swing_case
     from reactionless.simulation import simulate_phase
 
-    chain, kw = _swing_case()
+    chain, kw = walk_swing_case()
     ref = simulate_phase(chain, duration=1.0, **kw)
     q0 = kw["q0"]
     phase = SpatialPhase(model=R.build_rooted(tree_from_planar(chain.robot), "a"), tip="b",

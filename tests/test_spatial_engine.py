@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from reactionless import laws
-from reactionless.bench import _swing_case, general_case
+from reactionless.bench import general_case, walk_swing_case
 from reactionless.control import ComputedTorqueServo, ControlInput, NoReactionless, TaskPriorityRNS, pose_error
 from reactionless.errors import ConfigError, SimulationError
 from reactionless.model import rooted as R
@@ -466,7 +466,7 @@ def _robust_phase(name, robot, grip):
                                         anchor=phase.x_s + np.r_[1e-4, -1e-4, 2e-4, 0.0, 1e-4, 1e-4],
                                         xd_s0=np.r_[0.0, 1e-3, 0.0, 1e-3, 0.0, 0.0])
         return phase
-    chain, kw = _swing_case()
+    chain, kw = walk_swing_case()
     kw = dict(kw, controller=laws.get(name).cls(K=kw["controller"].K, **DAMPED))
     if grip == "rigid":
         kw["grip"] = RigidGrip()

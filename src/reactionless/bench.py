@@ -42,10 +42,10 @@ from .robot import preset
 from .simulation import SimSettings
 from .surface import generate_terrain
 
-__all__ = ["run_bench", "run_general_bench", "general_case", "mujoco_rk4_timer"]
+__all__ = ["run_bench", "run_general_bench", "general_case", "walk_swing_case", "mujoco_rk4_timer"]
 
 
-def _swing_case():
+def walk_swing_case():
     """The walk's first swing of ``planar-6dof`` on terrain 0, as the planar loop's arguments ``(chain, kwargs)``."""
     robot = preset("planar-6dof")
     cfg = WalkConfig()
@@ -196,7 +196,7 @@ def run_bench(*, repeats: int = 5, runs: int = 50, studies: bool = True, workers
 
     if robot not in (None, "planar-6dof"):
         return run_general_bench(robot, repeats=repeats, log=log)
-    chain, kwargs = _swing_case()
+    chain, kwargs = walk_swing_case()
     phase = planar_phase(PlanarModels(chain.robot), chain, duration=swing_s, **kwargs)
     timer, missing = mujoco_rk4_timer(chain, kwargs["q0"], kwargs["grip"], steps=mujoco_steps)
     if timer is None:
