@@ -11,10 +11,10 @@ spring grip rigid, and a partial ``[control]`` reset a walk's gains K to
 from __future__ import annotations
 
 import dataclasses
-import json
 import typing
 
 import pytest
+from test_robot import toml_value  # the suite's one TOML writer
 
 from reactionless.config import ControlConfig, GripConfig, from_mapping
 from reactionless.errors import ConfigError
@@ -31,16 +31,6 @@ SCENARIOS = {
 }
 STRINGS = {"controller": ("paper", "dls"), "model": ("rigid", "spring"), "engine": ("fast", "reference")}
 REFUSED = {("spatial-experiment", "grip", "model"): "a spatial robot's gripper is held rigidly"}
-
-
-def _toml(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    return "[" + ", ".join(_toml(x) for x in v) + "]"
 
 
 def _other(kind: str, section: str, name: str, default, hint):
@@ -75,7 +65,7 @@ def test_one_field_of_a_section_keeps_every_other_at_the_scenarios_default(tmp_p
     default = cls()
     value = _other(kind, section, name, getattr(getattr(default, section), name), hint)
     path = tmp_path / "one.toml"
-    path.write_text(f"[{section}]\n{name} = {_toml(value)}\n", encoding="utf-8")
+    path.write_text(f"[{section}]\n{name} = {toml_value(value)}\n", encoding="utf-8")
     if (kind, section, name) in REFUSED:
         with pytest.raises(ConfigError, match=REFUSED[(kind, section, name)]):
             load(path)

@@ -6,41 +6,18 @@ Nothing here goes through the package's Pinocchio model to build the reference:
 inertia, length and ``com_from_proximal``), and MuJoCo computes its own mass
 matrix (CRB), bias forces (RNE), forward dynamics and RK4 step from it.
 
-The MJCF chain mirrors the conventions of :mod:`reactionless.dynamics`:
-
-* root joints slide-x, slide-y (world axes) and hinge-z, all three in the
-  supporting gripper's body and anchored at its frame origin, the grip point;
-  MuJoCo composes a body's joints in order, so the slides come first, in world
-  axes, and the hinge turns the body about the grip point: Pinocchio's planar
-  root PX-PY-RZ. The generalised force on the hinge is the moment about the grip
-  point, as on our root;
-* then one hinge-z per body at its proximal end (``length`` of the previous
-  body along its x axis); dof order ``[root_x, root_y, root_theta, phi_1 ..
-  phi_n]``, the package's ``q`` / ``v`` order (asserted from MuJoCo's joint
-  table);
-* each body's centre of mass at ``com_from_proximal`` along its x axis, with a
-  diagonal inertia ``(I, I, I)`` about it (``dynamics._inertia``: only ``I_zz``
-  acts in the plane); the supporting gripper carries ``robot.grip_mass`` /
-  ``robot.grip_inertia`` while it grips (``build_chain(gripping=True)``);
-* zero gravity, no geoms (nothing can collide, contacts disabled too), zero
-  armature, friction loss and damping except where intended, no joint or
-  control limits, one motor (gear 1) per arm joint, ``integrator="RK4"``,
-  timestep 1 ms;
-* the spring-damper grip of paper eq. 24, ``F_s = -kp (x_s - anchor) - kc
-  xd_s`` per world component (x, y, theta), is MuJoCo's own joint stiffness
-  (``springref`` = the anchor's component) and damping on the three root
-  joints: MuJoCo evaluates it at every RK4 stage, as our RK4 does;
-* a rigid grip is a model with no root joints: the first body welded to the
-  world at the grip pose (``pos``, ``axisangle`` about z).
+The MJCF chain mirrors the conventions of :mod:`reactionless.dynamics` (listed
+in :mod:`reactionless.mjcf`); its dof order is asserted here from MuJoCo's joint
+table.
 
 Checks: the MJCF model is the chain (masses, inertias, COMs, joint table, no
 stray passive terms); ``H`` and ``c`` of :func:`dynamics.compute_terms` equal
 ``mj_fullM`` and ``qfrc_bias``; :func:`dynamics.forward_dynamics` with the
 spring's wrench equals ``mj_forward``'s ``qacc`` and
 :func:`dynamics.grip_reaction` equals ``mj_inverse``; and phases logged by the
-the planar chain's own loop and the general core's two engines, Python and
-compiled (spring-damper and rigid grip, two robots,
-rooted at either gripper) are replayed one step at a time: MuJoCo started at
+planar chain's own loop and by the general core's two engines, Python and
+compiled (spring-damper and rigid grip, two robots, rooted at either gripper),
+are replayed one step at a time: MuJoCo started at
 the logged state ``k`` with the logged torque ``tau[k]`` (the engines'
 zero-order hold) lands on the logged state ``k + 1``.
 
