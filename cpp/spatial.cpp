@@ -798,28 +798,23 @@ class SpatialEngine {
   // Stage: one RK4 step of the held plant, state y = [phi, phid], torque held; k1a: the
   // accelerations at y if known (the log's), else computed.
   void step(Vec &y, const CRef &tq, const Vec *k1a) {
-    const int m2 = 2 * n;
-    for (Vec *k : {&k1, &k2, &k3, &k4, &yt}) k->resize(m2);
-    auto f = [&](const Vec &z, Vec &d) {
-      d.head(n) = z.tail(n);
-      fixed_accel(z.head(n), z.tail(n), tq, d.tail(n));
-    };
-    rk4(y, f, k1a, n);
+    rk4(y, [&](const CRef &q, const CRef &v, Eigen::Ref<Vec> a) { fixed_accel(q, v, tq, a); }, k1a, n);
   }
 
   // Stage: one RK4 step of the spring plant, state y = [x_s, phi, xd_s, phid], torque held.
   void spring_step(Vec &y, const CRef &tq, const Vec *k1a) {
-    const int m2 = 2 * nv;
-    for (Vec *k : {&k1, &k2, &k3, &k4, &yt}) k->resize(m2);
-    auto f = [&](const Vec &z, Vec &d) {
-      d.head(nv) = z.tail(nv);
-      spring_accel(z.head(nv), z.tail(nv), tq, d.tail(nv));
-    };
-    rk4(y, f, k1a, nv);
+    rk4(y, [&](const CRef &q, const CRef &v, Eigen::Ref<Vec> a) { spring_accel(q, v, tq, a); }, k1a, nv);
   }
 
-  template <class F>
-  void rk4(Vec &y, F &f, const Vec *k1a, int half) {
+  // One RK4 step of a plant whose state y is [positions, rates], `half` of each: `accel(q, v, a)`
+  // writes the accelerations; k1a: those at y if known, else computed.
+  template <class Accel>
+  void rk4(Vec &y, Accel accel, const Vec *k1a, int half) {
+    for (Vec *k : {&k1, &k2, &k3, &k4, &yt}) k->resize(2 * half);
+    auto f = [&](const Vec &z, Vec &d) {
+      d.head(half) = z.tail(half);
+      accel(z.head(half), z.tail(half), d.tail(half));
+    };
     const double h = sp.dt;
     if (k1a) {
       k1.head(half) = y.tail(half);
