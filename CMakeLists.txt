@@ -43,3 +43,30 @@ if(REACTIONLESS_NATIVE)
   target_compile_options(_engine PRIVATE -march=native)
 endif()
 install(TARGETS _engine LIBRARY DESTINATION reactionless)
+
+# The code generator (reactionless._codegen, docs/generated.md): Pinocchio on CasADi's SX, from the casadi
+# wheel's headers and library. Optional: without casadi the package builds without it and the engine
+# runs the generic algorithms.
+execute_process(
+  COMMAND "${Python_EXECUTABLE}" -c "import casadi, pathlib; print(pathlib.Path(casadi.__file__).parent)"
+  OUTPUT_STRIP_TRAILING_WHITESPACE OUTPUT_VARIABLE CASADI_DIR RESULT_VARIABLE CASADI_RESULT ERROR_QUIET)
+if(CASADI_RESULT EQUAL 0 AND EXISTS "${CASADI_DIR}/include/casadi/casadi.hpp")
+  message(STATUS "casadi: ${CASADI_DIR} (building reactionless._codegen)")
+  nanobind_add_module(_codegen NB_STATIC cpp/codegen.cpp)
+  target_include_directories(_codegen SYSTEM PRIVATE "${CMEEL_PREFIX}/include" "${CMEEL_PREFIX}/include/eigen3"
+                             "${CASADI_DIR}/include")
+  target_compile_definitions(_codegen PRIVATE
+    BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS
+    BOOST_MPL_LIMIT_LIST_SIZE=30
+    BOOST_MPL_LIMIT_VECTOR_SIZE=30
+    BOOST_FUSION_INVOKE_MAX_ARITY=12
+    PINOCCHIO_WITH_HPP_FCL=0)
+  # the generator runs once per robot: compiled for a short build, not for speed
+  target_compile_options(_codegen PRIVATE -O1 -Wno-deprecated-declarations)
+  target_link_libraries(_codegen PRIVATE "${CASADI_DIR}/libcasadi.so")
+  # found at run time beside the package, in the casadi wheel's directory
+  set_target_properties(_codegen PROPERTIES INSTALL_RPATH "$ORIGIN/../casadi" BUILD_RPATH "${CASADI_DIR}")
+  install(TARGETS _codegen LIBRARY DESTINATION reactionless)
+else()
+  message(STATUS "casadi not found: reactionless._codegen is not built (the engine runs the generic algorithms)")
+endif()

@@ -42,16 +42,21 @@
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 
+#include <dlfcn.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <memory>
 #include <optional>
 #include <stdexcept>
 #include <string>
 #include <tuple>
+#include <utility>
 #include <vector>
 
+#include "model.hpp"
 #include "numerics.hpp"
 
 namespace nb = nanobind;
@@ -59,7 +64,6 @@ namespace pin = pinocchio;
 
 namespace reactionless {
 
-using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 using Vec3 = Eigen::Vector3d;
 using Mat3 = Eigen::Matrix3d;
 using Vec6 = Eigen::Matrix<double, 6, 1>;
@@ -274,57 +278,6 @@ class SmallSVD {
   double smax = 0.0;
 };
 
-// A Pinocchio model as Python's reactionless.model.rooted made it: joint k (k >= 1)
-// hangs from joint parents[k - 1] at placement (R, p), is of kind codes[k - 1]
-// (0-2: RX RY RZ, 3-5: PX PY PZ, 6: revolute about axis, 7: prismatic along axis)
-// and carries the inertia (mass, com, I); frames are (parent joint, R, p).
-struct ModelSpec {
-  std::vector<int> parents, codes;
-  RowMat axes, rotations, translations, coms, inertias;  // (J, 3), (J, 9), (J, 3), (J, 3), (J, 9)
-  Vec masses;
-  std::vector<int> frame_joints;
-  RowMat frame_rotations, frame_translations;  // (F, 9), (F, 3)
-};
-
-static Mat3 mat3(const RowMat &m, int k) {
-  Mat3 R;
-  for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) R(i, j) = m(k, 3 * i + j);
-  return R;
-}
-
-static pin::Model build_model(const ModelSpec &s, std::vector<pin::FrameIndex> &frames) {
-  pin::Model model;
-  model.gravity.setZero();
-  const int J = (int)s.parents.size();
-  for (int k = 0; k < J; ++k) {
-    const pin::SE3 placement(mat3(s.rotations, k), s.translations.row(k).transpose());
-    const Vec3 axis = s.axes.row(k).transpose();
-    const std::string name = "j" + std::to_string(k + 1);
-    pin::JointIndex id;
-    switch (s.codes[k]) {
-      case 0: id = model.addJoint(s.parents[k], pin::JointModelRX(), placement, name); break;
-      case 1: id = model.addJoint(s.parents[k], pin::JointModelRY(), placement, name); break;
-      case 2: id = model.addJoint(s.parents[k], pin::JointModelRZ(), placement, name); break;
-      case 3: id = model.addJoint(s.parents[k], pin::JointModelPX(), placement, name); break;
-      case 4: id = model.addJoint(s.parents[k], pin::JointModelPY(), placement, name); break;
-      case 5: id = model.addJoint(s.parents[k], pin::JointModelPZ(), placement, name); break;
-      case 6: id = model.addJoint(s.parents[k], pin::JointModelRevoluteUnaligned(axis), placement, name); break;
-      case 7: id = model.addJoint(s.parents[k], pin::JointModelPrismaticUnaligned(axis), placement, name); break;
-      default: throw std::invalid_argument("model spec: unknown joint code " + std::to_string(s.codes[k]));
-    }
-    model.appendBodyToJoint(id, pin::Inertia(s.masses[k], s.coms.row(k).transpose(), mat3(s.inertias, k)),
-                            pin::SE3::Identity());
-  }
-  frames.clear();
-  for (int f = 0; f < (int)s.frame_joints.size(); ++f) {
-    const pin::SE3 placement(mat3(s.frame_rotations, f), s.frame_translations.row(f).transpose());
-    frames.push_back(model.addFrame(
-        pin::Frame("f" + std::to_string(f), s.frame_joints[f], 0, placement, pin::FrameType::OP_FRAME), false));
-  }
-  return model;
-}
-
 // The phase: the models (gripping, welded), the coordinate map, the swing, the law, the grip, the checks.
 struct SpatialSpec {
   ModelSpec model, fixed;  // frames of `model`: 0 the supporting grip, 1 the tip; `fixed` unused on the spring
@@ -367,6 +320,82 @@ struct SpatialSpec {
   bool flexible = false, motor_sensing = false;
   Vec fk, fd, fB, theta0, thetad0;
   int substeps = 1;
+  // generated dynamics (reactionless.generated): the compiled library of this robot's rl_terms, rl_aba and
+  // rl_aba_fixed ("": Pinocchio's generic algorithms), generated with the root frame at the world's origin;
+  // (gen_R, gen_p) is this phase's origin (RootedModel.origin), to which the tip's pose and Jacobian are moved
+  std::string generated;
+  Mat gen_R = Mat::Identity(3, 3);
+  Vec gen_p = Vec::Zero(3);
+};
+
+// One function of a generated library (CasADi's calling convention: pointers to the inputs and outputs,
+// integer and real work arrays sized by its _work function); the outputs are dense, column-major.
+struct GeneratedFn {
+  using Eval = int (*)(const double **, double **, long long *, double *, int);
+  using Work = int (*)(long long *, long long *, long long *, long long *);
+  Eval eval = nullptr;
+  std::vector<const double *> arg;
+  std::vector<double *> res;
+  std::vector<long long> iw;
+  std::vector<double> w;
+
+  // Load `name`, whose inputs and outputs must be dense of the sizes `ins` and `outs` (rows, cols each).
+  void load(void *lib, const std::string &name, const std::vector<std::pair<int, int>> &ins,
+            const std::vector<std::pair<int, int>> &outs) {
+    using Sparsity = const long long *(*)(long long);
+    using Count = long long (*)(void);
+    eval = reinterpret_cast<Eval>(dlsym(lib, name.c_str()));
+    auto work = reinterpret_cast<Work>(dlsym(lib, (name + "_work").c_str()));
+    auto n_in = reinterpret_cast<Count>(dlsym(lib, (name + "_n_in").c_str()));
+    auto n_out = reinterpret_cast<Count>(dlsym(lib, (name + "_n_out").c_str()));
+    auto sp_in = reinterpret_cast<Sparsity>(dlsym(lib, (name + "_sparsity_in").c_str()));
+    auto sp_out = reinterpret_cast<Sparsity>(dlsym(lib, (name + "_sparsity_out").c_str()));
+    if (!eval || !work || !n_in || !n_out || !sp_in || !sp_out)
+      throw std::invalid_argument("generated dynamics: the library has no " + name);
+    auto dense_of = [](const long long *s, std::pair<int, int> want) {
+      if (s[0] != want.first || s[1] != want.second) return false;
+      if (s[2] == 1) return true;  // CasADi's compact mark of a dense pattern: {rows, cols, 1}
+      for (int c = 0; c <= s[1]; ++c)  // else the column pointers of a dense matrix: 0, rows, 2 rows, ...
+        if (s[2 + c] != (long long)c * s[0]) return false;
+      return true;
+    };
+    bool ok = n_in() == (long long)ins.size() && n_out() == (long long)outs.size();
+    for (size_t i = 0; ok && i < ins.size(); ++i) ok = dense_of(sp_in((long long)i), ins[i]);
+    for (size_t i = 0; ok && i < outs.size(); ++i) ok = dense_of(sp_out((long long)i), outs[i]);
+    if (!ok) throw std::invalid_argument("generated dynamics: the library does not match this robot (" + name +
+                                         "'s sizes differ; a stale cache?)");
+    long long na = 0, nr = 0, ni = 0, nw = 0;
+    work(&na, &nr, &ni, &nw);
+    arg.assign(na, nullptr);
+    res.assign(nr, nullptr);
+    iw.assign(ni, 0);
+    w.assign(nw, 0.0);
+  }
+  void call() {
+    if (eval(arg.data(), res.data(), iw.data(), w.data(), 0) != 0)
+      throw std::runtime_error("generated dynamics: a generated function failed");
+  }
+};
+
+// The loaded library (dlopen keeps one copy per process however many engines hold it).
+struct GeneratedDynamics {
+  void *lib = nullptr;
+  GeneratedFn terms, aba, aba_fixed;
+  GeneratedDynamics(const std::string &path, int nv, int n, bool welded) {
+    lib = dlopen(path.c_str(), RTLD_NOW | RTLD_LOCAL);
+    if (!lib) throw std::invalid_argument(std::string("generated dynamics: cannot load ") + dlerror());
+    try {
+      terms.load(lib, "rl_terms", {{nv, 1}, {nv, 1}}, {{nv, nv}, {nv, 1}, {6, nv}, {3, 3}, {3, 1}});
+      aba.load(lib, "rl_aba", {{nv, 1}, {nv, 1}, {nv, 1}}, {{nv, 1}});
+      if (welded) aba_fixed.load(lib, "rl_aba_fixed", {{n, 1}, {n, 1}, {n, 1}}, {{n, 1}});
+    } catch (...) {
+      dlclose(lib);
+      throw;
+    }
+  }
+  ~GeneratedDynamics() { dlclose(lib); }
+  GeneratedDynamics(const GeneratedDynamics &) = delete;
+  GeneratedDynamics &operator=(const GeneratedDynamics &) = delete;
 };
 
 // the laws, by reactionless.laws' codes: control.TaskPriorityRNS, control.NoReactionless, singular.DampedRNS,
@@ -445,7 +474,7 @@ class SpatialEngine {
     tmp_s = Vec::Zero(ns), tmp_s2 = Vec::Zero(ns);
     phidd_c = Vec::Zero(n), phidd_p = Vec::Zero(n), tau_p = Vec::Zero(n), tau = Vec::Zero(n), F_s = Vec::Zero(nx);
     // w-gradient's work arrays: the dynamics at perturbed joints (Pinocchio's q, the tip Jacobian, the blocks)
-    qe = Vec::Zero(nv), J6e = pin::Data::Matrix6x::Zero(6, nv);
+    qe = Vec::Zero(nv), ve = Vec::Zero(nv), J6e = pin::Data::Matrix6x::Zero(6, nv);
     H_sm_e = Mat::Zero(nx, n), J_m_e = Mat::Zero(nr, n), Hhat_e = Mat::Zero(ns, n), Hpinv_e = Mat::Zero(n, ns);
     JmHp_e = Mat::Zero(nr, ns), Jt_e = Mat::Zero(nr, n);
     grad = Vec::Zero(n), extra = Vec::Zero(n), extra_t = Vec::Zero(n), rate_t = Vec::Zero(nr);
@@ -458,6 +487,11 @@ class SpatialEngine {
     for (int i = 0; i < nx; ++i) J_root.row(i) = J6.row(task_row(i)).head(nx);
     root_lu.compute(J_root.transpose());
     J6.setZero();
+    if (!sp.generated.empty()) {
+      Vec q0(nv);
+      q0 << sp.x_s, sp.phi0;
+      load_generated(q0);
+    }
     if (sp.planar) {
       surfaceT = Mat::Zero(3, 3);
       surfaceT.topLeftCorner(2, 2) = sp.surface.topLeftCorner(2, 2).transpose();
@@ -490,9 +524,15 @@ class SpatialEngine {
   void terms(const CRef &q, const CRef &v) {
     to_pin(q, qp);
     to_pin(v, vp);
-    pin::crba(model, data, qp, pin::Convention::LOCAL);
-    pin::nonLinearEffects(model, data, qp, vp);
-    pin::computeFrameJacobian(model, data, qp, frames[1], pin::LOCAL_WORLD_ALIGNED, J6);
+    if (gen) {
+      gen_terms(qp, vp, data, J6, tip_R, tip_p);
+    } else {
+      pin::crba(model, data, qp, pin::Convention::LOCAL);
+      pin::nonLinearEffects(model, data, qp, vp);
+      pin::computeFrameJacobian(model, data, qp, frames[1], pin::LOCAL_WORLD_ALIGNED, J6);
+      tip_R = data.oMf[frames[1]].rotation();
+      tip_p = data.oMf[frames[1]].translation();
+    }
     const Mat &M = data.M;
     for (int j = 0; j < n; ++j) {
       const int col = nx + inv[j];
@@ -502,8 +542,70 @@ class SpatialEngine {
       for (int i = 0; i < nr; ++i) J_m(i, j) = s * J6(sp.rows[i], col);
     }
     c_s = data.nle.head(nx);
-    tip_R = data.oMf[frames[1]].rotation();
-    tip_p = data.oMf[frames[1]].translation();
+  }
+
+  // The generated rl_terms at Pinocchio's (qpin, vpin): M (both triangles), nle, the tip's Jacobian and pose,
+  // moved from the generated root frame (the world's origin) to this phase's origin (gen_R, gen_p).
+  void gen_terms(const Vec &qpin, const Vec &vpin, pin::Data &d, pin::Data::Matrix6x &J, Mat3 &R, Vec3 &p) {
+    GeneratedFn &f = gen->terms;
+    f.arg[0] = qpin.data();
+    f.arg[1] = vpin.data();
+    f.res[0] = d.M.data();
+    f.res[1] = d.nle.data();
+    f.res[2] = J.data();
+    f.res[3] = R_gen.data();
+    f.res[4] = p_gen.data();
+    f.call();
+    if (!origin_identity) {
+      R.noalias() = origin_R * R_gen;
+      p.noalias() = origin_R * p_gen;
+      p += origin_p;
+      for (int c = 0; c < nv; ++c) {
+        const Vec3 lin = J.col(c).head<3>(), ang = J.col(c).tail<3>();
+        J.col(c).head<3>().noalias() = origin_R * lin;
+        J.col(c).tail<3>().noalias() = origin_R * ang;
+      }
+    } else {
+      R = R_gen;
+      p = p_gen;
+    }
+  }
+
+  // Load the generated library and check it against Pinocchio's algorithms at the initial state q (canonical):
+  // a library of another robot (a stale cache) is refused, not used.
+  void load_generated(const Vec &q) {
+    gen = std::make_shared<GeneratedDynamics>(sp.generated, nv, n, !sp.spring);
+    if (sp.gen_R.rows() != 3 || sp.gen_R.cols() != 3 || sp.gen_p.size() != 3)
+      throw std::invalid_argument("spatial spec: gen_R must be 3 x 3 and gen_p of size 3");
+    origin_R = sp.gen_R;
+    origin_p = sp.gen_p;
+    origin_identity = origin_R == Mat3::Identity() && origin_p == Vec3::Zero();
+    Vec v(nv);
+    v << Vec::Zero(nx), sp.phid0;
+    Vec qpin(nv), vpin(nv);
+    to_pin(q, qpin);
+    to_pin(v, vpin);
+    pin::crba(model, data_eval, qpin, pin::Convention::LOCAL);
+    pin::nonLinearEffects(model, data_eval, qpin, vpin);
+    pin::computeFrameJacobian(model, data_eval, qpin, frames[1], pin::LOCAL_WORLD_ALIGNED, J6e);
+    const Mat M_ref = data_eval.M.triangularView<Eigen::Upper>();
+    const Vec nle_ref = data_eval.nle;
+    const Mat J_ref = J6e;
+    const Vec3 p_ref = data_eval.oMf[frames[1]].translation();
+    Mat3 R;
+    Vec3 p;
+    gen_terms(qpin, vpin, data_eval, J6e, R, p);
+    const Mat M_gen = data_eval.M.triangularView<Eigen::Upper>();
+    const double scale = 1.0 + M_ref.cwiseAbs().maxCoeff();
+    const bool same = (M_gen - M_ref).cwiseAbs().maxCoeff() <= 1e-9 * scale &&
+                      (data_eval.nle - nle_ref).cwiseAbs().maxCoeff() <= 1e-9 * (1.0 + nle_ref.cwiseAbs().maxCoeff()) &&
+                      (J6e - J_ref).cwiseAbs().maxCoeff() <= 1e-9 * (1.0 + J_ref.cwiseAbs().maxCoeff()) &&
+                      (p - p_ref).norm() <= 1e-9 * (1.0 + p_ref.norm());
+    J6e.setZero();
+    if (!same) {
+      gen.reset();
+      throw std::invalid_argument("generated dynamics: the library does not match this robot (a stale cache?)");
+    }
   }
 
   // The whole H (canonical, symmetric) and the tip Jacobian's rows of the last `terms` (stage binding only).
@@ -538,7 +640,16 @@ class SpatialEngine {
     joints_to_pin(phi, qf);
     joints_to_pin(phid, vf);
     joints_to_pin(tq, tf);
-    pin::aba(fixed, fdata, qf, vf, tf, pin::Convention::LOCAL);
+    if (gen) {
+      GeneratedFn &f = gen->aba_fixed;
+      f.arg[0] = qf.data();
+      f.arg[1] = vf.data();
+      f.arg[2] = tf.data();
+      f.res[0] = fdata.ddq.data();
+      f.call();
+    } else {
+      pin::aba(fixed, fdata, qf, vf, tf, pin::Convention::LOCAL);
+    }
     joints_from_pin(fdata.ddq, a);
   }
 
@@ -554,7 +665,16 @@ class SpatialEngine {
     to_pin(v, vp);
     tp.head(nx) = F_sa;
     joints_to_pin(tq, tp.tail(n));
-    pin::aba(model, data_plant, qp, vp, tp, pin::Convention::LOCAL);
+    if (gen) {
+      GeneratedFn &f = gen->aba;
+      f.arg[0] = qp.data();
+      f.arg[1] = vp.data();
+      f.arg[2] = tp.data();
+      f.res[0] = data_plant.ddq.data();
+      f.call();
+    } else {
+      pin::aba(model, data_plant, qp, vp, tp, pin::Convention::LOCAL);
+    }
     a.head(nx) = data_plant.ddq.head(nx);
     joints_from_pin(data_plant.ddq.tail(n), a.tail(n));
   }
@@ -750,8 +870,12 @@ class SpatialEngine {
       const int col = nx + inv[j];
       const double s = isign[j];
       qe[col] = s * (q[nx + j] + sp.h);  // canonical q[nx + j] += h
-      pin::crba(model, data_eval, qe, pin::Convention::LOCAL);
-      pin::computeFrameJacobian(model, data_eval, qe, frames[1], pin::LOCAL_WORLD_ALIGNED, J6e);
+      if (gen) {
+        gen_terms(qe, ve, data_eval, J6e, R_e, p_e);
+      } else {
+        pin::crba(model, data_eval, qe, pin::Convention::LOCAL);
+        pin::computeFrameJacobian(model, data_eval, qe, frames[1], pin::LOCAL_WORLD_ALIGNED, J6e);
+      }
       qe[col] = s * q[nx + j];
       const Mat &M = data_eval.M;
       for (int k = 0; k < n; ++k) {
@@ -1121,6 +1245,12 @@ class SpatialEngine {
   // reaction
   Eigen::PartialPivLU<Mat6> root_lu;
   Mat surfaceT;
+  // generated dynamics (null: Pinocchio's generic algorithms); the phase's origin; w-gradient's zero rates
+  std::shared_ptr<GeneratedDynamics> gen;
+  Mat3 origin_R = Mat3::Identity(), R_gen = Mat3::Identity(), R_e = Mat3::Identity();
+  Vec3 origin_p = Vec3::Zero(), p_gen = Vec3::Zero(), p_e = Vec3::Zero();
+  bool origin_identity = true;
+  Vec ve;
 };
 
 // The stage bindings check their arguments' sizes (the stages themselves index without checks).
@@ -1218,7 +1348,10 @@ void bind_spatial(nb::module_ &m) {
       .def_rw("fB", &SpatialSpec::fB)
       .def_rw("theta0", &SpatialSpec::theta0)
       .def_rw("thetad0", &SpatialSpec::thetad0)
-      .def_rw("substeps", &SpatialSpec::substeps);
+      .def_rw("substeps", &SpatialSpec::substeps)
+      .def_rw("generated", &SpatialSpec::generated)
+      .def_rw("gen_R", &SpatialSpec::gen_R)
+      .def_rw("gen_p", &SpatialSpec::gen_p);
   nb::class_<SpatialOut>(m, "SpatialOut")
       .def_ro("code", &SpatialOut::code)
       .def_ro("samples", &SpatialOut::samples)
@@ -1340,6 +1473,8 @@ void bind_spatial(nb::module_ &m) {
            "Stage: one control period of the flexible plant, y = [(x_s,) phi, delta, (xd_s,) phid, deltad], "
            "delta = theta - phi.")
       .def("run", &SpatialEngine::run, "The whole phase.")
+      .def_prop_ro("generated", [](const SpatialEngine &e) { return (bool)e.gen; },
+                   "True if the engine calls the robot's generated dynamics (reactionless.generated).")
       .def("floor_us", &SpatialEngine::floor_us, nb::arg("steps"),
            "Microseconds per step of Pinocchio's own calls for one step (the floor).")
       .def_rw("svd_always", &SpatialEngine::svd_always,

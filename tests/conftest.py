@@ -12,6 +12,10 @@ import pytest
 
 import reactionless
 
+# The generated dynamics (reactionless.generated) of the tests' robots are cached beside the tests, not in the
+# user's home; a second run (or mutmut's next mutant) finds them there.
+os.environ.setdefault("REACTIONLESS_CACHE", str(Path(__file__).resolve().parents[1] / ".cache"))
+
 
 @pytest.fixture
 def rng():

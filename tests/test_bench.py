@@ -24,8 +24,10 @@ def test_bench_times_mujoco_rk4_beside_fast():
     lines: list[str] = []
     res = bench.run_bench(log=lines.append, **TINY)
     us = res["us_per_step"]
-    assert set(us) == {"reference", "fast", "floor", "mujoco_rk4"}
+    assert set(us) == {"reference", "fast", "generated", "floor", "mujoco_rk4"}
     assert math.isfinite(us["mujoco_rk4"]) and us["mujoco_rk4"] > 0
+    assert res["ratios"]["generated_over_mujoco_rk4"] == pytest.approx(us["generated"] / us["mujoco_rk4"])
+    assert res["ratios"]["fast_over_generated"] == pytest.approx(us["fast"] / us["generated"])
     assert len(res["samples_us_per_step"]["mujoco_rk4"]) == TINY["repeats"]
     assert res["ratios"]["fast_over_mujoco_rk4"] == pytest.approx(us["fast"] / us["mujoco_rk4"])
     assert any("mujoco_rk4" in line for line in lines)
@@ -52,7 +54,16 @@ def test_bench_without_mujoco_says_so_and_omits_the_key(monkeypatch):
     monkeypatch.setitem(sys.modules, "mujoco", None)  # `import mujoco` raises ImportError
     lines: list[str] = []
     res = bench.run_bench(log=lines.append, **TINY)
-    assert set(res["us_per_step"]) == {"reference", "fast", "floor"}
-    assert "fast_over_mujoco_rk4" not in res["ratios"]
+    assert set(res["us_per_step"]) == {"reference", "fast", "generated", "floor"}
+    assert "fast_over_mujoco_rk4" not in res["ratios"] and "generated_over_mujoco_rk4" not in res["ratios"]
     notices = [line for line in lines if "MuJoCo is not installed" in line]
     assert len(notices) == 1
+
+
+@needs_engine
+def test_bench_without_generated_dynamics_says_so_and_omits_the_column(monkeypatch):
+    monkeypatch.setenv("REACTIONLESS_GENERATED", "0")
+    lines: list[str] = []
+    res = bench.run_bench(log=lines.append, **TINY)
+    assert "generated" not in res["us_per_step"] and "fast_over_generated" not in res["ratios"]
+    assert sum("generated: not available" in line for line in lines) == 1

@@ -138,8 +138,25 @@ def test_sample():
     e = Ellipse(0.3, 0.1, 0.0, 0.0, 0.0, 0.0, math.pi)
     pts = e.sample(3)
     np.testing.assert_allclose(pts, [[0.3, 0.0], [0.0, 0.1], [-0.3, 0.0]], atol=1e-15)
-    with pytest.raises(ConfigError, match="n"):
-        e.sample(1)
+    np.testing.assert_allclose(e.sample(2), [[0.3, 0.0], [-0.3, 0.0]], atol=1e-15)  # the smallest n: the ends
+    for bad in (1, 0, 2.5):
+        with pytest.raises(ConfigError, match=r"^n: must be an integer >= 2, got "):
+            e.sample(bad)
+
+
+@pytest.mark.parametrize("n", [1, 2, 5, 24, 48])
+def test_gauss_legendre_rule_on_the_unit_interval(n):
+    """The arc-length quadrature's rule: n nodes inside (0, 1), ascending, weights summing to 1, exact on
+    every polynomial of degree < 2n (int_0^1 x^k dx = 1 / (k + 1)) and, for a few nodes, not on degree 2n."""
+    from reactionless.trajectory import _gauss_legendre_01
+
+    x, w = _gauss_legendre_01(n)
+    assert x.shape == w.shape == (n,)
+    assert np.all((x > 0) & (x < 1)) and np.all(np.diff(x) > 0) and np.all(w > 0)
+    for k in range(2 * n):
+        assert np.dot(w, x**k) == pytest.approx(1.0 / (k + 1), rel=1e-12), k
+    if n <= 5:  # the error on degree 2n: visible only for a few nodes
+        assert abs(np.dot(w, x ** (2 * n)) - 1.0 / (2 * n + 1)) > 1e-9
 
 
 @pytest.mark.parametrize(

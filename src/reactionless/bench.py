@@ -5,18 +5,24 @@ Measures, on this machine and in this process:
 * ``us_per_step``: microseconds per simulated 1 kHz step of the 6-DOF robot
   (spring-damper grip, the paper's law, normal axis, one 8 s swing on terrain
   0, on the general core as the walks run it) for the ``reference`` (Python)
-  engine, the ``fast`` (compiled) engine, and the ``floor``: Pinocchio's own
-  C++ calls that one step needs (CRBA, the bias forces and the frame Jacobians
-  once, ABA with the grip wrench four times) and nothing else; ``--robot NAME``
-  the same for any preset (:func:`run_general_bench`);
+  engine, the compiled engine on Pinocchio's generic algorithms (``fast``), the
+  compiled engine on the robot's generated dynamics (``generated``,
+  :mod:`reactionless.generated`; what runs by default where it can), and the
+  ``floor``: Pinocchio's own C++ calls that one step needs (CRBA, the bias
+  forces and the frame Jacobians once, ABA with the grip wrench four times) and
+  nothing else; ``--robot NAME`` the same for any preset (:func:`run_general_bench`);
 * ``us_per_step["mujoco_rk4"]`` (``planar-6dof`` only, when MuJoCo is installed:
   the ``bench`` extra): MuJoCo's own ``mj_step`` of the same chain
   (:func:`reactionless.mjcf.mjcf`, rooted at ``a``, RK4 at 1 ms, the same
   spring-damper root, zero controls, no controller at all), timed in the same
-  repeats as ``fast``, one beside the other, and ``ratios["fast_over_mujoco_rk4"]``;
+  repeats as ``fast`` and ``generated``, one beside the other, and
+  ``ratios["fast_over_mujoco_rk4"]``, ``ratios["generated_over_mujoco_rk4"]``;
   without MuJoCo, one line says so and the key is left out;
 * ``montecarlo_s``: wall time of the 50-terrain study for both axes on the
-  fast engine (a local Dask cluster, one worker per CPU).
+  default engine (a local Dask cluster, one worker per CPU).
+
+``fast`` and ``generated`` are timed as whole ``engine.run()`` calls (the law,
+servo, log, checks and RK4 of every step, the engine's construction included).
 
 Each figure is the median of ``repeats`` timings; the JSON keeps them all.
 """
@@ -98,7 +104,7 @@ def general_case(name: str):
 
 
 def run_general_bench(name: str, *, repeats: int = 5, log=print) -> dict[str, Any]:
-    """``us_per_step`` {reference, fast, floor} of preset ``name`` on the general core's engines."""
+    """``us_per_step`` {reference, fast, generated, floor} of preset ``name`` on the general core's engines."""
     return _time_phase(name, general_case(name), repeats=repeats, log=log)
 
 
@@ -141,7 +147,7 @@ def _time_phase(name: str, phase, *, repeats: int, log, extra: dict | None = Non
     (key in ``us_per_step``, ``fast_over_<key>`` in ``ratios``)."""
     import dataclasses
 
-    from .sim.compiled import engine_for, simulate_compiled
+    from .sim.compiled import engine_for
     from .sim.phase import simulate_spatial_phase
 
     extra = extra or {}
@@ -154,16 +160,26 @@ def _time_phase(name: str, phase, *, repeats: int, log, extra: dict | None = Non
             ref.append((time.perf_counter() - t0) / len(res.series) * 1e6)
         log(f"{name} reference: {statistics.median(ref):.1f} us/step (median of {repeats} x {len(res.series)} steps)")
         more: dict[str, list[float]] = {key: [] for key in extra}
+        gen: list[float] = []
+        has_generated = engine_for(phase).generated  # made (and cached) here, outside the timings
         for _ in range(repeats):
             t0 = time.perf_counter()
-            res = simulate_compiled(phase)
-            fst.append((time.perf_counter() - t0) / len(res.series) * 1e6)
+            out = engine_for(phase, generate=False).run()
+            fst.append((time.perf_counter() - t0) / out.samples * 1e6)
+            if has_generated:
+                t0 = time.perf_counter()
+                out = engine_for(phase).run()
+                gen.append((time.perf_counter() - t0) / out.samples * 1e6)
             for key, timer in extra.items():
                 more[key].append(timer())
-        log(f"{name} fast:      {statistics.median(fst):.2f} us/step (median of {repeats} x {len(res.series)} steps)")
+        log(f"{name} fast:      {statistics.median(fst):.2f} us/step (median of {repeats} x {out.samples} steps)")
+        if has_generated:
+            log(f"{name} generated: {statistics.median(gen):.2f} us/step (median of {repeats}, beside fast)")
+        else:
+            log(f"{name} generated: not available (see the notice above)")
         for key, samples in more.items():
             log(f"{name} {key}: {statistics.median(samples):.2f} us/step (median of {repeats}, beside fast)")
-        engine = engine_for(phase)
+        engine = engine_for(phase, generate=False)
         floor = [engine.floor_us(5000) for _ in range(repeats)]
         log(f"{name} floor:     {statistics.median(floor):.2f} us/step (Pinocchio calls only)")
     result = {
@@ -175,10 +191,16 @@ def _time_phase(name: str, phase, *, repeats: int, log, extra: dict | None = Non
                    "fast_over_floor": statistics.median(fst) / statistics.median(floor)},
         "machine": machine(),
     }
+    if has_generated:
+        result["us_per_step"]["generated"] = statistics.median(gen)
+        result["samples_us_per_step"]["generated"] = gen
+        result["ratios"]["fast_over_generated"] = statistics.median(fst) / statistics.median(gen)
     for key, samples in more.items():
         result["us_per_step"][key] = statistics.median(samples)
         result["samples_us_per_step"][key] = samples
         result["ratios"][f"fast_over_{key}"] = statistics.median(fst) / statistics.median(samples)
+        if has_generated:
+            result["ratios"][f"generated_over_{key}"] = statistics.median(gen) / statistics.median(samples)
     return result
 
 

@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from .. import laws, singular
+from .. import generated, laws, singular
 from ..errors import ConfigError
 from ..plan.swing import SpatialSwing
 from ..reaction import RigidGrip, SpringDamperGrip
@@ -34,10 +34,6 @@ from ..simulation import nonfinite_verdict, posture_verdict, rate_verdict
 from .phase import SpatialPhase, initial_state, motor_state, root_jacobian, selection, spring_gains, welded_model
 
 __all__ = ["model_spec", "engine_for", "supports", "simulate_compiled"]
-
-_CODES = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2, "JointModelPX": 3, "JointModelPY": 4,
-          "JointModelPZ": 5, "JointModelRevoluteUnaligned": 6, "JointModelPrismaticUnaligned": 7}
-
 
 def _engine_module():
     try:
@@ -49,31 +45,16 @@ def _engine_module():
 
 
 def model_spec(model: pin.Model, frames: list[int]):
-    """The C++ ``ModelSpec`` of a Pinocchio model: every joint and body, and the frames ``frames``."""
+    """The C++ ``ModelSpec`` of a Pinocchio model: every joint and body, and the frames ``frames``
+    (:func:`reactionless.generated.model_arrays`, which the code generator takes too)."""
     eng = _engine_module()
+    try:
+        arrays = generated.model_arrays(model, frames)
+    except ValueError as exc:
+        raise ConfigError(f"engine 'fast': {exc}") from None
     spec = eng.ModelSpec()
-    J = model.njoints - 1
-    codes, axes, rot, trans, mass, com, inert = [], np.zeros((J, 3)), np.zeros((J, 9)), np.zeros((J, 3)), [], \
-        np.zeros((J, 3)), np.zeros((J, 9))
-    for k, j in enumerate(range(1, model.njoints)):
-        name = model.joints[j].shortname()
-        if name not in _CODES:
-            raise ConfigError(f"engine 'fast': joint type {name} is not supported by the compiled engine")
-        codes.append(_CODES[name])
-        if _CODES[name] >= 6:
-            axes[k] = np.asarray(model.joints[j].extract().axis, dtype=float)
-        M = model.jointPlacements[j]
-        rot[k], trans[k] = M.rotation.reshape(9), M.translation
-        I = model.inertias[j]
-        mass.append(I.mass)
-        com[k], inert[k] = I.lever, I.inertia.reshape(9)
-    spec.parents = [int(model.parents[j]) for j in range(1, model.njoints)]
-    spec.codes = codes
-    spec.axes, spec.rotations, spec.translations = axes, rot, trans
-    spec.masses, spec.coms, spec.inertias = np.array(mass), com, inert
-    spec.frame_joints = [int(model.frames[f].parentJoint) for f in frames]
-    spec.frame_rotations = np.array([model.frames[f].placement.rotation.reshape(9) for f in frames]).reshape(-1, 9)
-    spec.frame_translations = np.array([model.frames[f].placement.translation for f in frames]).reshape(-1, 3)
+    for name, value in arrays.items():
+        setattr(spec, name, value)
     return spec
 
 
@@ -86,10 +67,12 @@ def supports(phase: SpatialPhase) -> bool:
             and isinstance(phase.grip, (RigidGrip, SpringDamperGrip)))
 
 
-def engine_for(phase: SpatialPhase):
+def engine_for(phase: SpatialPhase, *, generate: bool = True):
     """The C++ ``SpatialEngine`` for ``phase`` (its stages are callable one by one).
 
     The phase passes the Python loop's own gate first (:func:`~reactionless.sim.phase.initial_state`).
+    ``generate``: the engine calls the robot's generated dynamics (:mod:`reactionless.generated`) where they
+    can be had (else, and with False, Pinocchio's generic algorithms; ``engine.generated`` tells which).
     """
     eng = _engine_module()
     x_s, xd_s, anchor, phi, phid = initial_state(phase)
@@ -151,6 +134,19 @@ def engine_for(phase: SpatialPhase):
         spec.reach = True
         spec.reach_p, spec.reach_R = np.asarray(r.position, dtype=float), np.asarray(r.rotation, dtype=float)
         spec.reach_pos_tol, spec.reach_ang_tol, spec.reach_t_from = float(r.pos_tol), float(r.ang_tol), float(r.t_from)
+    if generate:
+        library = generated.library_for(generated.canonical_arrays(model, phase.tip),
+                                        None if spring else generated.welded_arrays(model), name=model.tree.name)
+        if library is not None:
+            spec.generated = library
+            spec.gen_R, spec.gen_p = model.origin.rotation, model.origin.translation
+            try:
+                return eng.SpatialEngine(spec)
+            except ValueError as exc:  # the engine checks the library against Pinocchio at the first state
+                if "generated dynamics" not in str(exc):
+                    raise
+                generated.notice(f"{exc}; the engine runs Pinocchio's generic algorithms (same results, slower)")
+                spec.generated = ""
     return eng.SpatialEngine(spec)
 
 

@@ -127,7 +127,7 @@ def planar_result(result: SpatialResult, chain: dyn.ChainModel, trajectory, *, s
         log.p_base[:] = (joints[:, :, k] + 0.5 * steps[:, :, k]).T
         log.x_h[:, :2] = joints[:, :, -1].T
         log.x_h[:, 2] = theta[:, -1]  # the chain's tip angle: the sum of its angles, not wrapped
-        log.x_d[:] = [trajectory.desired(float(t)) for t in s.t]
+        log.x_d[:] = trajectory.desired(s.t)  # the swing's poses at every sample at once (SwingTrajectory.desired)
     if N:
         q_end, v_end = log.q[-1].copy(), log.v[-1].copy()
     else:

@@ -1,0 +1,213 @@
+"""Generated dynamics: the robot's own CRBA, bias, tip Jacobian and ABA as compiled C (docs/generated.md).
+
+The compiled engine's step is mostly Pinocchio's generic algorithms, which
+spend their time on products with zeros that one robot's structure makes known.
+:func:`library_for` runs Pinocchio's algorithms once on CasADi's symbolic scalar
+over the phase's own model (``reactionless._codegen``, built with the package
+when the ``casadi`` wheel is there), has CasADi write the expression graphs as
+plain C, compiles that with the system's C compiler into a shared library and
+returns its path; the engine (``cpp/spatial.cpp``) then calls it instead of
+the generic algorithms. The result is the same to rounding, only faster.
+
+Where and when the code is made:
+
+* **At first use, for every robot, cached on disk** by a hash of the model (the
+  joints, placements, inertias and the two frames the step reads) in
+  ``$REACTIONLESS_CACHE`` (default ``~/.cache/reactionless``), ``generated/``.
+  Shipped presets are not generated at build time: a preset has one model per
+  supporting gripper, the user's own robots need the same path anyway, and the
+  first use of a preset costs a few seconds once per machine.
+* **The parameters are constants** of the generated code (so the products with
+  zero and one fold away); a changed robot is a new hash, hence a new library.
+* **The world placement is not part of it.** The gripping tree is generated with
+  its root frame at the world's origin and the engine moves the tip's pose and
+  Jacobian to the phase's origin (a walk on rough terrain roots every phase at
+  a new grip, with the same library); the welded tree likewise, since in zero
+  gravity (the engine's, always) its joint accelerations do not depend on where
+  it is welded.
+
+Fallback: without the generator (the package built without ``casadi``), without
+a C compiler (``$CC``, else Python's, else ``cc``), or if generating fails, the
+engine runs Pinocchio's generic algorithms, with a one-line notice on stderr
+(once per process and reason). ``REACTIONLESS_GENERATED=0`` turns the generated
+dynamics off.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+__all__ = ["VERSION", "enabled", "cache_dir", "compiler", "model_arrays", "canonical_arrays", "library_for",
+           "notice"]
+
+#: The generated functions' layout (names, inputs, outputs): part of every cache key.
+VERSION = 1
+
+_CODES = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2, "JointModelPX": 3, "JointModelPY": 4,
+          "JointModelPZ": 5, "JointModelRevoluteUnaligned": 6, "JointModelPrismaticUnaligned": 7}
+
+_noticed: set[str] = set()
+_libraries: dict[str, str | None] = {}  # key -> library path (None: generating failed), this process
+_welded: dict[tuple, tuple] = {}  # (id(tree), root, planar) -> (tree, the welded model at the origin)
+
+
+def notice(message: str) -> None:
+    """Print ``message`` on stderr once per process."""
+    if message not in _noticed:
+        _noticed.add(message)
+        print(f"reactionless: {message}", file=sys.stderr, flush=True)
+
+
+def enabled() -> bool:
+    """False if ``REACTIONLESS_GENERATED`` is ``0`` (or ``false``, ``no``, ``off``)."""
+    return os.environ.get("REACTIONLESS_GENERATED", "1").strip().lower() not in ("0", "false", "no", "off")
+
+
+def cache_dir() -> Path:
+    """``$REACTIONLESS_CACHE/generated``, default ``$XDG_CACHE_HOME`` or ``~/.cache``, ``reactionless/generated``."""
+    base = os.environ.get("REACTIONLESS_CACHE")
+    if not base:
+        base = os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.join(Path.home(), ".cache"), "reactionless")
+    return Path(base) / "generated"
+
+
+def compiler() -> str | None:
+    """The C compiler's path: ``$CC``, else the one Python was built with, else ``cc``; None if not found."""
+    for cand in (os.environ.get("CC"), (sysconfig.get_config_var("CC") or "").split(" ")[0], "cc", "gcc"):
+        if cand:
+            found = shutil.which(cand)
+            if found:
+                return found
+            if os.environ.get("CC") == cand:  # asked for by name, and absent: no silent second choice
+                return None
+    return None
+
+
+def model_arrays(model: pin.Model, frames: list[int]) -> dict:
+    """The engine's ``ModelSpec`` of a Pinocchio model as plain arrays: every joint and body, the frames ``frames``."""
+    J = model.njoints - 1
+    codes, axes, rot, trans = [], np.zeros((J, 3)), np.zeros((J, 9)), np.zeros((J, 3))
+    mass, com, inert = np.zeros(J), np.zeros((J, 3)), np.zeros((J, 9))
+    for k, j in enumerate(range(1, model.njoints)):
+        name = model.joints[j].shortname()
+        if name not in _CODES:
+            raise ValueError(f"joint type {name} is not supported by the compiled engine")
+        codes.append(_CODES[name])
+        if _CODES[name] >= 6:
+            axes[k] = np.asarray(model.joints[j].extract().axis, dtype=float)
+        M = model.jointPlacements[j]
+        rot[k], trans[k] = M.rotation.reshape(9), M.translation
+        inertia = model.inertias[j]
+        mass[k], com[k], inert[k] = inertia.mass, inertia.lever, inertia.inertia.reshape(9)
+    return {
+        "parents": [int(model.parents[j]) for j in range(1, model.njoints)], "codes": codes, "axes": axes,
+        "rotations": rot, "translations": trans, "masses": mass, "coms": com, "inertias": inert,
+        "frame_joints": [int(model.frames[f].parentJoint) for f in frames],
+        "frame_rotations": np.array([model.frames[f].placement.rotation.reshape(9) for f in frames]).reshape(-1, 9),
+        "frame_translations": np.array([model.frames[f].placement.translation for f in frames]).reshape(-1, 3),
+    }
+
+
+def canonical_arrays(rooted, tip: str) -> dict:
+    """The gripping tree of ``rooted`` (a :class:`~reactionless.model.rooted.RootedModel` with a root joint)
+    with its root at the world's origin: the first root joint's placement (``rooted.origin``) made the identity;
+    its frames are the two the step reads, the supporting grip and the tip ``tip``. Independent of where the
+    phase is rooted."""
+    if rooted.nx == 0 or int(rooted.model.parents[1]) != 0:
+        raise ValueError("canonical_arrays: a model with a root joint first")
+    arrays = model_arrays(rooted.model, [rooted.grip_frames[rooted.root], rooted.grip_frames[tip]])
+    arrays["rotations"][0] = np.eye(3).reshape(9)
+    arrays["translations"][0] = 0.0
+    return arrays
+
+
+def welded_arrays(rooted) -> dict:
+    """The welded tree of ``rooted`` (its supporting gripper held), welded at the world's origin."""
+    from .model import rooted as R
+
+    key = (id(rooted.tree), rooted.root, bool(rooted.planar))
+    hit = _welded.get(key)
+    if hit is None or hit[0] is not rooted.tree:
+        if len(_welded) > 64:
+            _welded.clear()
+        hit = (rooted.tree, model_arrays(R.build_rooted(rooted.tree, rooted.root, fixed=True,
+                                                        planar=rooted.planar).model, []))
+        _welded[key] = hit
+    return hit[1]
+
+
+def _key(model: dict, fixed: dict | None) -> str:
+    def plain(d):
+        return None if d is None else {k: np.asarray(v).tolist() for k, v in sorted(d.items())}
+
+    import casadi
+
+    blob = json.dumps({"version": VERSION, "casadi": casadi.__version__, "model": plain(model),
+                       "fixed": plain(fixed)}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:32]
+
+
+def _codegen():
+    try:
+        return importlib.import_module("reactionless._codegen"), ""
+    except ImportError as exc:  # built without casadi, or its library missing at run time
+        return None, f"the package was built without its code generator, or casadi is missing ({exc})"
+
+
+def library_for(model: dict, fixed: dict | None, *, name: str = "robot") -> str | None:
+    """The path of the compiled library of the generated dynamics of ``model`` (:func:`canonical_arrays`: frame 0
+    the supporting grip, 1 the tip) and of the welded tree ``fixed`` if given (:func:`welded_arrays`), made and
+    cached at the first call; None (after a notice) if it cannot be."""
+    if not enabled():
+        return None
+    gen, why = _codegen()
+    if gen is None:
+        notice(f"no generated dynamics: {why}; the engine runs Pinocchio's generic algorithms (same results, slower)")
+        return None
+    key = _key(model, fixed)
+    if key in _libraries:
+        return _libraries[key]
+    target = cache_dir() / f"rl_{key}.so"
+    if target.exists():
+        _libraries[key] = str(target)
+        return str(target)
+    cc = compiler()
+    if cc is None:
+        notice("no generated dynamics: no C compiler found (set CC); the engine runs Pinocchio's generic "
+               "algorithms (same results, slower)")
+        _libraries[key] = None
+        return None
+    t0 = time.perf_counter()
+    notice(f"generating the dynamics of {name} in C (once per robot; cached in {cache_dir()})")
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(prefix="rl_gen_", dir=target.parent) as tmp:
+            src = os.path.join(tmp, "rl_gen.c")
+            gen.generate(model, fixed, src)
+            lib = os.path.join(tmp, "rl_gen.so")
+            run = subprocess.run([cc, "-O2", "-fPIC", "-shared", "-o", lib, src, "-lm"], capture_output=True,
+                                 text=True)
+            if run.returncode != 0:
+                raise RuntimeError(f"{os.path.basename(cc)} failed: {run.stderr.strip().splitlines()[-1:]}")
+            os.replace(lib, target)  # atomic: a parallel worker sees the whole library or none
+    except Exception as exc:  # noqa: BLE001 - any failure falls back to the generic algorithms
+        notice(f"no generated dynamics for {name}: {exc}; the engine runs Pinocchio's generic algorithms "
+               "(same results, slower)")
+        _libraries[key] = None
+        return None
+    notice(f"generated the dynamics of {name} in {time.perf_counter() - t0:.1f} s")
+    _libraries[key] = str(target)
+    return str(target)

@@ -1,0 +1,197 @@
+"""Generated dynamics (:mod:`reactionless.generated`, ``cpp/codegen.cpp``): Pinocchio's algorithms on CasADi's
+SX, written as C, compiled and called by the engine in place of the generic algorithms.
+
+Checked against Pinocchio's own generic algorithms (an independent evaluation of the same model: the Python
+bindings, not the engine), stage by stage on several robots, roots, origins and grips, then whole runs against
+the Python loop; the cache (one library per robot and supporting gripper, whatever the phase's origin); a stale
+library refused; and the fallback (no generator, no compiler, switched off) with its notice, the same results.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from reactionless import generated
+from reactionless.control import NoReactionless, TaskPriorityRNS
+from reactionless.model import load_tree
+from reactionless.model import rooted as R
+from reactionless.reaction import SpringDamperGrip
+from reactionless.sim.compiled import engine_for, simulate_compiled
+from reactionless.sim.phase import simulate_spatial_phase
+from test_spatial_control import _dual_arm_phase
+
+pytest.importorskip("reactionless._engine")
+pytest.importorskip("reactionless._codegen")
+
+
+def _phase(law=TaskPriorityRNS, duration=0.5, spring=False):
+    phase = _dual_arm_phase(law(K=np.full(6, 2.0)), duration=duration)[0]
+    return dataclasses.replace(phase, grip=SpringDamperGrip()) if spring else phase
+
+
+def _random_state(rm, rng):
+    q = np.concatenate([rng.uniform(-0.01, 0.01, rm.nx), np.asarray(rm.tree.initial_joints) + rng.uniform(-0.3, 0.3, rm.n)])
+    v = rng.uniform(-0.2, 0.2, rm.nv)
+    return q, v
+
+
+@pytest.mark.parametrize("robot,root", [("spatial-dual-arm", "a"), ("spatial-dual-arm", "b"),
+                                        ("quadruped-hubrobo", None)])
+def test_generated_terms_and_aba_equal_pinocchio_generic_algorithms(robot, root, rng):
+    """At random states, the generated library's terms and both ABAs against Pinocchio's Python bindings on
+    the same model, rooted at an origin that is not the world's (the library is generated at the identity)."""
+    tree = load_tree(robot)
+    origin = pin.SE3(pin.utils.rotate("x", 0.7) @ pin.utils.rotate("z", -1.1), np.array([0.3, -0.2, 0.1]))
+    root = root or tree.gripper_names[0]
+    rm = R.build_rooted(tree, root, origin=origin)
+    tip = rm.tips[0]
+    for spring in (False, True):
+        base = _phase(spring=spring)
+        phase = dataclasses.replace(base, model=rm, tip=tip, x_s=np.zeros(rm.nx), phi0=np.asarray(tree.initial_joints),
+                                    phid0=np.zeros(rm.n))
+        gen, plain = engine_for(phase), engine_for(phase, generate=False)
+        assert gen.generated and not plain.generated
+        data = rm.create_data()
+        for _ in range(3):
+            q, v = _random_state(rm, rng)
+            H, c, J, tip_R, tip_p = gen.terms(q, v)
+            ref = R.compute_terms(rm, data, q, v, tip)
+            scale = np.abs(ref.H).max()
+            np.testing.assert_allclose(H, ref.H, atol=1e-13 * scale)
+            np.testing.assert_allclose(c, np.concatenate([ref.c_s, ref.c_m]), atol=1e-13 * (1 + np.abs(c).max()))
+            np.testing.assert_allclose(J[:, rm.nx:], ref.J_m, atol=1e-14)
+            np.testing.assert_allclose(tip_R, ref.tip.rotation, atol=1e-14)
+            np.testing.assert_allclose(tip_p, ref.tip.translation, atol=1e-14)
+            tau = rng.uniform(-0.01, 0.01, rm.n)
+            if spring:
+                a, b = gen.spring_accel(q, v, tau), plain.spring_accel(q, v, tau)
+            else:
+                a, b = gen.fixed_accel(q[rm.nx:], v[rm.nx:], tau), plain.fixed_accel(q[rm.nx:], v[rm.nx:], tau)
+            np.testing.assert_allclose(a, b, atol=1e-12 * (1 + np.abs(b).max()))
+
+
+def test_planar_generated_stages_equal_pinocchio():
+    from reactionless.bench import walk_swing_case
+    from reactionless.sim.planar import PlanarModels, planar_phase
+
+    chain, kwargs = walk_swing_case()
+    phase = planar_phase(PlanarModels(chain.robot), chain, duration=0.3, **kwargs)
+    gen, plain = engine_for(phase), engine_for(phase, generate=False)
+    assert gen.generated and not plain.generated
+    rng = np.random.default_rng(3)
+    rm = phase.model
+    for _ in range(3):
+        q, v = _random_state(rm, rng)
+        for a, b in zip(gen.terms(q, v), plain.terms(q, v)):
+            np.testing.assert_allclose(a, b, atol=1e-13 * (1 + np.abs(b).max()))
+        tau = rng.uniform(-0.01, 0.01, rm.n)
+        a, b = gen.spring_accel(q, v, tau), plain.spring_accel(q, v, tau)
+        np.testing.assert_allclose(a, b, atol=1e-12 * (1 + np.abs(b).max()))
+    a, b = simulate_compiled(phase), simulate_spatial_phase(phase)
+    assert a.outcome == b.outcome
+    for name in ("phi", "tau", "reaction", "reaction_spring", "tip_position", "w"):
+        x, y = getattr(b.series, name), getattr(a.series, name)
+        np.testing.assert_allclose(y, x, atol=1e-9 * (1e-12 + np.abs(x).max()), err_msg=name)
+
+
+@pytest.mark.parametrize("law,spring", [(TaskPriorityRNS, False), (NoReactionless, True)])
+def test_whole_generated_run_equals_the_python_loop_and_the_generic_engine(law, spring):
+    phase = _phase(law, duration=0.5, spring=spring)
+    ref = simulate_spatial_phase(phase)
+    gen = simulate_compiled(phase)
+    plain_engine = engine_for(phase, generate=False)
+    plain = plain_engine.run()
+    assert engine_for(phase).generated
+    assert gen.outcome == ref.outcome and len(gen.series) == len(ref.series) == plain.samples
+    for name in ("phi", "phid", "tau", "reaction", "reaction_spring", "tip_position", "w"):
+        x, y = getattr(ref.series, name), getattr(gen.series, name)
+        np.testing.assert_allclose(y, x, atol=1e-9 * (1e-12 + np.abs(x).max()), err_msg=name)
+    np.testing.assert_allclose(gen.series.phi, plain.phi, atol=1e-12)
+
+
+def test_one_library_per_robot_and_root_whatever_the_origin(tmp_path, monkeypatch):
+    """The library's key is the model at the world's origin: two origins (a walk's phases), one library;
+    another root or another robot, another library."""
+    monkeypatch.setenv("REACTIONLESS_CACHE", str(tmp_path))
+    monkeypatch.setattr(generated, "_libraries", {})
+    tree = load_tree("spatial-dual-arm")
+    a1 = R.build_rooted(tree, "a", origin=pin.SE3(pin.utils.rotate("y", 0.3), np.array([1.0, 2.0, 3.0])))
+    a2 = R.build_rooted(tree, "a")
+    b = R.build_rooted(tree, "b")
+    lib1 = generated.library_for(generated.canonical_arrays(a1, "b"), generated.welded_arrays(a1))
+    lib2 = generated.library_for(generated.canonical_arrays(a2, "b"), generated.welded_arrays(a2))
+    lib3 = generated.library_for(generated.canonical_arrays(b, "a"), generated.welded_arrays(b))
+    assert lib1 == lib2 != lib3
+    assert sorted(p.name for p in (tmp_path / "generated").iterdir()) == sorted({lib1.split("/")[-1],
+                                                                               lib3.split("/")[-1]})
+    # a second process finds it on disk
+    monkeypatch.setattr(generated, "_libraries", {})
+    assert generated.library_for(generated.canonical_arrays(a2, "b"), generated.welded_arrays(a2)) == lib1
+
+
+@pytest.mark.parametrize("other", ["heavier", "quadruped"])
+def test_a_library_of_another_robot_is_refused_and_the_run_falls_back(other, monkeypatch, capsys):
+    """A library that is not this robot's (a stale or corrupted cache): the same sizes but another grip mass,
+    or other sizes altogether, is refused by the engine's check, with a notice; the run is the generic one."""
+    phase = _phase()
+    tree = load_tree("spatial-dual-arm")
+    if other == "heavier":
+        wrong_model = R.build_rooted(dataclasses.replace(tree, grip_mass=2.0 * tree.grip_mass), "a")
+        tip = "b"
+    else:
+        wrong_model = R.build_rooted(load_tree("quadruped-hubrobo"), "a")
+        tip = wrong_model.tips[0]
+    wrong = generated.library_for(generated.canonical_arrays(wrong_model, tip), generated.welded_arrays(wrong_model))
+    monkeypatch.setattr(generated, "library_for", lambda *a, **k: wrong)
+    monkeypatch.setattr(generated, "_noticed", set())
+    capsys.readouterr()  # the notices of making the wrong library
+    eng = engine_for(phase)
+    assert not eng.generated
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "the library does not match this robot" in err
+    a, b = simulate_compiled(phase), simulate_spatial_phase(phase)
+    np.testing.assert_allclose(a.series.phi, b.series.phi, atol=1e-12)
+
+
+@pytest.mark.parametrize("why", ["off", "no-compiler", "no-generator"])
+def test_fallback_runs_the_generic_algorithms_with_one_notice(why, monkeypatch, tmp_path, capsys):
+    monkeypatch.setenv("REACTIONLESS_CACHE", str(tmp_path))  # nothing cached
+    monkeypatch.setattr(generated, "_libraries", {})
+    monkeypatch.setattr(generated, "_noticed", set())
+    if why == "off":
+        monkeypatch.setenv("REACTIONLESS_GENERATED", "0")
+    elif why == "no-compiler":
+        monkeypatch.setenv("CC", "no-such-compiler-here")
+    else:
+        monkeypatch.setitem(sys.modules, "reactionless._codegen", None)  # its import raises ImportError
+    phase = _phase(duration=0.2)
+    engines = [engine_for(phase), engine_for(phase)]
+    assert not any(e.generated for e in engines)
+    err = capsys.readouterr().err
+    if why == "off":
+        assert err == ""
+    else:
+        expected = "no C compiler found" if why == "no-compiler" else "built without its code generator"
+        assert err.count("reactionless: no generated dynamics") == 1 and expected in err
+        assert "generic algorithms (same results, slower)" in err
+    a, b = simulate_compiled(phase), simulate_spatial_phase(phase)
+    np.testing.assert_allclose(a.series.phi, b.series.phi, atol=1e-12)
+    assert list((tmp_path / "generated").glob("*.so")) == [] if (tmp_path / "generated").exists() else True
+
+
+def test_first_generation_says_what_it_does(monkeypatch, tmp_path, capsys):
+    monkeypatch.setenv("REACTIONLESS_CACHE", str(tmp_path))
+    monkeypatch.setattr(generated, "_libraries", {})
+    monkeypatch.setattr(generated, "_noticed", set())
+    phase = _phase(duration=0.2)
+    assert engine_for(phase).generated
+    err = capsys.readouterr().err.splitlines()
+    assert err[0].startswith("reactionless: generating the dynamics of spatial-dual-arm in C (once per robot")
+    assert err[1].startswith("reactionless: generated the dynamics of spatial-dual-arm in ")
+    assert len(list((tmp_path / "generated").glob("rl_*.so"))) == 1
+    assert engine_for(phase).generated and capsys.readouterr().err == ""  # cached: silent
