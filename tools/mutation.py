@@ -8,6 +8,7 @@ with its test extras and ``mutmut``)::
     python tools/mutation.py --report        # only tabulate the last results
     python tools/mutation.py --survivors --report control   # diffs of what is left
     python tools/mutation.py --equivalent NAME --reason "why it cannot change behaviour"
+    python tools/mutation.py --sample 100 gait   # 100 more untested mutants, drawn at random
 
 It runs ``mutmut run "reactionless.MODULE.*"`` for each module, then prints, per
 module, the mutants killed, survived (and not run, timed out, suspicious),
@@ -15,6 +16,12 @@ the survivors listed as equivalent in ``tools/mutation_equivalents.toml``
 (each with the reason it cannot change behaviour), and the score
 
     killed / (all - equivalent)
+
+With ``--sample N`` it tests only N more of each module's mutants not tested yet,
+drawn at random (``--seed``): for a module whose full run takes longer than a
+session (``gait``, ``trajectory``: every survivor costs all the tests that cover
+its function), the score over the tested mutants is then an estimate of the
+module's, given with its 95 % (Wilson) interval.
 
 The compiled engine is copied from the installed package into ``src/`` first:
 mutmut runs the tests on a mutated copy of ``src/`` (``mutants/src``), and the
@@ -26,7 +33,9 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
+import math
 import os
+import random
 import re
 import shutil
 import subprocess
@@ -177,19 +186,49 @@ def report(modules, *, check_equivalents: bool = True) -> tuple[list[dict], list
                 problems.append(f"{k}: listed as equivalent but killed; remove it from the list")
         total = len(mine)
         denom = total - len(eq)
-        score = counts.get("killed", 0) / denom if denom else 1.0
-        rows.append({"module": mod, "mutants": total, "killed": counts.get("killed", 0),
+        killed = counts.get("killed", 0)
+        score = killed / denom if denom else 1.0
+        tested = total - counts.get("not checked", 0)
+        judged = tested - len(eq)  # the tested mutants that can change behaviour
+        rows.append({"module": mod, "mutants": total, "killed": killed,
                      "equivalent": len(eq), "survived": len(survivors) - len(eq),
                      "not_killed_by_status": dict(sorted((s, c) for s, c in counts.items() if s != "killed")),
-                     "score": score})
+                     "score": score, "tested": tested,
+                     "score_tested": killed / judged if judged else 1.0,
+                     "interval_95": wilson(killed, judged)})
     return rows, problems
 
 
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """The Wilson score interval of a proportion ``k / n`` (95 % for z = 1.96); (0, 1) for n = 0."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def sample(modules, n: int, seed: int) -> list[str]:
+    """``n`` untested mutants of each module (mutmut's verdict None), drawn at random with ``seed``."""
+    names = []
+    for mod in modules:
+        verdicts = saved_verdicts(mod)
+        if not verdicts:
+            sys.exit(f"mutation: no mutants of {mod} yet; run `python tools/mutation.py {mod}` once (it makes them)")
+        untested = sorted(k for k, v in verdicts.items() if v is None)
+        names += random.Random(f"{seed}:{mod}").sample(untested, min(n, len(untested)))
+    return names
+
+
 def print_table(rows) -> None:
-    print(f"{'module':<12} {'mutants':>7} {'killed':>7} {'equiv.':>7} {'left':>6} {'score':>7}")
+    print(f"{'module':<12} {'mutants':>7} {'killed':>7} {'equiv.':>7} {'left':>6} {'score':>7} "
+          f"{'tested':>7} {'of tested (95 % interval)':>26}")
     for r in rows:
+        lo, hi = r["interval_95"]
         print(f"{r['module']:<12} {r['mutants']:>7} {r['killed']:>7} {r['equivalent']:>7} {r['survived']:>6} "
-              f"{100 * r['score']:>6.1f}%   {r['not_killed_by_status']}")
+              f"{100 * r['score']:>6.1f}% {r['tested']:>7} {100 * r['score_tested']:>9.1f}% "
+              f"({100 * lo:.1f}-{100 * hi:.1f})   {r['not_killed_by_status']}")
 
 
 def main(argv=None) -> int:
@@ -203,6 +242,10 @@ def main(argv=None) -> int:
                     help="also run the survivors recorded as equivalent again (by default they are not re-run)")
     ap.add_argument("--equivalent", metavar="NAME", help="record mutant NAME as equivalent (with --reason)")
     ap.add_argument("--reason", help="why the --equivalent mutant cannot change behaviour")
+    ap.add_argument("--sample", type=int, metavar="N",
+                    help="test only N more untested mutants of each module, drawn at random (the score of the "
+                         "tested ones estimates the module's)")
+    ap.add_argument("--seed", type=int, default=0, help="the --sample draw's seed (default 0)")
     args = ap.parse_args(argv)
     if args.equivalent:
         if not args.reason:
@@ -221,13 +264,14 @@ def main(argv=None) -> int:
         # (which tests cover which function), several minutes here.
         print(f"mutation: {', '.join('reactionless.' + m for m in modules)}", flush=True)
         # mutmut keeps a survivor's verdict from an earlier run even when tests were
-        # added since; the survivors it already had are named again after the run
+        # added since; the survivors it already had are named again after the run (not with --sample: a
+        # sample is for a module too large to run whole, whose survivors cost the most)
         # (not those recorded as equivalent: each costs every test that covers it).
         known = set() if args.recheck_equivalents else set(equivalents())
         earlier = [k for mod in modules for k, v in saved_verdicts(mod).items() if v not in (None, 1) and k not in known]
-        subprocess.run(["mutmut", "run", *(f"reactionless.{mod}.*" for mod in modules)], cwd=ROOT,
-                       stdout=subprocess.DEVNULL, env=mutmut_env())
-        again = [k for k in earlier if results().get(k) not in ("killed", None)]
+        chosen = sample(modules, args.sample, args.seed) if args.sample else [f"reactionless.{mod}.*" for mod in modules]
+        subprocess.run(["mutmut", "run", *chosen], cwd=ROOT, stdout=subprocess.DEVNULL, env=mutmut_env())
+        again = [] if args.sample else [k for k in earlier if results().get(k) not in ("killed", None)]
         if again:
             print(f"mutation: {len(again)} earlier survivors again", flush=True)
             subprocess.run(["mutmut", "run", *again], cwd=ROOT, stdout=subprocess.DEVNULL, env=mutmut_env())
