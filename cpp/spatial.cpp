@@ -709,10 +709,20 @@ class SpatialEngine {
     Hhat.noalias() = sp.S * Hsm;
     r.noalias() = sp.K * err;
     if (sp.feedforward) r += xdd;
-    if (ns) {
-      svd_H.compute(Hhat, true);
-      svd_H.pinv(1e-12, Hpinv);
-      u = svd_H.product();
+    if (ns) {  // Hhat's pseudo-inverse and u: the normal equations where safe (every law), else the SVD
+      bool normal = false;
+      if (!svd_always) {
+        chol_H.compute(Hhat);
+        normal = normal_ok(chol_H, 0.0);
+      }
+      if (normal) {
+        chol_H.pinv(Hhat, Hpinv);
+        u = chol_H.prod;
+      } else {
+        svd_H.compute(Hhat, true);
+        svd_H.pinv(1e-12, Hpinv);
+        u = svd_H.product();
+      }
     } else {
       u = 1.0;
     }
@@ -809,6 +819,23 @@ class SpatialEngine {
       }
       k2 = trG * t;
       ok = true;
+    }
+
+    // P = A^T G^-1 = A^T L^-T L^-1 = A^+ (A of full row rank; P sized n x m: allocates nothing)
+    void pinv(const MRef &A, Mat &P) const {
+      double Gi[6][6];
+      for (int i = 0; i < m; ++i)
+        for (int j = 0; j <= i; ++j) {  // (L^-T L^-1)_ij = sum_k Li_ki Li_kj over k >= max(i, j) = i
+          double acc = 0.0;
+          for (int k = i; k < m; ++k) acc += Li[k][i] * Li[k][j];
+          Gi[i][j] = Gi[j][i] = acc;
+        }
+      for (Eigen::Index c = 0; c < A.cols(); ++c)
+        for (int j = 0; j < m; ++j) {
+          double acc = 0.0;
+          for (int i = 0; i < m; ++i) acc += A(i, c) * Gi[i][j];
+          P(c, j) = acc;
+        }
     }
 
     // x = A^T G^-1 r = A^T L^-T (L^-1 r) = A^+ r (A of full row rank), into x (sized n: allocates nothing)
@@ -1225,7 +1252,8 @@ class SpatialEngine {
   double u = 1.0, v = 1.0, w = 1.0, lam = 0.0;  // lam: the damping of the last law (info["damping"])
   SmallSVD svd_H, svd_J, svd_T;
   SmallChol chol_J, chol_T;  // the paper law's normal equations (J_m J_m^T for v, J~ J~^T for w and J~^+)
-  bool svd_always = false;   // the paper law on the SVD at every step (tests, timing)
+  SmallChol chol_H;          // every law's Hhat Hhat^T (Hhat's pseudo-inverse and u), where normal_ok
+  bool svd_always = false;   // the laws on the SVD at every step (tests, timing)
   // w-gradient: the dynamics at perturbed joints, their w, the gradient and the motion it adds
   Vec qe, grad, extra, extra_t, rate_t;
   pin::Data::Matrix6x J6e;
@@ -1478,7 +1506,8 @@ void bind_spatial(nb::module_ &m) {
       .def("floor_us", &SpatialEngine::floor_us, nb::arg("steps"),
            "Microseconds per step of Pinocchio's own calls for one step (the floor).")
       .def_rw("svd_always", &SpatialEngine::svd_always,
-              "The paper law's J~^+ by the SVD at every step (False: by Cholesky of J~ J~^T where safe).");
+              "Every pseudo-inverse by the SVD at every step (False: Hhat's, and the paper law's J~^+, by Cholesky "
+              "of A A^T where safe).");
 }
 
 }  // namespace reactionless

@@ -55,7 +55,7 @@ def test_walk_write_log_every(tmp_path, short_walk, every):
 
 @pytest.mark.parametrize("bad", [0, -1, 2.0, True, "3"])
 def test_a_bad_log_every_is_refused_before_writing(tmp_path, short_walk, bad):
-    with pytest.raises(ConfigError, match="log_every"):
+    with pytest.raises(ConfigError, match=r"^log_every: (expected a whole number|must be a whole number >= 1), got "):
         short_walk.write(tmp_path / "w", figures=False, animation=False, log_every=bad)
     assert not (tmp_path / "w").exists()
 

@@ -432,14 +432,15 @@ def test_robust_law_stage_equals_the_python_law(name, dual_phase, planar_phase, 
             eng.law(inp.terms.H_sm, inp.terms.J_m, inp.error, inp.xd_d)
 
 
-def test_paper_law_stage_on_both_of_its_paths_equals_the_python_law(dual_phase, planar_phase, rng):
-    """Eq. 13 in C++ takes the normal equations (a Cholesky factor of J J^T) where they are safe and the SVD
-    elsewhere (``svd_always`` forces the SVD): both equal the Python law (its SVD) at healthy states and near the
-    algorithmic and kinematic singularities of ``_stage_states``, where the safe-path test must fall back."""
-    from reactionless.control import TaskPriorityRNS
-
+@pytest.mark.parametrize("name", ["paper", "dls"])
+def test_law_stage_on_both_of_its_paths_equals_the_python_law(name, dual_phase, planar_phase, rng):
+    """The C++ laws take the normal equations (a Cholesky factor of A A^T) where they are safe and the SVD
+    elsewhere (``svd_always`` forces the SVD): Hhat's pseudo-inverse and u in every law, J~^+ and v, w in eq. 13.
+    Both paths equal the Python law (its SVD) at healthy states and near the algorithmic and kinematic
+    singularities of ``_stage_states``, where the safe-path test must fall back."""
+    cls = laws.get(name).cls
     for ph, q in _stage_states(dual_phase, planar_phase, rng):
-        law = TaskPriorityRNS(K=ph.controller.K)
+        law = cls(K=ph.controller.K)
         inp = _law_input(ph, q, 0.4)
         out = law(inp)
         scale = np.abs(out.phid_d).max()
@@ -448,8 +449,10 @@ def test_paper_law_stage_on_both_of_its_paths_equals_the_python_law(dual_phase, 
             eng.svd_always = svd_always
             phid_d, Rr, Hpinv, u, v, w, damping = eng.law(inp.terms.H_sm, inp.terms.J_m, inp.error, inp.xd_d, q)
             np.testing.assert_allclose(phid_d, out.phid_d, rtol=0, atol=1e-9 * scale)
+            np.testing.assert_allclose(Rr, out.R_rns, rtol=0, atol=1e-11)
             assert (u, v, w) == pytest.approx((out.u, out.v_m, out.w), rel=1e-9)
-            assert damping == 0.0
+            if name == "paper":
+                assert damping == 0.0
 
 
 #: the robust laws' settings in the whole runs: sigma0 above the smallest singular values of J~ and J_m along

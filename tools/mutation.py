@@ -53,15 +53,21 @@ _LINE = re.compile(r"^\s*(reactionless\.(\w+)\.\S+): (.+)$")
 
 
 def copy_engine() -> None:
-    """Put the installed compiled engine beside the sources that mutmut copies."""
+    """Put the installed compiled modules (the engine, the code generator) beside the sources that mutmut
+    copies, and into its mutated copy (mutmut keeps a file it copied once, so a rebuilt engine would not reach it)."""
     target_dir = ROOT / "src" / "reactionless"
-    if any(target_dir.glob("_engine*.so")) or any(target_dir.glob("_engine*.pyd")):
-        return
-    sys.path = [p for p in sys.path if Path(p or ".").resolve() not in (ROOT, ROOT / "src")]
-    spec = importlib.util.find_spec("reactionless._engine")
-    if spec is None or spec.origin is None:
-        sys.exit("mutation: the compiled engine is not installed; run `pip install .` first")
-    shutil.copy2(spec.origin, target_dir / Path(spec.origin).name)
+    if not (any(target_dir.glob("_engine*.so")) or any(target_dir.glob("_engine*.pyd"))):
+        sys.path = [p for p in sys.path if Path(p or ".").resolve() not in (ROOT, ROOT / "src")]
+        for name in ("reactionless._engine", "reactionless._codegen"):
+            spec = importlib.util.find_spec(name)
+            if spec is None or spec.origin is None:
+                if name.endswith("_engine"):
+                    sys.exit("mutation: the compiled engine is not installed; run `pip install .` first")
+                continue
+            shutil.copy2(spec.origin, target_dir / Path(spec.origin).name)
+    if MUTANTS.exists():
+        for built in (*target_dir.glob("_*.so"), *target_dir.glob("_*.pyd")):
+            shutil.copy2(built, MUTANTS / built.name)
 
 
 def mutmut_env() -> dict:
