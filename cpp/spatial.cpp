@@ -1168,8 +1168,13 @@ class SpatialEngine {
       const Mat3 &tR_log = motor ? tip_R_t : tip_R;
       out.tip_position.row(k) = tp_log;
       out.desired_position.row(k) = p_d;
-      out.theta.row(k) = flex ? th : Vec(phi);
-      out.thetad.row(k) = flex ? thd : Vec(phid);
+      if (flex) {  // (no temporary vector: the step allocates nothing)
+        out.theta.row(k) = th;
+        out.thetad.row(k) = thd;
+      } else {
+        out.theta.row(k) = phi;
+        out.thetad.row(k) = phid;
+      }
       for (int i = 0; i < 3; ++i)
         for (int j = 0; j < 3; ++j) {
           out.tip_rotation(k, 3 * i + j) = tR_log(i, j);

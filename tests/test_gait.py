@@ -10,6 +10,7 @@ law, servo or grip model fails here, not only in the engines' comparison
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -871,3 +872,29 @@ def test_walk_ends_when_a_swing_diverges():
     assert st.final_tip_error_m == pytest.approx(math.hypot(e[0], e[1]), rel=1e-12)
     bx = s.p_base[:, 0]
     assert st.base_dx == pytest.approx(bx[-1] - bx[0], rel=1e-12, abs=1e-18)
+
+
+def test_a_phase_that_logs_nothing_ends_the_walk_at_its_start(monkeypatch):
+    """A phase that stops before its first sample (a control not finite at once): the walk ends with that
+    phase's outcome, and the step's final tip error is measured from where the step started (no sample to
+    take it from), not an index error."""
+    real = gait.simulate_planar
+    calls = []
+
+    def first_phase_empty(models, chain, **phase):
+        calls.append(phase["t0"])
+        res, used = real(models, chain, **phase)
+        empty = dataclasses.replace(res, outcome=Outcome.DIVERGED, reason="control not finite at t = 0.000 s",
+                                    series=TimeSeries.empty(0, chain.n), reached=False)
+        return empty, used
+
+    monkeypatch.setattr(gait, "simulate_planar", first_phase_empty)
+    cfg = WalkConfig(cycles=1, step_time=0.5, settle_time=0.1)
+    res = walk(cfg, seed=0)
+    assert len(calls) == 1 and res.outcome == Outcome.DIVERGED
+    assert res.reason == "step 0: control not finite at t = 0.000 s"
+    (step,) = res.steps
+    start, target = np.array(step.start), np.array(step.target)
+    assert step.final_tip_error_m == pytest.approx(float(np.hypot(*(target - start)[:2])), rel=1e-12)
+    assert step.final_tip_error_m > 0.01  # the stride: the tip never left
+    assert step.base_dx == 0.0 and step.base_backward_m == 0.0

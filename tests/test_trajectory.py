@@ -369,3 +369,22 @@ def test_plan_swing():
             surface=PolylineSurface.flat(),
             clearance=0.5,
         )
+
+
+@pytest.mark.parametrize("x0", [-0.05, 0.013, 0.047])
+def test_clearance_profile_samples_every_vertex_under_the_arc(x0):
+    """The clearance check takes, exactly, every point where the arc crosses the vertical through a surface
+    vertex: also the surface's first vertex when the arc starts left of it (the arc spans x in [-0.1, 0.1])."""
+    from reactionless.surface import PolylineSurface
+    from reactionless.trajectory import _clearance_profile
+
+    ell = Ellipse(0.1, 0.05, 0.0, 0.0, 0.0, math.pi, 0.0)  # the upper half, from x = -0.1 to x = 0.1
+    xs = np.array([x0, x0 + 0.011, 0.5])
+    surface = PolylineSurface(xs, np.zeros(3))
+    s, pts, height = _clearance_profile(surface, ell, n_dense=7)
+    assert s.shape == (7 + 2,) and np.all((s > 0) & (s < 1))
+    for xv in xs[:2]:  # the two vertices under the arc, each crossed once by the upper half
+        hits = np.flatnonzero(np.abs(pts[:, 0] - xv) < 1e-12)
+        assert hits.size == 1, xv
+        np.testing.assert_allclose(pts[hits[0], 1], 0.05 * math.sqrt(1 - (xv / 0.1) ** 2), atol=1e-12)
+    np.testing.assert_allclose(height, pts[:, 1], atol=1e-15)
