@@ -38,6 +38,13 @@ def count_computed_runs(monkeypatch) -> list[int]:
     return computed
 
 
+def without_generation_notices(err: str) -> str:
+    """``err`` without the two lines that a first use of a robot's generated dynamics prints
+    (:mod:`reactionless.generated`: it says what it is doing), which appear or not as the cache has it."""
+    notices = ("reactionless: generating the dynamics of ", "reactionless: generated the dynamics of ")
+    return "".join(line for line in err.splitlines(keepends=True) if not line.startswith(notices))
+
+
 def run_cli(*args: str, cwd=None, timeout: float = 300) -> subprocess.CompletedProcess:
     """Run ``python -m reactionless ARGS`` on the same package the tests import.
 

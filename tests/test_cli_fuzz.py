@@ -43,6 +43,7 @@ from pathlib import Path
 
 import pytest
 from hypothesis import HealthCheck, given, settings
+from conftest import without_generation_notices
 from hypothesis import strategies as st
 
 import reactionless
@@ -700,7 +701,7 @@ def _short_experiment(data, kind):
             assert_clean_failure(code, err, doc)
             assert snapshot(root) == before
         else:
-            assert err == "", (doc, err)
+            assert without_generation_notices(err) == "", (doc, err)
             after = snapshot(root)
             assert {k for k in after if not k.startswith("o")} == set(before)
             assert {k for k in after if k.startswith("o")} >= {"o", "o/summary.json"}

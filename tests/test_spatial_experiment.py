@@ -14,7 +14,7 @@ import json
 import numpy as np
 import pytest
 
-from conftest import run_cli
+from conftest import run_cli, without_generation_notices
 from reactionless.errors import ConfigError, SimulationError
 from reactionless.spatial_experiment import SpatialExperimentConfig, run_spatial_experiment
 
@@ -84,7 +84,9 @@ def test_cli_runs_the_spatial_experiment_and_writes_figures(tmp_path):
                    "--out", str(tmp_path / "out"))
     assert proc.returncode == 0, proc.stderr
     assert "along the axis" in proc.stdout
-    assert proc.stderr == ""  # nothing at exit either (a compiled result kept alive made nanobind report a leak)
+    # nothing at exit either (a compiled result kept alive made nanobind report a leak); a first use of the robot's
+    # generated dynamics says so, as it should
+    assert without_generation_notices(proc.stderr) == ""
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["axis"] == "t1,t2" and summary["outcome"] == "completed"
     for png in ("motion_3d.png", "reactions.png", "manipulability.png"):
