@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -388,3 +389,43 @@ def test_clearance_profile_samples_every_vertex_under_the_arc(x0):
         assert hits.size == 1, xv
         np.testing.assert_allclose(pts[hits[0], 1], 0.05 * math.sqrt(1 - (xv / 0.1) ** 2), atol=1e-12)
     np.testing.assert_allclose(height, pts[:, 1], atol=1e-15)
+
+
+def test_sample_parameters_are_the_interior_of_n_plus_one_equal_parts():
+    problem = EllipseProblem(start=[0.0, 0.0], target=[0.04, 0.0], depart_angle=math.pi / 2,
+                             arrive_angle=-math.pi / 2, n_samples=4)
+    np.testing.assert_allclose(problem.sample_parameters(), [0.2, 0.4, 0.6, 0.8], atol=1e-15)
+
+
+def test_clearance_profile_reaches_back_to_the_arcs_start():
+    """The arc runs from x = -0.1 (its start, left of every uniform sample: the first is at -0.0924) to 0.1;
+    both vertices between the start and the first sample are crossed and must be sampled."""
+    from reactionless.surface import PolylineSurface
+    from reactionless.trajectory import _clearance_profile
+
+    ell = Ellipse(0.1, 0.05, 0.0, 0.0, 0.0, math.pi, 0.0)
+    xs = np.array([-0.098, -0.095, 0.5])
+    s, pts, _ = _clearance_profile(PolylineSurface(xs, np.zeros(3)), ell, n_dense=7)
+    assert pts[:7, 0].min() > -0.093  # the uniform samples: none left of the two vertices
+    for xv in xs[:2]:
+        assert np.sum(np.abs(pts[:, 0] - xv) < 1e-12) == 1, xv
+
+
+def test_evaluate_words_a_dip_in_millimetres_and_sums_the_violations():
+    """An arc 10 mm deep under a flat surface 8.7655 mm below its ends, with a major semi-axis over the cap: the
+    failure names the deepest dip, 1.2345 mm at the arc's lowest point (x = 0.02; the dense samples straddle it),
+    in millimetres to 3 digits; the violation is the sum of the relative excesses, the axis's included."""
+    from reactionless.surface import PolylineSurface
+    from reactionless.trajectory import _evaluate
+
+    ell = Ellipse(0.02, 0.01, 0.0, 0.02, 0.0, math.pi, 2 * math.pi)  # the lower half, from (0, 0) to (0.04, 0)
+    surface = PolylineSurface(np.array([-1.0, 1.0]), np.array([-0.0087655, -0.0087655]))
+    problem = EllipseProblem(start=[0.0, 0.0], target=[0.04, 0.0], depart_angle=-math.pi / 2,
+                             arrive_angle=math.pi / 2, surface=surface, clearance=0.0, max_axis=0.015)
+    ev = _evaluate(problem, ell)
+    dips = [f for f in ev["failures"] if f.startswith("arc dips")]
+    assert len(dips) == 1 and re.fullmatch(r"arc dips 1\.23 mm below the surface at x = 0\.0(199|200) m", dips[0])
+    assert "major semi-axis a = 0.02 m > max_axis = 0.015 m" in ev["failures"]
+    chord = 0.04
+    expected = 0.0012345 / chord + (0.02 - 0.015) / chord  # the ends are met: no endpoint term
+    assert ev["violation"] == pytest.approx(expected, rel=1e-4)
