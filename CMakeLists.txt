@@ -28,14 +28,19 @@ if(NOT EXISTS "${CMEEL_PREFIX}/include/eigen3/Eigen")
 endif()
 message(STATUS "cmeel prefix: ${CMEEL_PREFIX}")
 
+# What a module built on Pinocchio's headers needs: the wheels' include folders and Boost's limits.
+function(use_pinocchio target)
+  target_include_directories(${target} SYSTEM PRIVATE "${CMEEL_PREFIX}/include" "${CMEEL_PREFIX}/include/eigen3")
+  target_compile_definitions(${target} PRIVATE
+    BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS
+    BOOST_MPL_LIMIT_LIST_SIZE=30
+    BOOST_MPL_LIMIT_VECTOR_SIZE=30
+    BOOST_FUSION_INVOKE_MAX_ARITY=12
+    PINOCCHIO_WITH_HPP_FCL=0)
+endfunction()
+
 nanobind_add_module(_engine NB_STATIC cpp/spatial.cpp)
-target_include_directories(_engine SYSTEM PRIVATE "${CMEEL_PREFIX}/include" "${CMEEL_PREFIX}/include/eigen3")
-target_compile_definitions(_engine PRIVATE
-  BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS
-  BOOST_MPL_LIMIT_LIST_SIZE=30
-  BOOST_MPL_LIMIT_VECTOR_SIZE=30
-  BOOST_FUSION_INVOKE_MAX_ARITY=12
-  PINOCCHIO_WITH_HPP_FCL=0)
+use_pinocchio(_engine)
 target_compile_options(_engine PRIVATE -O3 -Wno-deprecated-declarations)
 # REACTIONLESS_NATIVE=ON tunes for this CPU (not for wheels that travel).
 option(REACTIONLESS_NATIVE "compile the engine with -march=native" OFF)
@@ -53,14 +58,8 @@ execute_process(
 if(CASADI_RESULT EQUAL 0 AND EXISTS "${CASADI_DIR}/include/casadi/casadi.hpp")
   message(STATUS "casadi: ${CASADI_DIR} (building reactionless._codegen)")
   nanobind_add_module(_codegen NB_STATIC cpp/codegen.cpp)
-  target_include_directories(_codegen SYSTEM PRIVATE "${CMEEL_PREFIX}/include" "${CMEEL_PREFIX}/include/eigen3"
-                             "${CASADI_DIR}/include")
-  target_compile_definitions(_codegen PRIVATE
-    BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS
-    BOOST_MPL_LIMIT_LIST_SIZE=30
-    BOOST_MPL_LIMIT_VECTOR_SIZE=30
-    BOOST_FUSION_INVOKE_MAX_ARITY=12
-    PINOCCHIO_WITH_HPP_FCL=0)
+  use_pinocchio(_codegen)
+  target_include_directories(_codegen SYSTEM PRIVATE "${CASADI_DIR}/include")
   # the generator runs once per robot: compiled for a short build, not for speed
   target_compile_options(_codegen PRIVATE -O1 -Wno-deprecated-declarations)
   target_link_libraries(_codegen PRIVATE "${CASADI_DIR}/libcasadi.so")

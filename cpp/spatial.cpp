@@ -47,6 +47,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <initializer_list>
 #include <limits>
 #include <memory>
 #include <optional>
@@ -371,7 +372,10 @@ struct GeneratedFn {
     iw.assign(ni, 0);
     w.assign(nw, 0.0);
   }
-  void call() {
+  // Evaluate on the inputs `in` into the outputs `out` (each a dense, column-major array of its size).
+  void call(std::initializer_list<const double *> in, std::initializer_list<double *> out) {
+    std::copy(in.begin(), in.end(), arg.begin());
+    std::copy(out.begin(), out.end(), res.begin());
     if (eval(arg.data(), res.data(), iw.data(), w.data(), 0) != 0)
       throw std::runtime_error("generated dynamics: a generated function failed");
   }
@@ -547,15 +551,7 @@ class SpatialEngine {
   // The generated rl_terms at Pinocchio's (qpin, vpin): M (both triangles), nle, the tip's Jacobian and pose,
   // moved from the generated root frame (the world's origin) to this phase's origin (gen_R, gen_p).
   void gen_terms(const Vec &qpin, const Vec &vpin, pin::Data &d, pin::Data::Matrix6x &J, Mat3 &R, Vec3 &p) {
-    GeneratedFn &f = gen->terms;
-    f.arg[0] = qpin.data();
-    f.arg[1] = vpin.data();
-    f.res[0] = d.M.data();
-    f.res[1] = d.nle.data();
-    f.res[2] = J.data();
-    f.res[3] = R_gen.data();
-    f.res[4] = p_gen.data();
-    f.call();
+    gen->terms.call({qpin.data(), vpin.data()}, {d.M.data(), d.nle.data(), J.data(), R_gen.data(), p_gen.data()});
     if (!origin_identity) {
       R.noalias() = origin_R * R_gen;
       p.noalias() = origin_R * p_gen;
@@ -641,12 +637,7 @@ class SpatialEngine {
     joints_to_pin(phid, vf);
     joints_to_pin(tq, tf);
     if (gen) {
-      GeneratedFn &f = gen->aba_fixed;
-      f.arg[0] = qf.data();
-      f.arg[1] = vf.data();
-      f.arg[2] = tf.data();
-      f.res[0] = fdata.ddq.data();
-      f.call();
+      gen->aba_fixed.call({qf.data(), vf.data(), tf.data()}, {fdata.ddq.data()});
     } else {
       pin::aba(fixed, fdata, qf, vf, tf, pin::Convention::LOCAL);
     }
@@ -666,12 +657,7 @@ class SpatialEngine {
     tp.head(nx) = F_sa;
     joints_to_pin(tq, tp.tail(n));
     if (gen) {
-      GeneratedFn &f = gen->aba;
-      f.arg[0] = qp.data();
-      f.arg[1] = vp.data();
-      f.arg[2] = tp.data();
-      f.res[0] = data_plant.ddq.data();
-      f.call();
+      gen->aba.call({qp.data(), vp.data(), tp.data()}, {data_plant.ddq.data()});
     } else {
       pin::aba(model, data_plant, qp, vp, tp, pin::Convention::LOCAL);
     }

@@ -50,7 +50,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-__all__ = ["VERSION", "enabled", "cache_dir", "compiler", "model_arrays", "canonical_arrays", "library_for",
+__all__ = ["VERSION", "enabled", "cache_dir", "compiler", "model_arrays", "canonical_arrays", "welded_arrays", "library_for",
            "notice"]
 
 #: The generated functions' layout (names, inputs, outputs): part of every cache key.
