@@ -26,6 +26,9 @@ endif()
 if(NOT EXISTS "${CMEEL_PREFIX}/include/eigen3/Eigen")
   message(FATAL_ERROR "Eigen headers not found under '${CMEEL_PREFIX}/include/eigen3': the build needs 'cmeel-eigen'")
 endif()
+if(NOT EXISTS "${CMEEL_PREFIX}/include/proxsuite/proxqp/dense/dense.hpp")
+  message(FATAL_ERROR "ProxSuite headers not found under '${CMEEL_PREFIX}/include': the build needs the 'proxsuite' wheel")
+endif()
 message(STATUS "cmeel prefix: ${CMEEL_PREFIX}")
 
 # What a module built on Pinocchio's headers needs: the wheels' include folders and Boost's limits.
@@ -39,7 +42,7 @@ function(use_pinocchio target)
     PINOCCHIO_WITH_HPP_FCL=0)
 endfunction()
 
-nanobind_add_module(_engine NB_STATIC cpp/spatial.cpp)
+nanobind_add_module(_engine NB_STATIC cpp/spatial.cpp cpp/qp_solve.cpp)
 use_pinocchio(_engine)
 target_compile_options(_engine PRIVATE -O3 -Wno-deprecated-declarations)
 # REACTIONLESS_NATIVE=ON tunes for this CPU (not for wheels that travel).

@@ -44,6 +44,8 @@
 
 #include <dlfcn.h>
 
+#include "qp_solve.hpp"
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -327,6 +329,14 @@ struct SpatialSpec {
   std::string generated;
   Mat gen_R = Mat::Identity(3, 3);
   Vec gen_p = Vec::Zero(3);
+  // the qp law (law QP, reactionless.qp.GripQP): hold the axis strictly (the nominal law is then eq. 13, else
+  // no-rns), its mu, horizon and rate_fraction, the grip wrench's map C (m x nx: reactionless.qp.GripContext.
+  // to_surface) and its bounds (m each: reactionless.qp.grip_bounds with margin / spring gain; inf: none), the
+  // robot's joint limits (n x 2, or none)
+  bool qp_hold = false;
+  double qp_mu = 1e-3, qp_horizon = 0.2, qp_rate_fraction = 0.5;
+  Mat qp_C = Mat::Zero(0, 0), qp_limits = Mat::Zero(0, 2);
+  Vec qp_lo = Vec::Zero(0), qp_hi = Vec::Zero(0);
 };
 
 // One function of a generated library (CasADi's calling convention: pointers to the inputs and outputs,
@@ -404,15 +414,16 @@ struct GeneratedDynamics {
 
 // the laws, by reactionless.laws' codes: control.TaskPriorityRNS, control.NoReactionless, singular.DampedRNS,
 // singular.SingularityRobustTP, singular.GradientRNS
-enum Law { PAPER = 0, NO_RNS = 1, DLS = 2, SR_TP = 3, W_GRADIENT = 4 };
+enum Law { PAPER = 0, NO_RNS = 1, DLS = 2, SR_TP = 3, W_GRADIENT = 4, QP = 5 };
 
 // outcome codes (Python words them: reactionless.sim.compiled)
-enum { COMPLETED = 0, NONFINITE_STATE = 1, NONFINITE_CONTROL = 2, CHECK_FAILED = 3, DETACHED = 4 };
+enum { COMPLETED = 0, NONFINITE_STATE = 1, NONFINITE_CONTROL = 2, CHECK_FAILED = 3, DETACHED = 4, INFEASIBLE = 5 };
 
 struct SpatialOut {
   int code = COMPLETED, samples = 0;  // every series has `samples` rows
   bool reached = false;               // stopped at the reach target
   double t_stop = 0.0, w_stop = 0.0;  // a non-finite stop: its time, and w if the control was not finite
+  int qp_status = 0;                  // INFEASIBLE: ProxQP's status (or -1: a non-finite answer)
   RowMat t, phi, phid, tau, phid_d, x_s, xd_s, reaction, reaction_spring, reaction_world, reaction_axis,
       tip_position, tip_rotation, desired_position, desired_rotation, u, v_m, w, theta, thetad;
 };
@@ -442,8 +453,14 @@ class SpatialEngine {
         sp.phi0.size() != n || sp.phid0.size() != n || sp.surface.rows() != 3 || sp.surface.cols() != 3 ||
         (sp.limits.rows() && (sp.limits.rows() != n || sp.limits.cols() != 2)))
       throw std::invalid_argument("spatial spec: S, K, x_s, phi0, phid0, surface or limits of the wrong size");
-    if (sp.law < PAPER || sp.law > W_GRADIENT)
+    if (sp.law < PAPER || sp.law > QP)
       throw std::invalid_argument("spatial spec: unknown law code " + std::to_string(sp.law));
+    if (sp.law == QP) {  // the nominal law (reactionless.qp.GripQP.nominal), then the QP after the servo
+      if (sp.reactionless != sp.qp_hold)
+        throw std::invalid_argument("spatial spec: reactionless must equal qp_hold for law 5 (qp)");
+      qp_on = true;
+      sp.law = sp.qp_hold ? PAPER : NO_RNS;
+    }
     if (sp.reactionless != (sp.law != NO_RNS))
       throw std::invalid_argument("spatial spec: reactionless must be false for law 1 (no-rns) and true otherwise");
     model = build_model(sp.model, frames);
@@ -496,6 +513,7 @@ class SpatialEngine {
       q0 << sp.x_s, sp.phi0;
       load_generated(q0);
     }
+    if (qp_on) qp_setup();
     if (sp.planar) {
       surfaceT = Mat::Zero(3, 3);
       surfaceT.topLeftCorner(2, 2) = sp.surface.topLeftCorner(2, 2).transpose();
@@ -921,9 +939,97 @@ class SpatialEngine {
     x.noalias() -= Hpinv * tmp_s;
   }
 
+  // The qp law's sizes and work arrays (reactionless.qp.GripQP.problem): the grip's rows with a finite bound,
+  // then one row per joint's rate; the equalities of the held axis.
+  void qp_setup() {
+    const int m = (int)sp.qp_C.rows();
+    if (sp.qp_C.cols() != nx || sp.qp_lo.size() != m || sp.qp_hi.size() != m ||
+        (sp.qp_limits.rows() && (sp.qp_limits.rows() != n || sp.qp_limits.cols() != 2)))
+      throw std::invalid_argument("spatial spec: qp_C, qp_lo, qp_hi or qp_limits of the wrong size");
+    if (!(sp.qp_mu > 0) || !(sp.qp_horizon > 0) || !(sp.qp_rate_fraction > 0))
+      throw std::invalid_argument("spatial spec: qp_mu, qp_horizon and qp_rate_fraction must be > 0");
+    qp_rows.clear();
+    for (int i = 0; i < m; ++i)
+      if (std::isfinite(sp.qp_lo[i]) || std::isfinite(sp.qp_hi[i])) qp_rows.push_back(i);
+    qp_neq = sp.qp_hold ? ns : 0;
+    const int nin = (int)qp_rows.size() + n;
+    qP = Mat::Zero(n, n), qAeq = Mat::Zero(qp_neq, n), qA = Mat::Zero(nin, n), qGH = Mat::Zero(m, n);
+    qq = Vec::Zero(n), qbeq = Vec::Zero(qp_neq), qlo = Vec::Zero(nin), qhi = Vec::Zero(nin), qx = Vec::Zero(n);
+    qbase = Vec::Zero(m), qres = Vec::Zero(nin), qres_eq = Vec::Zero(qp_neq);
+    qsolver = std::make_unique<reactionless::DenseQP>(n, qp_neq, nin);
+  }
+
+  // Stage: the qp law (reactionless.qp.GripQP) on the servo's acceleration of the nominal law, phidd_c: the
+  // QP's answer replaces it, or phidd_c stays when it already meets every constraint (it is then the QP's
+  // unique minimiser: QPProblem.feasible, the same rule). False: the QP has no answer (qp_status says why).
+  bool qp_filter(const CRef &phi, const CRef &phid) {
+    constexpr double big = 1e20;  // ProxQP's "no bound" (QPProblem._proxqp's)
+    if (!phidd_c.allFinite()) return true;  // the nominal law failed: the run ends diverged, as that law's would
+    const int ng = (int)qp_rows.size();
+    qP.noalias() = J_m.transpose() * J_m;
+    qP.diagonal().array() += sp.qp_mu;
+    qP *= 2.0;
+    qq.noalias() = -qP * phidd_c;
+    if (qp_neq) {  // S (H_sm a + c_s) + km Hhat phid = 0
+      qAeq = Hhat;
+      qbeq.noalias() = sp.S * c_s;
+      tmp_s.noalias() = Hhat * phid;
+      qbeq += sp.km * tmp_s;
+      qbeq = -qbeq;
+    }
+    qGH.noalias() = sp.qp_C * H_sm;
+    qbase.noalias() = sp.qp_C * c_s;
+    for (int i = 0; i < ng; ++i) {
+      const int g = qp_rows[i];
+      qA.row(i) = qGH.row(g);
+      qlo[i] = sp.qp_lo[g] - qbase[g];
+      qhi[i] = sp.qp_hi[g] - qbase[g];
+    }
+    const double rmax = sp.qp_rate_fraction * sp.max_joint_rate;
+    for (int j = 0; j < n; ++j) {
+      double lo = -rmax, hi = rmax;
+      if (sp.qp_limits.rows()) {
+        lo = std::max(lo, (sp.qp_limits(j, 0) - phi[j]) / sp.qp_horizon);
+        hi = std::min(hi, (sp.qp_limits(j, 1) - phi[j]) / sp.qp_horizon);
+      }
+      qA.row(ng + j).setZero();
+      qA(ng + j, j) = sp.dt;
+      qlo[ng + j] = lo - phid[j];
+      qhi[ng + j] = hi - phid[j];
+    }
+    // the nominal acceleration when it meets every constraint (QPProblem.feasible)
+    qres.noalias() = qA * phidd_c;
+    bool feasible = ((qres - qlo).array() >= 0.0).all() && ((qhi - qres).array() >= 0.0).all();
+    if (feasible && qp_neq) {
+      qres_eq.noalias() = qAeq * phidd_c;
+      for (int i = 0; i < qp_neq && feasible; ++i) {
+        const double scale = std::abs(qbeq[i]) + (qAeq.row(i).cwiseAbs() * phidd_c.cwiseAbs()).value();
+        feasible = std::abs(qres_eq[i] - qbeq[i]) <= 1e-12 * scale;
+      }
+    }
+    if (feasible) {
+      phid_d = phid + sp.dt * phidd_c;  // the rate it commands: one step ahead (GripQP's phid_d)
+      return true;
+    }
+    for (int i = 0; i < qlo.size(); ++i) {
+      qlo[i] = std::max(qlo[i], -big);  // an infinite bound: ProxQP's large one
+      qhi[i] = std::min(qhi[i], big);
+    }
+    qp_status = qsolver->solve(qP, qq, qAeq, qbeq, qA, qlo, qhi, qx);
+    if (qp_status != 0) return false;
+    if (!qx.allFinite()) {
+      qp_status = -1;
+      return false;
+    }
+    phidd_c = qx;
+    phid_d = phid + sp.dt * phidd_c;
+    return true;
+  }
+
   // Stage: the servo (control.ComputedTorqueServo) after `law`: the commanded phidd (in phidd_c, projected
-  // with reactionless control) and tau (eq. 2; F_s null: the rigid grip).
-  void servo(const CRef &phid, const Vec *Fs) {
+  // with reactionless control; the qp law's answer with law QP) and tau (eq. 2; F_s null: the rigid grip).
+  // False: the qp law has no answer (qp_status; tau is not computed).
+  bool servo(const CRef &phi, const CRef &phid, const Vec *Fs) {
     phidd_c = sp.kv * (phid_d - phid);
     if (sp.reactionless && sp.project && ns) {  // phidd = R phidd_c - Hpinv (S c_s + km Hhat phid)
       tmp_s.noalias() = Hhat * phidd_c;
@@ -932,6 +1038,7 @@ class SpatialEngine {
       tmp_s += sp.km * tmp_s2;
       phidd_c.noalias() -= Hpinv * tmp_s;
     }
+    if (qp_on && !qp_filter(phi, phid)) return false;
     // tau = H_m phidd + c_m, in Pinocchio's order on CRBA's upper triangle
     joints_to_pin(phidd_c, phidd_p);
     tau_p.noalias() = data.M.bottomRightCorner(n, n).selfadjointView<Eigen::Upper>() * phidd_p;
@@ -945,6 +1052,7 @@ class SpatialEngine {
       const Vec6d z = hs_llt.solve(g);
       tau.noalias() += H_sm.transpose() * z;
     }
+    return true;
   }
 
   // Stage: one RK4 step of the held plant, state y = [phi, phid], torque held; k1a: the
@@ -1114,7 +1222,12 @@ class SpatialEngine {
       for (int i = 0; i < nr; ++i) xd_d[i] = twist[sp.rows[i]];
       law(H_sm, J_m, e, xd_d, &qs);
       if (spring) spring_force(q.head(nx), vel.head(nx), F_s);
-      servo(vs.tail(n), spring ? &F_s : nullptr);
+      if (!servo(qs.tail(n), vs.tail(n), spring ? &F_s : nullptr)) {
+        out.code = INFEASIBLE;
+        out.t_stop = t;
+        out.qp_status = qp_status;
+        break;
+      }
       if (flex) tau += sp.fB.cwiseProduct(phidd_c);  // the rigid model's torque with the rotors' inertia
       if (!tau.allFinite() || !phid_d.allFinite()) {
         out.code = NONFINITE_CONTROL;
@@ -1252,6 +1365,13 @@ class SpatialEngine {
   SmallSVD svd_He, svd_We;
   // servo and plants
   Vec phidd_c, phidd_p, tau_p, tau, F_s, F_sa;
+  // the qp law: on, its kept grip rows, equalities, work arrays and solver, and the last solve's status
+  bool qp_on = false;
+  std::vector<int> qp_rows;
+  int qp_neq = 0, qp_status = 0;
+  Mat qP, qAeq, qA, qGH;
+  Vec qq, qbeq, qlo, qhi, qx, qbase, qres, qres_eq;
+  std::unique_ptr<reactionless::DenseQP> qsolver;
   Eigen::LLT<Mat6> hs_llt;
   Vec qp, vp, tp, qf, vf, tf, k1, k2, k3, k4, yt;
   // flexible joints: the state's halves (nq links' positions, half in all), the gear's torque, the motors,
@@ -1288,7 +1408,8 @@ void bind_spatial(nb::module_ &m) {
       .value("NO_RNS", NO_RNS)
       .value("DLS", DLS)
       .value("SR_TP", SR_TP)
-      .value("W_GRADIENT", W_GRADIENT);
+      .value("W_GRADIENT", W_GRADIENT)
+      .value("QP", QP);
   nb::class_<ModelSpec>(m, "ModelSpec")
       .def(nb::init<>())
       .def_rw("parents", &ModelSpec::parents)
@@ -1370,13 +1491,22 @@ void bind_spatial(nb::module_ &m) {
       .def_rw("substeps", &SpatialSpec::substeps)
       .def_rw("generated", &SpatialSpec::generated)
       .def_rw("gen_R", &SpatialSpec::gen_R)
-      .def_rw("gen_p", &SpatialSpec::gen_p);
+      .def_rw("gen_p", &SpatialSpec::gen_p)
+      .def_rw("qp_hold", &SpatialSpec::qp_hold)
+      .def_rw("qp_mu", &SpatialSpec::qp_mu)
+      .def_rw("qp_horizon", &SpatialSpec::qp_horizon)
+      .def_rw("qp_rate_fraction", &SpatialSpec::qp_rate_fraction)
+      .def_rw("qp_C", &SpatialSpec::qp_C)
+      .def_rw("qp_lo", &SpatialSpec::qp_lo)
+      .def_rw("qp_hi", &SpatialSpec::qp_hi)
+      .def_rw("qp_limits", &SpatialSpec::qp_limits);
   nb::class_<SpatialOut>(m, "SpatialOut")
       .def_ro("code", &SpatialOut::code)
       .def_ro("samples", &SpatialOut::samples)
       .def_ro("reached", &SpatialOut::reached)
       .def_ro("t_stop", &SpatialOut::t_stop)
       .def_ro("w_stop", &SpatialOut::w_stop)
+      .def_ro("qp_status", &SpatialOut::qp_status)
       .def_ro("t", &SpatialOut::t)
       .def_ro("phi", &SpatialOut::phi)
       .def_ro("phid", &SpatialOut::phid)
@@ -1460,7 +1590,9 @@ void bind_spatial(nb::module_ &m) {
         if (F_s) need(*F_s, e.nx, "servo: F_s");
         e.terms(q, v);
         e.law(H_sm, J_m, err, xd_d, &q);
-        e.servo(v.tail(e.n), F_s ? &*F_s : nullptr);
+        if (!e.servo(q.tail(e.n), v.tail(e.n), F_s ? &*F_s : nullptr))
+          throw std::runtime_error("servo: the qp law's QP has no answer (ProxQP status " +
+                                   std::to_string(e.qp_status) + ")");
         return std::make_tuple(e.phidd_c, e.tau);
       }, nb::arg("q"), nb::arg("v"), nb::arg("H_sm"), nb::arg("J_m"), nb::arg("error"), nb::arg("xd_d"),
            nb::arg("F_s") = nb::none(),

@@ -30,7 +30,7 @@ SCENARIOS = {
     "spatial-experiment": (SpatialExperimentConfig, load_spatial_experiment_config),
 }
 STRINGS = {"controller": ("paper", "dls"), "model": ("rigid", "spring"), "engine": ("fast", "reference"),
-           "sensing": ("motor", "link")}
+           "sensing": ("motor", "link"), "solver": ("daqp", "proxqp")}
 REFUSED = {("spatial-experiment", "grip", "model"): "a spatial robot's gripper is held rigidly"}
 
 
@@ -41,7 +41,7 @@ def _other(kind: str, section: str, name: str, default, hint):
     if name in STRINGS:
         a, b = STRINGS[name]
         return b if default == a else a
-    if hint is bool:
+    if hint is bool or hint == (bool | None):
         return not default
     if name == "substeps":  # an integer or none
         return 3

@@ -366,7 +366,7 @@ def test_make_controller_unknown_name():
     from reactionless.laws import make as make_controller
 
     with pytest.raises(ConfigError, match=r"^controller: unknown controller 'pid' \(available: paper, dls, sr-tp, "
-                                          r"w-gradient, no-rns\)$"):
+                                          r"w-gradient, no-rns, qp\)$"):
         make_controller("pid", K=[1.0, 1.0, 1.0])
 
 
@@ -549,7 +549,7 @@ def test_the_registry_is_the_one_source_of_law_names():
     from reactionless import cli, compare, laws, singular
     from reactionless.config import ControlConfig
 
-    assert laws.NAMES == ("paper", "dls", "sr-tp", "w-gradient", "no-rns")
+    assert laws.NAMES == ("paper", "dls", "sr-tp", "w-gradient", "no-rns", "qp")
     for name, law in laws.LAWS.items():
         assert law.cls.name == name and law.name == name
         assert laws.law_of(law.cls()) is law
@@ -563,7 +563,7 @@ def test_the_registry_is_the_one_source_of_law_names():
         assert len(_engine.Law.__members__) == len(laws.LAWS)
     assert len({law.code for law in laws.LAWS.values()}) == len(laws.LAWS)
     assert all(laws.runs_compiled(law.cls()) for law in laws.LAWS.values())
-    assert compare.LAWS == laws.NAMES
+    assert compare.LAWS == laws.NAMES[:-1]  # qp bounds the grip; the singularity study compares the others
 
     class MyDLS(singular.DampedRNS):
         pass

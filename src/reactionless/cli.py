@@ -292,6 +292,51 @@ def _montecarlo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _times_arg(text: str) -> list[float]:
+    """``--swing-times 8,6,4``: seconds, each > 0."""
+    out = []
+    for part in text.split(","):
+        out.append(_seconds_arg(part.strip()))
+    return out
+
+
+def _laws_arg(text: str) -> list[str]:
+    names = [part.strip() for part in text.split(",") if part.strip()]
+    unknown = [n for n in names if n not in LAW_NAMES]
+    if unknown or not names:
+        raise argparse.ArgumentTypeError(f"expected law names joined by commas from {', '.join(LAW_NAMES)}, "
+                                         f"got {text!r}")
+    return names
+
+
+def _speed(args: argparse.Namespace) -> int:
+    from .speed import run_speed_study
+
+    if args.controller is not None:
+        raise ReactionlessError("--controller: the speed study compares the laws of --laws (e.g. --laws qp,no-rns)")
+    cfg = _walk_config(args, spatial=True) if _is_spatial(args.robot) else _walk_config(args)
+    if args.runs < 1:
+        raise ReactionlessError(f"--runs: must be >= 1, got {args.runs}")
+    if args.workers is not None and args.workers < 0:
+        raise ReactionlessError(f"--workers: must be >= 0, got {args.workers}")
+    target = args.target if args.target is not None else max(1, args.runs - 1)
+    if not 1 <= target <= args.runs:
+        raise ReactionlessError(f"--target: must be between 1 and --runs ({args.runs}), got {target}")
+    out = Path(args.out)
+    _check_out_dir(out)
+    res = run_speed_study(cfg, law_names=args.laws, swing_times=args.swing_times, runs=args.runs, seed=args.seed,
+                          target=target, out=out, workers=args.workers, scheduler=args.scheduler,
+                          scheduler_timeout=args.scheduler_timeout, progress=not args.no_progress)
+    lines = [f"speed ({args.runs} runs, seed {args.seed}, target {target}):"]
+    for law, best in res["shortest_swing_time_s"].items():
+        rates = ", ".join(f"{r['swing_time_s']:g} s {r['completed']}" for r in res["rows"] if r["law"] == law)
+        lines.append(f"  {law}: shortest swing {'none of the times' if best is None else f'{best:g} s'} "
+                     f"(completed: {rates})")
+    lines.append(f"  wrote {out}/speed.csv, speed.json, speed.png")
+    print("\n".join(lines))
+    return 0
+
+
 def _add_walk_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--robot", metavar="NAME|FILE", help="planar-6dof (default) or a spatial robot (its walk over "
                    "3-D terrain)")
@@ -455,6 +500,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="output folder (default: out/montecarlo-AXIS)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_montecarlo)
+
+    p = sub.add_parser("speed", help="how fast can it go: the shortest swing time at which each law completes "
+                                     "the terrains (docs/grip-limits.md)")
+    _add_walk_args(p)
+    p.add_argument("--laws", type=_laws_arg, default=["qp", "no-rns"], metavar="LAW,LAW",
+                   help="the laws compared (default: qp,no-rns)")
+    p.add_argument("--swing-times", type=_times_arg, default=[8.0, 6.0, 4.0, 3.0], metavar="S,S",
+                   help="swing times [s] tried (default: 8,6,4,3)")
+    p.add_argument("--runs", type=int, default=50, help="terrains per study (default: %(default)s)")
+    p.add_argument("--target", type=int, help="runs a law must complete (default: all but one)")
+    p.add_argument("--workers", type=int, help="worker processes of the local Dask cluster; 0 = serial "
+                                               "(default: one per CPU)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="send the runs to this existing Dask scheduler")
+    p.add_argument("--scheduler-timeout", type=_seconds_arg, default=5.0, metavar="SECONDS",
+                   help=SCHEDULER_TIMEOUT_HELP)
+    p.add_argument("--out", metavar="DIR", default="out/speed", help="output folder (default: %(default)s)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=_speed)
 
     p = sub.add_parser("paper", help="regenerate every result of the paper into one folder with an index")
     p.add_argument("--out", metavar="DIR", default="out/paper", help="output folder (default: %(default)s)")

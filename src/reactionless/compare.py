@@ -23,7 +23,7 @@ from .study import run_study
 
 __all__ = ["run_compare", "LAWS"]
 
-LAWS = laws.NAMES  # the registry's order: the table's rows
+LAWS = tuple(name for name, law in laws.LAWS.items() if law.singularity_study)  # the registry's order: the table's rows
 AXES = ("tangential", "normal")
 
 

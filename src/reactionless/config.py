@@ -41,6 +41,10 @@ __all__ = [
 ]
 
 
+#: Every built-in law's own settings: fields of ``[control]``.
+_LAW_SETTINGS = tuple(dict.fromkeys(name for law in laws.LAWS.values() for name in law.settings))
+
+
 @dataclasses.dataclass(frozen=True)
 class ControlConfig:
     """Controller: which law, its gains, the reactionless axis.
@@ -52,6 +56,8 @@ class ControlConfig:
     reactionless direction in the surface frame (``tangential``,
     ``normal``, ``moment``, a list of them, or [t, n, m]); ``gains`` the
     diagonal of K (3 numbers; 6 for a spatial robot's pose task); ``feedforward`` adds the desired tip rate (off in the paper).
+    ``hold_axis``, ``margin``, ``mu``, ``horizon``, ``rate_fraction``, ``solver``: the ``qp`` law's own
+    settings (:class:`reactionless.qp.GripQP`; None: its defaults).
     """
 
     controller: str = "paper"
@@ -61,10 +67,16 @@ class ControlConfig:
     sigma0: float | None = None
     lambda_max: float | None = None
     k_w: float | None = None
+    hold_axis: bool | None = None
+    margin: float | None = None
+    mu: float | None = None
+    horizon: float | None = None
+    rate_fraction: float | None = None
+    solver: str | None = None
 
     def params(self) -> dict:
         """The law's own settings (None: the law's default)."""
-        return {"sigma0": self.sigma0, "lambda_max": self.lambda_max, "k_w": self.k_w}
+        return {name: getattr(self, name) for name in _LAW_SETTINGS}
 
     def __post_init__(self) -> None:
         if self.controller not in laws.NAMES:
@@ -73,6 +85,8 @@ class ControlConfig:
             val = getattr(self, name)
             if val is not None:
                 check_number(val, f"control.{name}", nonneg=True)
+        if self.controller == "qp":  # the law checks its own settings, naming the field
+            laws.make("qp", K=self.gains, feedforward=self.feedforward, **self.params())
         if len(self.gains) not in (3, 6):
             raise ConfigError(f"control.gains: expected 3 numbers (diagonal of K; 6 for a spatial pose task), "
                               f"got {len(self.gains)}")

@@ -246,7 +246,9 @@ class ControlInput:
     ``evaluate``: optional ``evaluate(dphi) -> (H_sm, J_m)`` at the joints
     displaced by ``dphi`` (for laws that need gradients); ``error``: the
     tip error when the caller computes it (a spatial task: :func:`pose_error`
-    or its position rows), else ``tip_error(x_d, terms.x_h)``.
+    or its position rows), else ``tip_error(x_d, terms.x_h)``; ``grip``: what a
+    grip-aware law needs (:class:`reactionless.qp.GripContext`: the grip
+    wrench's map, limits, servo, joints), given by the general core's loop.
     """
 
     terms: DynamicTerms
@@ -257,6 +259,7 @@ class ControlInput:
     t: float = 0.0
     evaluate: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
     error: np.ndarray | None = None
+    grip: object | None = None
 
 
 @dataclass(frozen=True)
@@ -265,7 +268,10 @@ class ControlOutput:
 
     ``R_rns`` and ``Hhat_pinv`` are the projector the servo keeps (identity /
     empty for a law without reactionless constraint); ``u, v_m, w`` the
-    manipulability measures.
+    manipulability measures. ``phidd``: a law that decides the joint
+    accelerations itself (the ``qp`` law) gives them here and the servo applies
+    them as they are; its ``phid_d`` is then the rate they give one step ahead. ``failure``: a law that cannot give a command says why
+    here, and the run ends ``infeasible`` with that reason.
     """
 
     phid_d: np.ndarray
@@ -276,6 +282,8 @@ class ControlOutput:
     v_m: float
     w: float
     info: dict = field(default_factory=dict)
+    phidd: np.ndarray | None = None
+    failure: str | None = None
 
 
 class Controller(Protocol):
@@ -421,7 +429,9 @@ class ComputedTorqueServo:
                 raise ConfigError(f"servo.{name}: expected a number >= 0, got {val!r}")
 
     def acceleration(self, inp: ControlInput, out: ControlOutput, *, reactionless: bool) -> np.ndarray:
-        """Commanded joint acceleration ``phidd`` (n,)."""
+        """Commanded joint acceleration ``phidd`` (n,): the law's own (``out.phidd``) when it gives one."""
+        if out.phidd is not None:
+            return out.phidd
         phidd = self.kv * (out.phid_d - inp.phid)
         if reactionless and self.project and out.Hhat_sm.shape[0]:
             drift = inp.S @ inp.terms.c_s + self.km * (out.Hhat_sm @ inp.phid)

@@ -16,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from . import singular
+from .qp import GripQP
 from .control import Controller, NoReactionless, TaskPriorityRNS
 from .errors import ConfigError
 
@@ -33,17 +34,21 @@ class Law:
     settings : tuple of str
         The law's own settings beyond ``K`` and ``feedforward`` (passed by
         :func:`make` when given; the class's defaults otherwise).
-    code : int
-        The law's number in the compiled engine (``cpp/spatial.cpp``'s ``Law``), which runs
-        every built-in law.
+    code : int or None
+        The law's number in the compiled engine (``cpp/spatial.cpp``'s ``Law``); None for
+        a law that only the reference loop runs. A law object may also say it runs there only
+        (its ``compiled`` attribute False: ``qp`` with the DAQP solver).
     summary : str
         One line for help texts.
+    singularity_study : bool
+        Whether ``reactionless compare`` (the singularity-robust laws' study) runs it.
     """
 
     cls: type
     settings: tuple[str, ...]
-    code: int
+    code: int | None
     summary: str
+    singularity_study: bool = True
 
     @property
     def name(self) -> str:
@@ -58,6 +63,9 @@ LAWS: dict[str, Law] = {law.name: law for law in (
         "singularity-robust task priority (Chiaverini 1997)"),
     Law(singular.GradientRNS, ("sigma0", "lambda_max", "k_w"), 4, "dls plus a climb of w's gradient"),
     Law(NoReactionless, (), 1, "the baseline: the tip task alone, no reactionless constraint"),
+    Law(GripQP, ("hold_axis", "margin", "mu", "horizon", "rate_fraction", "solver"), 5,
+        "reaction-bounded QP: the tip task within the grip's holding limits (strict axes optional)",
+        singularity_study=False),
 )}
 
 #: The laws' names (the CLI's ``--controller`` choices).
@@ -90,11 +98,13 @@ def law_of(controller) -> Law | None:
 
 
 def code(controller) -> int | None:
-    """The compiled engine's code for ``controller``; None: a user's own law (the reference loop runs it)."""
+    """The compiled engine's code for ``controller``; None: a user's own law or one the compiled engine lacks
+    (the reference loop runs it)."""
     law = law_of(controller)
     return None if law is None else law.code
 
 
 def runs_compiled(controller) -> bool:
-    """Whether the compiled engine runs ``controller`` (every built-in law, exactly; not a subclass)."""
-    return law_of(controller) is not None
+    """Whether the compiled engine runs ``controller`` (a built-in law with a code, exactly; not a subclass;
+    and not one whose ``compiled`` attribute is False)."""
+    return code(controller) is not None and bool(getattr(controller, "compiled", True))

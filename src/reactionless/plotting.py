@@ -33,6 +33,7 @@ __all__ = [
     "study_runs",
     "plot_flexible_sweep",
     "plot_flexible_reactions",
+    "plot_speed",
 ]
 
 
@@ -765,3 +766,24 @@ def plot_flexible_reactions(results, stiffnesses, path) -> Path:
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return Path(path)
+
+
+def plot_speed(rows, path, *, target: int | None = None, runs: int | None = None) -> Path:
+    """Completion rate against swing time, one curve per law (and the target's rate as a line)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    for law in dict.fromkeys(r["law"] for r in rows):
+        pts = sorted((r["swing_time_s"], r["completion_rate"]) for r in rows if r["law"] == law)
+        ax.plot([p[0] for p in pts], [100 * p[1] for p in pts], "o-", label=law)
+    if target is not None and runs:
+        ax.axhline(100 * target / runs, color="0.5", ls="--", lw=1, label=f"{target} of {runs}")
+    ax.set_xlabel("swing time [s]")
+    ax.set_ylabel("walks completed [%]")
+    ax.set_ylim(-5, 105)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

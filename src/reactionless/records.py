@@ -32,6 +32,7 @@ class Outcome(str, enum.Enum):
     DIVERGED = "diverged"
     TARGET_NOT_REACHED = "target_not_reached"
     DETACHED = "detached"
+    INFEASIBLE = "infeasible"  # the law could give no command (an infeasible QP, a failed solver)
 
 
 @dataclass

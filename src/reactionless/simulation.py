@@ -34,7 +34,7 @@ from .errors import ConfigError, SimulationError
 from .reaction import GripLimits, RigidGrip, SpringDamperGrip
 from .records import Outcome, PhaseResult, TimeSeries
 
-__all__ = ["Outcome", "SimSettings", "Reach", "TimeSeries", "PhaseResult", "simulate_phase", "rk4_step", "rate_verdict",
+__all__ = ["Outcome", "SimSettings", "Reach", "TimeSeries", "PhaseResult", "simulate_phase", "rk4_step", "failure_verdict", "rate_verdict",
            "posture_verdict", "nonfinite_verdict", "check_phase_times"]
 
 
@@ -173,6 +173,11 @@ def nonfinite_verdict(t: float, w: float | None = None) -> tuple[Outcome, str]:
     if w is None:
         return Outcome.DIVERGED, f"non-finite state at t = {t:.3f} s"
     return Outcome.DIVERGED, f"non-finite control at t = {t:.3f} s (w = {w:.3g})"
+
+
+def failure_verdict(t: float, why: str) -> tuple[Outcome, str]:
+    """``(INFEASIBLE, reason)`` for a law that could give no command at ``t`` (``why``: its ``ControlOutput.failure``)."""
+    return Outcome.INFEASIBLE, f"{why} at t = {t:.3f} s"
 
 
 def rate_verdict(t: float, phid: np.ndarray, phid_d: np.ndarray, w: float,
@@ -320,6 +325,9 @@ def simulate_phase(
 
             inp = ControlInput(terms=terms, S=S, x_d=x_d, xd_d=xd_d, phid=v[NX:], t=t, evaluate=evaluate)
             out = controller(inp)
+            if out.failure:
+                outcome, reason = failure_verdict(t, out.failure)
+                break
             F_s = plant.spring_force(q, v)
             phidd_c = servo.acceleration(inp, out, reactionless=controller.reactionless)
             tau = servo.torque(terms, phidd_c, F_s)

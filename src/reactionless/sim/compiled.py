@@ -28,10 +28,12 @@ import pinocchio as pin
 from .. import generated, laws, singular
 from ..errors import ConfigError
 from ..plan.swing import SpatialSwing
+from ..qp import GripQP, grip_bounds, proxqp_failure
 from ..reaction import RigidGrip, SpringDamperGrip
 from ..records import Outcome, SpatialResult, SpatialSeries
-from ..simulation import nonfinite_verdict, posture_verdict, rate_verdict
-from .phase import SpatialPhase, initial_state, motor_state, root_jacobian, selection, spring_gains, welded_model
+from ..simulation import failure_verdict, nonfinite_verdict, posture_verdict, rate_verdict
+from .phase import (SpatialPhase, grip_constants, initial_state, motor_state, root_jacobian, selection, spring_gains,
+                    welded_model)
 
 __all__ = ["model_spec", "engine_for", "supports", "simulate_compiled"]
 
@@ -82,7 +84,8 @@ def engine_for(phase: SpatialPhase, *, generate: bool = True):
     q_root = np.concatenate([x_s, np.zeros(n)])
     spring = isinstance(phase.grip, SpringDamperGrip)
     surface = np.asarray(phase.surface, dtype=float)
-    S = selection(model, phase.axis, surface, root_jacobian(model, data, q_root))
+    J_root = root_jacobian(model, data, q_root)
+    S = selection(model, phase.axis, surface, J_root)
     spec = eng.SpatialSpec()
     spec.model = model_spec(model.model, [model.grip_frames[model.root], model.grip_frames[phase.tip]])
     if spring:  # the whole tree is integrated: no welded model
@@ -116,6 +119,15 @@ def engine_for(phase: SpatialPhase, *, generate: bool = True):
         if hasattr(law, name):
             setattr(spec, name, float(getattr(law, name)))
     spec.kv, spec.km, spec.project = float(phase.servo.kv), float(phase.servo.km), bool(phase.servo.project)
+    if isinstance(law, GripQP):  # its nominal law (GripQP.nominal) and QP (GripQP.problem), the grip's map and box
+        to_surface, spring_gain = grip_constants(phase, J_root)
+        spec.qp_hold = bool(law.hold_axis)
+        spec.qp_mu, spec.qp_horizon, spec.qp_rate_fraction = float(law.mu), float(law.horizon), float(law.rate_fraction)
+        spec.qp_C = to_surface
+        spec.qp_lo, spec.qp_hi = grip_bounds(phase.settings.grip_limits, model.nx, law.margin / spring_gain,
+                                             spring=isinstance(phase.grip, SpringDamperGrip))
+        robot_limits = model.tree.joint_limits()
+        spec.qp_limits = np.zeros((0, 2)) if robot_limits is None else robot_limits
     st = phase.settings
     spec.dt, spec.t0, spec.max_joint_rate, spec.min_w = st.dt, float(phase.t0), st.max_joint_rate, st.min_w
     spec.N = int(round(phase.duration / st.dt))
@@ -181,6 +193,8 @@ def simulate_compiled(phase: SpatialPhase) -> SpatialResult:
         if verdict is None:
             raise AssertionError("compiled engine: a check failed that the Python checks do not see")
         outcome, reason = verdict
+    if out.code == 5:  # the qp law's QP had no answer at t_stop (nothing logged there)
+        outcome, reason = failure_verdict(out.t_stop, proxqp_failure(out.qp_status))
     glim = phase.settings.grip_limits
     # the force the grip transmits (what its limits apply to): the spring's, or the rigid-grip reaction
     grip_force = series.reaction_spring if isinstance(phase.grip, SpringDamperGrip) else series.reaction

@@ -43,9 +43,10 @@ from ..flexible import FlexibleJoints, joint_torque
 from ..model import rooted as R
 from ..reaction import RigidGrip, SpringDamperGrip
 from ..records import Outcome, SpatialResult, SpatialSeries
-from ..simulation import SimSettings, check_phase_times, nonfinite_verdict, posture_verdict, rate_verdict, rk4_step
+from ..qp import GripContext, GripQP, spring_force_gain
+from ..simulation import SimSettings, check_phase_times, failure_verdict, nonfinite_verdict, posture_verdict, rate_verdict, rk4_step
 
-__all__ = ["selection", "root_jacobian", "welded_model", "initial_state", "motor_state", "flexible_rates", "spring_gains", "SpatialPhase", "PoseReach", "SpatialSeries", "SpatialResult", "simulate_spatial_phase", "TASKS", "PlanarSwing",
+__all__ = ["selection", "root_jacobian", "welded_model", "initial_state", "motor_state", "flexible_rates", "spring_gains", "grip_constants", "SpatialPhase", "PoseReach", "SpatialSeries", "SpatialResult", "simulate_spatial_phase", "TASKS", "PlanarSwing",
            "planar_surface"]
 
 #: Tip tasks: rows of the 6-D tip twist (v_x, v_y, v_z, w_x, w_y, w_z) that the law drives.
@@ -220,6 +221,27 @@ def spring_gains(grip: SpringDamperGrip, nx: int) -> tuple[np.ndarray, np.ndarra
     return np.full(6, grip.kp[0]), np.full(6, grip.kc[0])
 
 
+def grip_constants(phase: SpatialPhase, J_root: np.ndarray) -> tuple[np.ndarray, float]:
+    """``(to_surface, spring_gain)`` of a phase, for grip-aware laws (:class:`reactionless.qp.GripContext`).
+
+    ``to_surface`` (nx, nx) maps the generalised force on the root to the grip wrench's surface components;
+    ``spring_gain`` is :func:`reactionless.qp.spring_force_gain` of a spring grip's translational coordinates
+    (their virtual mass: ``H_s``'s diagonal at the phase's first state) for the qp law with grip limits, else 1.
+    Both loops take them from here.
+    """
+    model = phase.model
+    to_surface = selection(model, np.eye(model.nx), np.asarray(phase.surface, dtype=float), J_root)
+    gain = 1.0
+    if (isinstance(phase.grip, SpringDamperGrip) and phase.settings.grip_limits.limited
+            and isinstance(phase.controller, GripQP)):
+        kp, kc = spring_gains(phase.grip, model.nx)
+        q0 = np.concatenate([np.asarray(phase.x_s, dtype=float), np.asarray(phase.phi0, dtype=float)])
+        H_s = R.compute_terms(model, model.create_data(), q0, np.zeros(model.nv), phase.tip).H_s
+        lin = [0, 1] if model.planar else [0, 1, 2]  # the translational root coordinates
+        gain = spring_force_gain(np.diag(H_s)[lin], kp[lin], kc[lin])
+    return to_surface, gain
+
+
 def welded_model(model: R.RootedModel, x_s: np.ndarray) -> R.RootedModel:
     """The held plant: ``model``'s tree welded to the world at the supporting gripper's grip pose for root coordinates ``x_s``."""
     q_root = np.concatenate([np.asarray(x_s, dtype=float), np.zeros(model.n)])
@@ -328,8 +350,10 @@ def _simulate(phase: SpatialPhase) -> SpatialResult:
         theta, thetad = phi, phid
     surface = np.asarray(phase.surface, dtype=float)
     S = selection(model, phase.axis, surface, J_root)
+    to_surface, spring_gain = grip_constants(phase, J_root)  # for grip-aware laws (the qp law)
     rows = list(phase.rows)
-    limits = model.tree.joint_limits() if settings.check_joint_limits else None
+    robot_limits = model.tree.joint_limits()
+    limits = robot_limits if settings.check_joint_limits else None
     N = int(round(phase.duration / dt))
     log = SpatialSeries.empty(N + 1, n, nx)
     outcome, reason, k_logged, reached = Outcome.COMPLETED, "", 0, False
@@ -391,9 +415,15 @@ def _simulate(phase: SpatialPhase) -> SpatialResult:
             J_eval = t_eval.J_m if model.planar else t_eval.J_m[rows]
             return t_eval.H_sm, J_eval
 
+        grip = GripContext(to_surface=to_surface, limits=glim, servo=phase.servo, phi=q_c[nx:],
+                           joint_limits=robot_limits, max_rate=settings.max_joint_rate, dt=dt,
+                           spring=(xs, xsd, anchor, kp, kc) if spring else None, spring_gain=spring_gain)
         inp = ControlInput(terms=law_terms, S=S, x_d=None, xd_d=twist_d[rows], phid=v_c[nx:], t=t, evaluate=evaluate,
-                           error=e)
+                           error=e, grip=grip)
         out = phase.controller(inp)
+        if out.failure:
+            outcome, reason = failure_verdict(t, out.failure)
+            break
         F_s = spring_force(xs, xsd) if spring else None
         phidd_c = phase.servo.acceleration(inp, out, reactionless=phase.controller.reactionless)
         tau = phase.servo.torque(law_terms, phidd_c, F_s)

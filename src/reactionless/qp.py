@@ -1,0 +1,451 @@
+"""The reaction-bounded law (``--controller qp``): the tip task within the grip's holding limits.
+
+Each control step solves one small quadratic programme over the joint
+accelerations ``a`` (n,)::
+
+    minimise    |J_m (a - a_nom)|^2 + mu |a - a_nom|^2
+    subject to  lo <= C (H_sm a + c_s) <= hi                 the grip's holding limits (margin m)
+                S (H_sm a + c_s) + km S H_sm phid = 0          strict reactionless axes (only with ``hold_axis``)
+                |phid + dt a| <= r_max                         joint rates
+                (phi_lo - phi) / h <= phid + dt a <= (phi_hi - phi) / h   joint positions (a velocity damper)
+
+* ``a_nom`` is what the nominal law asks through the servo: eq. 13's law
+  (:class:`~reactionless.control.TaskPriorityRNS`) when axes are held
+  strictly, the baseline (:class:`~reactionless.control.NoReactionless`)
+  otherwise, turned into an acceleration by the run's own servo
+  (:meth:`~reactionless.control.ComputedTorqueServo.acceleration`). Where no
+  limit is active the QP's answer is ``a_nom`` itself: with ``hold_axis`` this
+  is eq. 13 exactly (tested), without it the baseline.
+* The first term is the tip's acceleration error: with limits active the
+  law gives up the redundant (null-space) motion first and the tip's
+  tracking last. ``mu`` (small) makes the Hessian positive definite and picks,
+  among equally good answers, the nearest to ``a_nom``, so the command is as
+  smooth in time as the nominal law's.
+* ``C`` (:attr:`GripContext.to_surface`) turns the generalised force on the
+  root into the grip wrench's surface components (t, n, m).
+  ``lo``, ``hi`` are the box of :class:`~reactionless.reaction.GripLimits`
+  scaled by ``margin``: ``|F_t| <= m T``, ``F_n >= -m P`` (pushing is never
+  bounded), ``|M| <= m M_max``.
+
+How the grip wrench is predicted (:func:`predicted_grip_wrench`):
+
+* **Rigid grip**: the reaction at this sample is ``C (H_sm a + c_s)``,
+  exactly the logged one, since the servo's torque (eq. 2) makes the joints
+  accelerate at ``a`` on the model. The constraint is on it.
+* **Spring-damper grip** (eq. 24): the spring's wrench one step ahead is
+  affine in ``a`` too (the gripper accelerates at
+  ``H_s^-1 (F_spring - c_s - H_sm a)``), but its coefficient is of order
+  ``dt (k_c + dt k_p) / m_v`` (3e-3 for the paper's 1000 kg, 3000, 3000 at
+  1 ms): a bound on it leaves the law no authority, and once the spring is
+  near its limit no single step can hold it. So the law bounds the force
+  that *drives* the spring, the same ``D = C (H_sm a + c_s)``. The gripper's
+  virtual mass on the spring filters it into the spring's force:
+  ``m x'' + k_c x' + k_p x = -D``, ``F_spring = -(k_p x + k_c x')``, so
+  ``F_spring / D = (k_c s + k_p) / (m s^2 + k_c s + k_p)``. The damper's zero
+  makes this filter overshoot (16 % on a step for the paper's values, which
+  a first version of this law missed and its test caught), and the largest
+  ratio of ``max |F_spring|`` to ``max |D|`` from rest is the filter's
+  impulse response's L1 norm (:func:`spring_force_gain`: 1.33 for the
+  paper's values). The law bounds ``D`` by ``margin * limit / gain``, which
+  keeps the spring's force within ``margin * limit`` from a relaxed spring
+  at rest (a walk's new grip starts so), whatever the law does. That holds
+  only if ``D`` is bounded on both sides: the spring's rebound after a push
+  pulls (the impulse response's negative lobe), so with the spring a push
+  is bounded as a pull is (the 50-terrain study found this: a first version
+  left pushing free, and one terrain's 1.1 N push rebounded into a 20.03 mN
+  pull-out). The bound
+  is on each translational coordinate's filter (the largest gain of the
+  force rows); the moment rows use the same factor (the paper's rotational
+  grip, 1e9 kg m^2 on 3000 N m/rad, is so slow that its spring moment stays
+  below 1e-6 N m in a walk). The one-step prediction of the spring's wrench
+  is still given and tested against the simulated wrench: it is what the
+  run will log next.
+
+An infeasible QP (the limits, the strict axes and the joints' limits cannot
+all hold), or a solver that fails, ends the run ``infeasible`` with the
+reason (:attr:`~reactionless.control.ControlOutput.failure`); never a NaN.
+
+Where the nominal acceleration already meets every constraint it is the
+QP's unique minimiser and is kept as it is (:meth:`QPProblem.feasible`);
+only the other steps call the solver.
+
+Solver: ProxSuite's ProxQP (the default, the one the compiled engine runs
+too: its C++ headers ship in the ``proxsuite`` wheel), or DAQP (an exact
+dual active-set method, ``solver = "daqp"``, on the reference loop);
+docs/grip-limits.md gives both measured on these QPs and why.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+from .control import ComputedTorqueServo, ControlInput, ControlOutput, NoReactionless, TaskPriorityRNS, TipLaw
+from .errors import ConfigError
+from .reaction import GripLimits
+
+__all__ = ["GripContext", "GripQP", "QPProblem", "grip_bounds", "predicted_grip_wrench", "proxqp_failure",
+           "spring_force_gain", "SOLVERS"]
+
+#: The QP solvers the law can use.
+SOLVERS = ("proxqp", "daqp")
+
+
+@dataclass(frozen=True, eq=False)
+class GripContext:
+    """What a grip-aware law needs beyond :class:`~reactionless.control.ControlInput` (given by the loop).
+
+    Attributes
+    ----------
+    to_surface : (m, nx)
+        The generalised force on the root to the surface components of the
+        grip wrench: (t, n, m) in the plane, (t1, t2, n, m1, m2, mn) in space.
+    limits : GripLimits
+        The grip's holding limits (``inf``: none).
+    servo : ComputedTorqueServo
+        The run's servo (the nominal law's acceleration).
+    phi : (n,)
+        The joint angles the law sees.
+    joint_limits : (n, 2) or None
+        The joints' position limits (``-inf, inf`` where none).
+    max_rate : float
+        The run's joint-rate limit [rad/s] (:attr:`~reactionless.simulation.SimSettings.max_joint_rate`).
+    dt : float
+        The control period [s].
+    spring : tuple or None
+        ``(x_s, xd_s, anchor, k_p, k_c)`` of a spring-damper grip (root
+        coordinates); None for a rigid grip.
+    spring_gain : float
+        :func:`spring_force_gain` of the spring grip (1 for a rigid grip): the
+        largest ratio of the spring's force to the force that drives it.
+    """
+
+    to_surface: np.ndarray
+    limits: GripLimits
+    servo: ComputedTorqueServo
+    phi: np.ndarray
+    joint_limits: np.ndarray | None
+    max_rate: float
+    dt: float
+    spring: tuple | None = None
+    spring_gain: float = 1.0
+
+    def spring_force(self) -> np.ndarray | None:
+        """The spring-damper's generalised force on the root now (None for a rigid grip)."""
+        if self.spring is None:
+            return None
+        x_s, xd_s, anchor, kp, kc = self.spring
+        return -kp * (x_s - anchor) - kc * xd_s
+
+
+@functools.lru_cache(maxsize=64)
+def _impulse_l1(m: float, kp: float, kc: float) -> float:
+    """``int |g|`` of ``g``, the impulse response of ``(kc s + kp) / (m s^2 + kc s + kp)``, from its closed form.
+
+    ``g(t) = Re sum_i r_i exp(p_i t)`` over the two poles (residues ``r_i``), integrated with the
+    trapezoid rule on a grid that resolves the fastest pole near 0 (geometric), the oscillation (if
+    any) and the slowest decay (to e^-40).
+    """
+    poles = np.roots([m, kc, kp]).astype(complex)
+    if abs(poles[0] - poles[1]) < 1e-9 * abs(poles[0]):  # critical damping: the limit from either side
+        return _impulse_l1(m, kp, kc * (1 + 1e-7))
+    decay = float(np.min(-poles.real))
+    if not decay > 0.0:  # no damping: an undamped spring has no bound
+        return float("inf")
+    r = (kc * poles + kp) / (m * (poles - poles[::-1]))
+    horizon = 40.0 / decay
+    fast = float(np.max(np.abs(poles)))
+    grids = [np.geomspace(1e-4 / fast, horizon, 100_000)]
+    if abs(poles[0].imag) > 0:
+        period = 2.0 * np.pi / abs(poles[0].imag)
+        grids.append(np.linspace(0.0, horizon, int(min(4_000_000, max(20_000, 400 * horizon / period)))))
+    t = np.unique(np.concatenate([[0.0], *grids]))
+    g = np.real(np.exp(np.outer(t, poles)) @ r)
+    return float(np.trapezoid(np.abs(g), t))
+
+
+def spring_force_gain(mass, kp, kc) -> float:
+    """The largest ratio of a spring-damper grip's force to the force that drives it, from rest.
+
+    The L1 norm of the impulse response of ``(k_c s + k_p) / (m s^2 + k_c s + k_p)``
+    (module docstring), the largest over the coordinates given (arrays of
+    equal length, or numbers): 1.33 for the paper's 1000 kg on 3000 N/m and
+    3000 N s/m; at least 1 (the filter passes a constant force unchanged).
+    """
+    m, p, c = (np.atleast_1d(np.asarray(x, dtype=float)) for x in (mass, kp, kc))
+    m, p, c = np.broadcast_arrays(m, p, c)
+    gains = []
+    for mi, pi, ci in zip(m, p, c):
+        if not (mi > 0 and pi > 0 and ci >= 0):
+            raise ConfigError(f"grip: the spring's force gain needs a mass > 0, k_p > 0 and k_c >= 0, "
+                              f"got {mi:g}, {pi:g}, {ci:g}")
+        # rounded so that the states of one walk (whose H_s differ at 1e-12) share the cached value
+        gains.append(_impulse_l1(float(f"{mi:.9g}"), float(pi), float(ci)))
+    gain = max(1.0, max(gains))
+    if not np.isfinite(gain):
+        raise ConfigError("grip: an undamped spring (k_c = 0) has no bound on its force; the qp law needs k_c > 0")
+    return gain
+
+
+def predicted_grip_wrench(ctx: GripContext, terms, a: np.ndarray) -> np.ndarray:
+    """The grip wrench (surface components) that the joint accelerations ``a`` give.
+
+    Rigid grip: the reaction at this sample, ``C (H_sm a + c_s)``. Spring grip:
+    the spring's wrench one control step ahead, with the gripper's acceleration
+    ``H_s^-1 (F_spring - c_s - H_sm a)`` held over the step (module docstring).
+    """
+    a = np.asarray(a, dtype=float)
+    if ctx.spring is None:
+        return ctx.to_surface @ (terms.H_sm @ a + terms.c_s)
+    x_s, xd_s, anchor, kp, kc = ctx.spring
+    dt = ctx.dt
+    xdd_s = np.linalg.solve(terms.H_s, ctx.spring_force() - terms.c_s - terms.H_sm @ a)
+    x_next = x_s + dt * xd_s + 0.5 * dt * dt * xdd_s
+    xd_next = xd_s + dt * xdd_s
+    return ctx.to_surface @ (-kp * (x_next - anchor) - kc * xd_next)
+
+
+def grip_bounds(limits: GripLimits, m: int, margin: float, *, spring: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """``(lo, hi)`` (m,) of the grip wrench's surface components: the holding box scaled by ``margin``.
+
+    In the plane (m = 3: t, n, m): ``|F_t| <= margin T``, ``F_n >= -margin P``,
+    ``|M| <= margin M``. In space (m = 6) the same on each tangential
+    component, the normal and each moment (a box inside the limits' round
+    shapes would be the next refinement; the holding limits are planar today).
+
+    A rigid grip is never bounded when it pushes (``F_n > 0``). With ``spring``
+    the bounds are on the force that drives the spring, whose rebound after a
+    push pulls (its filter's impulse response has a negative lobe), so a push
+    is bounded as a pull is: ``|F_n| <= margin P`` (module docstring).
+    """
+    T, P, M = margin * limits.tangential, margin * limits.pull_out, margin * limits.moment
+    push = P if spring else np.inf
+    if m == 3:
+        return np.array([-T, -P, -M]), np.array([T, push, M])
+    if m == 6:
+        return np.array([-T, -T, -P, -M, -M, -M]), np.array([T, T, push, M, M, M])
+    raise ConfigError(f"qp: the grip wrench has 3 (planar) or 6 components, not {m}")
+
+
+_INFEASIBLE = "the QP is infeasible (grip limits, strict axes and joint limits cannot all hold)"
+_NONFINITE = "the QP solver gave a non-finite answer"
+
+
+def proxqp_failure(status: int) -> str:
+    """Why ProxQP gave no answer, from its status (``QPSolverOutput``; -1: a non-finite answer): the
+    reason of an ``infeasible`` run, on either engine."""
+    if status == -1:
+        return _NONFINITE
+    import proxsuite
+
+    out = proxsuite.proxqp.QPSolverOutput(status)
+    if out == proxsuite.proxqp.PROXQP_PRIMAL_INFEASIBLE:
+        return _INFEASIBLE
+    return f"the QP solver (ProxQP) stopped: {out.name}"
+
+
+@dataclass(frozen=True)
+class QPProblem:
+    """``min 1/2 a^T P a + q^T a`` s.t. ``A_eq a = b_eq``, ``lo <= A a <= hi``: one control step's QP."""
+
+    P: np.ndarray
+    q: np.ndarray
+    A_eq: np.ndarray
+    b_eq: np.ndarray
+    A: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+    def feasible(self, a: np.ndarray) -> bool:
+        """Whether ``a`` meets every constraint: the inequalities exactly, the equalities to 1e-12 of their scale.
+
+        The law keeps the nominal acceleration when it is feasible: it is then the QP's unique minimiser
+        (the objective is centred on it), with no solver's tolerance (the compiled engine has the same rule).
+        """
+        if self.A.shape[0]:
+            g = self.A @ a
+            if not (np.all(self.lo <= g) and np.all(g <= self.hi)):
+                return False
+        if self.A_eq.shape[0]:
+            scale = np.abs(self.b_eq) + np.abs(self.A_eq) @ np.abs(a)
+            return bool(np.all(np.abs(self.A_eq @ a - self.b_eq) <= 1e-12 * scale))
+        return True
+
+    def violation(self, a: np.ndarray) -> float:
+        """The largest violation of a constraint at ``a`` (0 when every one holds)."""
+        worst = 0.0
+        if self.A_eq.shape[0]:
+            worst = float(np.max(np.abs(self.A_eq @ a - self.b_eq)))
+        if self.A.shape[0]:
+            g = self.A @ a
+            worst = max(worst, float(np.max(np.maximum(self.lo - g, 0.0))), float(np.max(np.maximum(g - self.hi, 0.0))))
+        return worst
+
+    def solve(self, solver: str = "proxqp") -> tuple[np.ndarray | None, str]:
+        """``(a, "")``, or ``(None, why)`` when the QP is infeasible or the solver fails."""
+        if solver == "daqp":
+            return self._daqp()
+        if solver == "proxqp":
+            return self._proxqp()
+        raise ConfigError(f"qp.solver: expected one of {', '.join(SOLVERS)}, got {solver!r}")
+
+    def _daqp(self):
+        import daqp
+
+        # DAQP's rows: the equalities (sense 5) then the inequalities; infinite bounds are its "no bound"
+        A = np.vstack([self.A_eq, self.A])
+        hi = np.concatenate([self.b_eq, self.hi])
+        lo = np.concatenate([self.b_eq, self.lo])
+        keep = np.concatenate([np.ones(self.A_eq.shape[0], dtype=bool), np.isfinite(self.lo) | np.isfinite(self.hi)])
+        A, lo, hi = np.ascontiguousarray(A[keep]), lo[keep], hi[keep]
+        big = 1e30
+        sense = np.zeros(A.shape[0], dtype=np.intc)
+        sense[: self.A_eq.shape[0]] = 5
+        x, _, flag, _ = daqp.solve(np.ascontiguousarray(self.P), self.q.copy(), A, np.minimum(hi, big),
+                                   np.maximum(lo, -big), sense)
+        if flag == 1:
+            return np.asarray(x, dtype=float), ""
+        if flag == -1:
+            return None, _INFEASIBLE
+        return None, f"the QP solver (DAQP) stopped with exit flag {flag}"
+
+    def _proxqp(self):
+        import proxsuite
+
+        n = self.P.shape[0]
+        rows = np.isfinite(self.lo) | np.isfinite(self.hi)
+        A, lo, hi = self.A[rows], self.lo[rows], self.hi[rows]
+        big = 1e20
+        qp = proxsuite.proxqp.dense.QP(n, self.A_eq.shape[0], A.shape[0])
+        qp.settings.eps_abs = 1e-10
+        qp.settings.eps_rel = 0.0
+        qp.init(self.P, self.q, self.A_eq if self.A_eq.shape[0] else None,
+                self.b_eq if self.A_eq.shape[0] else None, A if A.shape[0] else None,
+                np.maximum(lo, -big) if A.shape[0] else None, np.minimum(hi, big) if A.shape[0] else None)
+        qp.solve()
+        status = qp.results.info.status
+        if status == proxsuite.proxqp.PROXQP_SOLVED:
+            return np.array(qp.results.x, dtype=float), ""
+        return None, proxqp_failure(status.value)
+
+
+@dataclass(frozen=True)
+class GripQP(TipLaw):
+    """The reaction-bounded law (module docstring): the nominal law's acceleration, within the grip's limits.
+
+    Parameters
+    ----------
+    K, feedforward
+        The tip gain and feed-forward of the nominal law.
+    hold_axis : bool
+        Hold the run's reactionless axis strictly (equalities; the nominal law
+        is then eq. 13). Default False: no axis is held, the limits alone bound
+        the grip (the axis still gives u, v, w).
+    margin : float
+        Fraction of each holding limit the law allows (default 0.9, our
+        choice: room for the spring's overshoot and transients).
+    mu : float
+        Weight of ``|a - a_nom|^2`` beside the tip's acceleration error (default 1e-3).
+    horizon : float
+        The joints' position limits as a velocity damper: a joint may move at
+        most (its distance to the limit) / ``horizon`` [s] (default 0.2 s).
+    rate_fraction : float
+        The joints' rates are held within this fraction of the run's
+        ``max_joint_rate`` (default 0.5), which ends a run as diverged.
+    solver : {"proxqp", "daqp"}
+        ProxSuite's ProxQP (default: the compiled engine runs it too, from the same library's C++
+        headers) or DAQP (an exact active-set method; the reference loop only).
+    """
+
+    hold_axis: bool = False
+    margin: float = 0.9
+    mu: float = 1e-3
+    horizon: float = 0.2
+    rate_fraction: float = 0.5
+    solver: str = "proxqp"
+    name: str = "qp"
+    reactionless: bool = False
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        object.__setattr__(self, "reactionless", self.hold_axis is True)  # the servo's and the records' flag
+        if not isinstance(self.hold_axis, bool):
+            raise ConfigError(f"control.hold_axis: expected true or false, got {self.hold_axis!r}")
+        for key, lo, hi in (("margin", 0.0, 1.0), ("rate_fraction", 0.0, 1.0)):
+            val = getattr(self, key)
+            if isinstance(val, bool) or not isinstance(val, (int, float)) or not (lo < val <= hi):
+                raise ConfigError(f"control.{key}: expected a number in ({lo:g}, {hi:g}], got {val!r}")
+        for key in ("mu", "horizon"):
+            val = getattr(self, key)
+            if isinstance(val, bool) or not isinstance(val, (int, float)) or not (np.isfinite(val) and val > 0):
+                raise ConfigError(f"control.{key}: expected a number > 0, got {val!r}")
+        if self.solver not in SOLVERS:
+            raise ConfigError(f"control.solver: expected one of {', '.join(SOLVERS)}, got {self.solver!r}")
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the compiled engine runs this law (its solver is ProxQP)."""
+        return self.solver == "proxqp"
+
+    @property
+    def nominal(self) -> TipLaw:
+        """The law whose acceleration the QP keeps where no limit is active."""
+        cls = TaskPriorityRNS if self.hold_axis else NoReactionless
+        return cls(K=self.K, feedforward=self.feedforward)
+
+    def problem(self, inp: ControlInput, out_nom: ControlOutput, a_nom: np.ndarray) -> QPProblem:
+        """This step's QP (module docstring)."""
+        ctx = inp.grip
+        terms = inp.terms
+        n = terms.H_sm.shape[1]
+        J = terms.J_m
+        P = 2.0 * (J.T @ J + self.mu * np.eye(n))
+        q = -P @ a_nom
+        if self.hold_axis and inp.S.shape[0]:
+            Hhat = out_nom.Hhat_sm
+            A_eq = Hhat
+            b_eq = -(inp.S @ terms.c_s + ctx.servo.km * (Hhat @ inp.phid))
+        else:
+            A_eq, b_eq = np.zeros((0, n)), np.zeros(0)
+        C = np.asarray(ctx.to_surface, dtype=float)
+        g_lo, g_hi = grip_bounds(ctx.limits, C.shape[0], self.margin / ctx.spring_gain, spring=ctx.spring is not None)
+        rows = [C @ terms.H_sm]
+        base = C @ terms.c_s
+        lo, hi = [g_lo - base], [g_hi - base]
+        dt = ctx.dt
+        r = self.rate_fraction * ctx.max_rate
+        rate_lo, rate_hi = np.full(n, -r), np.full(n, r)
+        if ctx.joint_limits is not None:
+            jl = np.asarray(ctx.joint_limits, dtype=float)
+            with np.errstate(invalid="ignore"):
+                rate_lo = np.maximum(rate_lo, (jl[:, 0] - ctx.phi) / self.horizon)
+                rate_hi = np.minimum(rate_hi, (jl[:, 1] - ctx.phi) / self.horizon)
+        rows.append(dt * np.eye(n))
+        lo.append(rate_lo - inp.phid)
+        hi.append(rate_hi - inp.phid)
+        return QPProblem(P=P, q=q, A_eq=A_eq, b_eq=b_eq, A=np.vstack(rows), lo=np.concatenate(lo),
+                         hi=np.concatenate(hi))
+
+    def __call__(self, inp: ControlInput) -> ControlOutput:
+        ctx = inp.grip
+        if ctx is None:
+            raise ConfigError("controller qp: this loop gives no grip context (the general core's loops do)")
+        nominal = self.nominal
+        out_nom = nominal(inp)
+        a_nom = ctx.servo.acceleration(inp, out_nom, reactionless=nominal.reactionless)
+        if not np.all(np.isfinite(a_nom)):  # the nominal law failed (a singularity): the run ends diverged, as its own
+            return dataclasses.replace(out_nom, phidd=a_nom)
+        problem = self.problem(inp, out_nom, a_nom)
+        a, why = (a_nom, "") if problem.feasible(a_nom) else problem.solve(self.solver)
+        info = {"nominal": a_nom}
+        if a is None or not np.all(np.isfinite(a)):
+            return ControlOutput(phid_d=out_nom.phid_d, Hhat_sm=out_nom.Hhat_sm, R_rns=out_nom.R_rns,
+                                 Hhat_pinv=out_nom.Hhat_pinv, u=out_nom.u, v_m=out_nom.v_m, w=out_nom.w, info=info,
+                                 failure=why or _NONFINITE)
+        # the rate it commands: the joints' rate one step ahead (what its rate rows bound, and the run's rate check reads)
+        return ControlOutput(phid_d=inp.phid + ctx.dt * a, Hhat_sm=out_nom.Hhat_sm, R_rns=out_nom.R_rns,
+                             Hhat_pinv=out_nom.Hhat_pinv, u=out_nom.u, v_m=out_nom.v_m, w=out_nom.w, info=info,
+                             phidd=a)
