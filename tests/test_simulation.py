@@ -582,7 +582,8 @@ def exact(message: str) -> str:
 
 def test_outcome_values_are_the_documented_strings():
     """The outcomes are str enums with the values written in result files."""
-    assert [o.value for o in Outcome] == ["completed", "diverged", "target_not_reached", "detached"]
+    assert [o.value for o in Outcome] == ["completed", "diverged", "target_not_reached", "detached", "infeasible"]
+    assert Outcome("infeasible") is Outcome.INFEASIBLE
     assert Outcome("detached") is Outcome.DETACHED
     assert Outcome.DIVERGED == "diverged" and isinstance(Outcome.COMPLETED, str)
 
