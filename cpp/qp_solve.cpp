@@ -7,13 +7,15 @@ namespace reactionless {
 struct DenseQP::Impl {
   proxsuite::proxqp::dense::QP<double> qp;
   int n_eq, n_in;
-  Impl(int n, int e, int i) : qp(n, e, i), n_eq(e), n_in(i) {
-    qp.settings.eps_abs = 1e-10;  // reactionless.qp.QPProblem._proxqp's settings
+  Impl(int n, int e, int i, double eps_abs, double eps_primal_inf) : qp(n, e, i), n_eq(e), n_in(i) {
+    qp.settings.eps_abs = eps_abs;  // reactionless.qp's EPS_ABS and EPS_PRIMAL_INF, handed over in the spec
     qp.settings.eps_rel = 0.0;
+    qp.settings.eps_primal_inf = eps_primal_inf;
   }
 };
 
-DenseQP::DenseQP(int n, int n_eq, int n_in) : impl(std::make_unique<Impl>(n, n_eq, n_in)) {}
+DenseQP::DenseQP(int n, int n_eq, int n_in, double eps_abs, double eps_primal_inf)
+    : impl(std::make_unique<Impl>(n, n_eq, n_in, eps_abs, eps_primal_inf)) {}
 DenseQP::~DenseQP() = default;
 
 int DenseQP::solve(const Eigen::MatrixXd &P, const Eigen::VectorXd &q, const Eigen::MatrixXd &A_eq,

@@ -334,7 +334,7 @@ struct SpatialSpec {
   // to_surface) and its bounds (m each: reactionless.qp.grip_bounds with margin / spring gain; inf: none), the
   // robot's joint limits (n x 2, or none)
   bool qp_hold = false;
-  double qp_mu = 1e-3, qp_horizon = 0.2, qp_rate_fraction = 0.5;
+  double qp_mu = 1e-3, qp_horizon = 0.2, qp_rate_fraction = 0.5, qp_eps_abs = 1e-10, qp_eps_primal_inf = 1e-12;
   Mat qp_C = Mat::Zero(0, 0), qp_limits = Mat::Zero(0, 2);
   Vec qp_lo = Vec::Zero(0), qp_hi = Vec::Zero(0);
 };
@@ -956,7 +956,7 @@ class SpatialEngine {
     qP = Mat::Zero(n, n), qAeq = Mat::Zero(qp_neq, n), qA = Mat::Zero(nin, n), qGH = Mat::Zero(m, n);
     qq = Vec::Zero(n), qbeq = Vec::Zero(qp_neq), qlo = Vec::Zero(nin), qhi = Vec::Zero(nin), qx = Vec::Zero(n);
     qbase = Vec::Zero(m), qres = Vec::Zero(nin), qres_eq = Vec::Zero(qp_neq);
-    qsolver = std::make_unique<reactionless::DenseQP>(n, qp_neq, nin);
+    qsolver = std::make_unique<reactionless::DenseQP>(n, qp_neq, nin, sp.qp_eps_abs, sp.qp_eps_primal_inf);
   }
 
   // Stage: the qp law (reactionless.qp.GripQP) on the servo's acceleration of the nominal law, phidd_c: the
@@ -989,8 +989,9 @@ class SpatialEngine {
     for (int j = 0; j < n; ++j) {
       double lo = -rmax, hi = rmax;
       if (sp.qp_limits.rows()) {
-        lo = std::max(lo, (sp.qp_limits(j, 0) - phi[j]) / sp.qp_horizon);
-        hi = std::min(hi, (sp.qp_limits(j, 1) - phi[j]) / sp.qp_horizon);
+        // the velocity damper, never asking a joint already past its aim to move back (GripQP.problem)
+        lo = std::max(lo, std::min(0.0, (sp.qp_limits(j, 0) - phi[j]) / sp.qp_horizon));
+        hi = std::min(hi, std::max(0.0, (sp.qp_limits(j, 1) - phi[j]) / sp.qp_horizon));
       }
       qA.row(ng + j).setZero();
       qA(ng + j, j) = sp.dt;
@@ -1131,8 +1132,13 @@ class SpatialEngine {
       if (phi[j] < sp.limits(j, 0) || phi[j] > sp.limits(j, 1)) return true;
     return false;
   }
+  // planar (t, n, m), or spatial (t1, t2, n, m1, m2, mn) with round limits: the norms of the tangential force and
+  // of the moment (GripLimits._parts)
   bool grip_exceeded(const Vec6d &F) const {
-    return std::abs(F[0]) > sp.grip_limits[0] || -F[1] > sp.grip_limits[1] || std::abs(F[2]) > sp.grip_limits[2];
+    if (nx == 3)
+      return std::abs(F[0]) > sp.grip_limits[0] || -F[1] > sp.grip_limits[1] || std::abs(F[2]) > sp.grip_limits[2];
+    return std::hypot(F[0], F[1]) > sp.grip_limits[0] || -F[2] > sp.grip_limits[1] ||
+           F.tail<3>().norm() > sp.grip_limits[2];
   }
   bool at_target(double t, const Vec3 &p, const Mat3 &R) const {
     if (t < sp.reach_t_from - 1e-12) return false;
@@ -1494,6 +1500,8 @@ void bind_spatial(nb::module_ &m) {
       .def_rw("gen_p", &SpatialSpec::gen_p)
       .def_rw("qp_hold", &SpatialSpec::qp_hold)
       .def_rw("qp_mu", &SpatialSpec::qp_mu)
+      .def_rw("qp_eps_abs", &SpatialSpec::qp_eps_abs)
+      .def_rw("qp_eps_primal_inf", &SpatialSpec::qp_eps_primal_inf)
       .def_rw("qp_horizon", &SpatialSpec::qp_horizon)
       .def_rw("qp_rate_fraction", &SpatialSpec::qp_rate_fraction)
       .def_rw("qp_C", &SpatialSpec::qp_C)

@@ -64,11 +64,14 @@ def test_experiment_spring_grip_fast_equals_reference(grip):
 
 @pytest.mark.slow
 def test_full_walk_fast_equals_reference():
-    cfg = WalkConfig(cycles=8).with_control(axis="normal")
+    """Two cycles of the default walk at its own step and settle times (four steps, the support swapped
+    three times, each way): the engines agree over 40 s of walking. The 8-cycle default walk took 6 minutes
+    on the reference loop here, a quarter of the suite's time, and repeats these same kinds of step."""
+    cfg = WalkConfig(cycles=2).with_control(axis="normal")
     ref = walk(cfg.with_engine("reference"), seed=0, run=0)
     fst = walk(cfg.with_engine("fast"), seed=0, run=0)
     assert ref.outcome == fst.outcome and ref.reason == fst.reason
-    assert len(ref.steps) == len(fst.steps) == 16
+    assert len(ref.steps) == len(fst.steps) == 4
     assert_series_equal(ref.series, fst.series)
 
 

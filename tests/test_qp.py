@@ -112,16 +112,73 @@ def test_an_unknown_solver_is_refused():
 
 def test_grip_bounds_are_the_holding_box_scaled():
     lim = GripLimits(tangential=0.015, pull_out=0.02, moment=0.5)
-    lo, hi = grip_bounds(lim, 3, 0.5)
+    D, lo, hi = grip_bounds(lim, 3, 0.5)
+    np.testing.assert_array_equal(D, np.eye(3))
     np.testing.assert_array_equal(lo, [-0.0075, -0.01, -0.25])
     np.testing.assert_array_equal(hi, [0.0075, np.inf, 0.25])  # a rigid grip's push is never bounded
-    lo, hi = grip_bounds(lim, 3, 0.5, spring=True)
+    _, lo, hi = grip_bounds(lim, 3, 0.5, spring=True)
     np.testing.assert_array_equal(hi, [0.0075, 0.01, 0.25])  # a spring's push rebounds into a pull: bounded
-    lo, hi = grip_bounds(GripLimits(tangential=1.0), 6, 1.0)
-    np.testing.assert_array_equal(lo[:2], [-1.0, -1.0])
-    assert np.all(np.isinf(lo[2:])) and np.all(np.isinf(hi[2:]))
     with pytest.raises(ConfigError, match="3 .* or 6"):
         grip_bounds(lim, 4, 1.0)
+
+
+def test_spatial_grip_rows_in_worked_numbers():
+    """In space: the octagon's four tangential rows (0, 45, 90, 135 degrees) bounded by the apothem cos(22.5 deg)
+    of margin x T, the normal's row, the moment's cube of half-side margin x M / sqrt(3)."""
+    D, lo, hi = grip_bounds(GripLimits(tangential=2.0, pull_out=1.0, moment=3.0), 6, 0.5)
+    r = np.sqrt(0.5)
+    np.testing.assert_allclose(D[:4, :2], [[1, 0], [0, 1], [r, r], [r, -r]], rtol=0, atol=1e-15)
+    assert not D[:4, 2:].any() and not D[4:, :2].any()
+    np.testing.assert_array_equal(D[4], [0, 0, 1, 0, 0, 0])
+    np.testing.assert_array_equal(D[5:, 3:], np.eye(3))
+    np.testing.assert_allclose(hi[:4], 0.9238795325112867, rtol=1e-15)  # cos(pi/8) x 0.5 x 2
+    np.testing.assert_allclose(lo[:4], -0.9238795325112867, rtol=1e-15)
+    assert lo[4] == -0.5 and hi[4] == np.inf
+    np.testing.assert_allclose(hi[5:], 1.5 / np.sqrt(3.0), rtol=1e-15)
+    _, lo, hi = grip_bounds(GripLimits(tangential=1.0), 6, 1.0, spring=True)
+    assert np.all(np.isinf(lo[4:])) and np.all(np.isinf(hi[4:]))  # no pull-out, no moment limit: free rows
+
+
+def test_spatial_grip_rows_lie_inside_the_round_limits(rng):
+    """Every wrench that meets the rows meets the limits (GripLimits' norms) scaled by the margin, and the rows
+    give up no more than the octagon's and the cube's shapes: a force of norm up to the apothem, a moment of
+    norm up to the cube's half-side, always pass."""
+    lim = GripLimits(tangential=0.015, pull_out=0.02, moment=0.004)
+    margin = 0.9
+    D, lo, hi = grip_bounds(lim, 6, margin)
+    w = rng.uniform(-1, 1, (20000, 6)) * [0.016, 0.016, 0.03, 0.004, 0.004, 0.004]
+    inside = np.all((w @ D.T >= lo) & (w @ D.T <= hi), axis=1)
+    assert 1000 < inside.sum() < len(w)  # both kinds drawn
+    loads = np.array([lim.loads(x) for x in w[inside]])
+    assert loads.max() <= margin * (1 + 1e-12)
+    # the vertices of the octagon reach the circle: nothing is lost there
+    ang = np.pi / 8 + np.arange(8) * np.pi / 4
+    for a in ang:
+        v = np.zeros(6)
+        v[:2] = margin * 0.015 * np.array([np.cos(a), np.sin(a)]) * (1 - 1e-12)
+        assert np.all(D @ v <= hi) and np.all(D @ v >= lo)
+    small = rng.normal(size=(2000, 6))
+    small[:, :2] *= np.cos(np.pi / 8) * margin * 0.015 * (1 - 1e-9) / np.linalg.norm(small[:, :2], axis=1)[:, None]
+    small[:, 2] = 0.0
+    small[:, 3:] *= margin * 0.004 / np.sqrt(3) * (1 - 1e-9) / np.linalg.norm(small[:, 3:], axis=1)[:, None]
+    assert np.all((small @ D.T >= lo) & (small @ D.T <= hi))
+
+
+def test_spatial_grip_limits_are_round_in_worked_numbers():
+    """A spatial surface wrench (t1, t2, n, m1, m2, mn): the tangential force (3, 4) mN has norm 5 mN, the
+    moment (2, 3, 6) mN m norm 7 mN m; a push never counts; the first limit exceeded is named."""
+    lim = GripLimits(tangential=0.010, pull_out=0.004, moment=0.014)
+    F = np.array([0.003, 0.004, -0.002, 0.002, 0.003, 0.006])
+    np.testing.assert_allclose(lim.loads(F), [0.5, 0.5, 0.5], rtol=1e-12)
+    assert lim.margin(F) == pytest.approx(0.5, rel=1e-12)
+    assert lim.exceeded(F) is None
+    assert lim.loads(F * [1, 1, -1, 1, 1, 1])[1] == 0.0  # pushing into the rock
+    over = F * [2.2, 2.2, 1, 1, 1, 1]  # 11 mN tangential: each component alone (6.6, 8.8) is within 10 mN
+    assert lim.exceeded(over) == "tangential reaction 0.011 N beyond the grip's 0.01 N"
+    assert lim.exceeded(F * [1, 1, 1, 2.2, 2.2, 2.2]) == "moment 0.0154 N m beyond the grip's 0.014 N m"
+    assert lim.exceeded(F * [1, 1, 2.5, 1, 1, 1]) == "pull-out force 0.005 N beyond the grip's 0.004 N"
+    with pytest.raises(ConfigError, match="3 .*planar.* or 6"):
+        lim.loads(np.zeros(4))
 
 
 # --- the law ----------------------------------------------------------------------------------------------------
@@ -246,8 +303,29 @@ def test_joint_position_limits_bound_the_rate_towards_them():
     phid[2] = 1.0
     inp2 = dataclasses.replace(inp, phid=phid, grip=dataclasses.replace(ctx, joint_limits=jl))
     out2 = rec.law(inp2)
-    assert phid[2] + ctx.dt * out2.phidd[2] <= 0.01 / rec.law.horizon + 1e-12
+    c = rec.law.clearance
+    assert c == 1e-3
+    # the damper aims the clearance inside the limit: at most (0.01 - 1e-3) / 0.2 = 0.045 rad/s
+    assert phid[2] + ctx.dt * out2.phidd[2] <= (0.01 - c) / rec.law.horizon + 1e-12
+    assert phid[2] + ctx.dt * out2.phidd[2] >= (0.01 - c) / rec.law.horizon - 1e-6  # and the bound is active
     assert out2.failure is None
+    # a joint at rest on its limit (inside the clearance) may stay: not driven out, the QP stays feasible
+    jl[2] = (-np.inf, ctx.phi[2])
+    inp3 = dataclasses.replace(inp, phid=np.zeros(n), grip=dataclasses.replace(ctx, joint_limits=jl))
+    out3 = rec.law(inp3)
+    assert out3.failure is None and ctx.dt * out3.phidd[2] <= 1e-12
+
+
+def test_damped_limits_in_worked_numbers():
+    """Each limit moved the clearance inwards; a range narrower than twice the clearance aims at its middle;
+    a joint without limits keeps infinite ones; no limits at all stays None."""
+    law = GripQP(clearance=0.1)
+    jl = np.array([[-1.0, 2.0], [0.0, 0.15], [-np.inf, 0.5], [-np.inf, np.inf]])
+    np.testing.assert_allclose(law.damped_limits(jl), [[-0.9, 1.9], [0.075, 0.075], [-np.inf, 0.4],
+                                                       [-np.inf, np.inf]], rtol=1e-15)
+    assert law.damped_limits(None) is None
+    with pytest.raises(ConfigError, match="control.clearance"):
+        GripQP(clearance=-1.0)
 
 
 # --- the prediction ---------------------------------------------------------------------------------------------
@@ -344,6 +422,7 @@ def test_qp_is_registered_with_its_settings_and_runs_on_the_reference_loop():
     ("margin", 0.0, "control.margin"), ("margin", 1.5, "control.margin"), ("mu", -1.0, "control.mu"),
     ("horizon", 0.0, "control.horizon"), ("rate_fraction", 2.0, "control.rate_fraction"),
     ("solver", "cvx", "control.solver"), ("hold_axis", 1, "control.hold_axis"),
+    ("clearance", float("nan"), "control.clearance"), ("clearance", True, "control.clearance"),
 ])
 def test_qp_settings_are_checked_by_name(field, value, message):
     with pytest.raises(ConfigError, match=message):
@@ -431,7 +510,8 @@ def test_qp_stops_a_joint_before_its_limit(engine):
     assert used == engine
     assert res.outcome == Outcome.COMPLETED, res.reason
     phi3 = res.series.q[:, 3 + 2]
-    assert phi3.max() <= 0.0 and phi3.max() > -0.05  # it closes on the limit (the damper slows it) and stays within
+    # it closes on the limit (the damper slows it) and stays the clearance (1e-3 rad) within
+    assert phi3.max() <= -1e-3 + 1e-9 and phi3.max() > -0.05
     paper, _ = simulate_planar(_models(robot), chain, engine=engine, controller=TaskPriorityRNS(K=[2.0, 2.0, 2.0]),
                                **kw)
     assert paper.outcome == Outcome.DIVERGED and "joint 3" in paper.reason
@@ -449,3 +529,96 @@ def test_compiled_qp_infeasible_outcome_is_the_reference_one():
     ref, fast = simulate_spatial_phase(phase), simulate_compiled(phase)
     assert fast.outcome == ref.outcome == Outcome.INFEASIBLE
     assert fast.reason == ref.reason and len(fast.series) == len(ref.series) == 0
+
+
+# --- in space: round limits, the octagon's rows, both engines ---------------------------------------------------
+
+@functools.lru_cache(maxsize=1)
+def _spatial_start():
+    """spatial-dual-arm's walk on seed 0, run 0: its configuration and start (gripper a holding, b on the terrain)."""
+    from reactionless.spatial_walk import SpatialWalkConfig, walk_start
+
+    cfg = SpatialWalkConfig()
+    return cfg, walk_start(cfg, 0, 0)
+
+
+def _spatial_phase(controller, *, grip=None, limits=GripLimits(), duration=0.5):
+    """The walk's first swing (its first second carries the largest reaction: 57 mN tangential, 4.2 mN m)."""
+    from reactionless.config import build_runtime
+    from reactionless.spatial_walk import step_phase
+
+    cfg, (tree, terrain, origin, phi) = _spatial_start()
+    phase, *_ = step_phase(cfg, build_runtime(cfg), tree, terrain, "a", "b", origin, phi, np.zeros(tree.n_joints), 0.0)
+    return dataclasses.replace(phase, controller=controller, grip=grip or RigidGrip(), duration=duration,
+                               settings=dataclasses.replace(phase.settings, grip_limits=limits))
+
+
+_SPATIAL_K = (12.0,) * 6  # the spatial walk's pose gains
+_SPATIAL_CASES = [(RigidGrip(), GripLimits(tangential=0.02, pull_out=0.002, moment=0.002)),
+                  (SpringDamperGrip(), GripLimits(tangential=0.006, pull_out=0.002))]
+
+
+@pytest.mark.parametrize("grip,lim", _SPATIAL_CASES, ids=["rigid", "spring"])
+def test_spatial_qp_holds_the_round_limits_at_every_sample(grip, lim):
+    """On spatial-dual-arm, the force the grip transmits (the rigid reaction, or the spring's force) stays
+    within margin x each round limit at every sample, recomputed here from the logged surface components
+    (norms of the tangential force and of the moment), and the tangential limit is active (within 5 % of the
+    octagon's apothem) on many samples; the baseline under the same limits detaches."""
+    from reactionless.control import NoReactionless
+
+    law = GripQP(K=_SPATIAL_K)
+    res = simulate_spatial_phase(_spatial_phase(law, grip=grip, limits=lim))
+    assert res.outcome == Outcome.COMPLETED, res.reason
+    F = res.series.reaction if isinstance(grip, RigidGrip) else res.series.reaction_spring
+    m, tol = law.margin, 1e-10
+    tangential = np.hypot(F[:, 0], F[:, 1])
+    assert tangential.max() <= m * lim.tangential + tol
+    assert (-F[:, 2]).max() <= m * lim.pull_out + tol
+    assert np.linalg.norm(F[:, 3:], axis=1).max() <= m * lim.moment + tol
+    if isinstance(grip, RigidGrip):  # the rows bound the rigid reaction itself: the octagon is reached
+        assert np.mean(tangential > 0.95 * np.cos(np.pi / 8) * m * lim.tangential) > 0.2
+        assert np.linalg.norm(F[:, 3:], axis=1).max() > 0.9 * m * lim.moment / np.sqrt(3)  # the cube too
+    base = simulate_spatial_phase(_spatial_phase(NoReactionless(K=_SPATIAL_K), grip=grip, limits=lim))
+    assert base.outcome == Outcome.DETACHED
+
+
+@needs_engine
+@pytest.mark.parametrize("grip,lim", _SPATIAL_CASES, ids=["rigid", "spring"])
+def test_compiled_qp_equals_the_reference_one_in_space(grip, lim):
+    """The compiled qp in space (the octagon's and the cube's rows, ProxQP's settings handed over) against the
+    reference loop: the same series to 1e-8 of their scale. With ProxQP's default infeasibility tolerance on one
+    engine only, the runs would differ from the first second (qp.EPS_PRIMAL_INF)."""
+    from reactionless.sim.compiled import simulate_compiled
+
+    phase = _spatial_phase(GripQP(K=_SPATIAL_K), grip=grip, limits=lim, duration=0.3)
+    ref, fast = simulate_spatial_phase(phase), simulate_compiled(phase)
+    assert fast.outcome == ref.outcome == Outcome.COMPLETED, (fast.reason, ref.reason)
+    assert len(fast.series) == len(ref.series)
+    for name in ("phi", "phid", "tau", "reaction", "reaction_spring"):
+        a, b = getattr(fast.series, name), getattr(ref.series, name)
+        np.testing.assert_allclose(a, b, atol=1e-8 * max(np.abs(b).max(), 1e-300), err_msg=name)
+
+
+@pytest.mark.parametrize("engine", ["reference", pytest.param("fast", marks=needs_engine)])
+@pytest.mark.parametrize("which", ["tangential", "moment"])
+def test_a_round_limit_detaches_where_its_norm_crosses(engine, which):
+    """The baseline's rigid reaction on spatial-dual-arm, first without limits; then a limit at 90 % of its
+    peak norm: the run ends detached at the first sample whose norm (np.hypot, np.linalg.norm here) passes
+    it, where no single component does (so a check on components would not fire), worded by the limit."""
+    from reactionless.control import NoReactionless
+
+    free, _ = simulate(_spatial_phase(NoReactionless(K=_SPATIAL_K), duration=0.3), engine)
+    F = free.series.reaction
+    parts = F[:, :2] if which == "tangential" else F[:, 3:]
+    norm = np.linalg.norm(parts, axis=1)
+    limit = 0.9 * norm.max()
+    k = int(np.argmax(norm > limit))
+    assert np.abs(parts[k]).max() < limit  # each component within: only the norm is over
+    res, used = simulate(_spatial_phase(NoReactionless(K=_SPATIAL_K), duration=0.3,
+                                        limits=GripLimits(**{which: limit})), engine)
+    assert used == engine
+    assert res.outcome == Outcome.DETACHED
+    assert len(res.series) == k + 1
+    word = "tangential reaction" if which == "tangential" else "moment"
+    assert res.reason == f"{word} {norm[k]:.4g} N{'' if which == 'tangential' else ' m'} beyond the grip's " \
+                         f"{limit:.4g} N{'' if which == 'tangential' else ' m'} at t = {res.series.t[-1]:.3f} s"

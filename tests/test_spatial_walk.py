@@ -111,3 +111,52 @@ def test_a_spatial_study_run_is_the_walk_of_its_own_terrain():
         assert row == alone
         assert row["run"] == i and row["seed"] == 3 and row["steps_planned"] == 2
     assert rows[0]["peak_reaction_axis"] != rows[1]["peak_reaction_axis"]  # two terrains, two walks
+
+
+def test_the_start_keeps_the_joints_inside_their_limits_where_it_can():
+    """Seed 0, run 3: the least squares put the elbow on its 120 deg limit, and every law without a joint-limit
+    constraint ended diverged at t = 1 ms. The start now keeps every joint PLACE_CLEARANCE_DEG (2 deg) inside,
+    the tip still on the terrain, and the baseline's first step leaves its first second behind."""
+    from reactionless.spatial_walk import PLACE_CLEARANCE_DEG, walk_start
+
+    cfg = SpatialWalkConfig(cycles=1, step_time=2.0, settle_time=0.5).with_control(controller="no-rns")
+    tree, terrain, origin, phi = walk_start(cfg, 0, 3)
+    lim = tree.joint_limits()
+    inside = np.degrees(np.minimum(phi - lim[:, 0], lim[:, 1] - phi))
+    assert inside.min() >= PLACE_CLEARANCE_DEG - 1e-9
+    assert inside.min() < PLACE_CLEARANCE_DEG + 1e-6  # the clearance is what bounds it here (the elbow)
+    rm = R.build_rooted(tree, "a", origin=origin)
+    tip = R.frame_pose(rm, rm.create_data(), np.concatenate([np.zeros(6), phi]), "b").translation
+    assert abs(tip[2] - terrain.point(*tip[:2])[2]) < 1e-4  # on the terrain
+    res = spatial_walk(cfg, seed=0, run=3)
+    assert res.phases[0].series.t[-1] > 1.0, res.reason
+
+
+def test_the_summary_gives_every_grippers_peak_force(tmp_path):
+    """The spring grip under the baseline (one cycle: each gripper holds once): summary.json's record peaks and
+    per-gripper peaks, recomputed here from the written time series (tangential the norm of t1, t2; pull-out
+    the largest -n), for each step's supporting gripper."""
+    import pyarrow.parquet as pq
+
+    from reactionless.config import GripConfig
+
+    cfg = SpatialWalkConfig(cycles=1, step_time=2.0, settle_time=0.5, grip=GripConfig(model="spring"))
+    res = spatial_walk(cfg.with_control(controller="no-rns"), seed=SEED)
+    out = res.write(tmp_path, figures=False, animation=False)
+    summary = json.loads((out / "summary.json").read_text())
+    table = pq.read_table(out / "timeseries.parquet")
+    cols = {k: np.asarray(table.column(k)) for k in table.column_names}
+    support = cols["support"]
+    assert set(support) == {"a", "b"}
+    for g in ("a", "b"):
+        on = support == g
+        t = np.hypot(cols["reaction_spring_t1"][on], cols["reaction_spring_t2"][on])
+        assert summary["grippers"][g]["tangential"] == pytest.approx(t.max(), rel=1e-12)
+        assert summary["grippers"][g]["pull_out"] == pytest.approx(max(0.0, (-cols["reaction_spring_n"][on]).max()),
+                                                                    rel=1e-12, abs=1e-300)
+        assert summary["grippers"][g]["tangential"] > 1e-4  # each gripper really held a load
+    rigid = np.hypot(cols["reaction_t1"], cols["reaction_t2"]).max()
+    assert summary["peak_rigid_tangential"] == pytest.approx(rigid, rel=1e-12)
+    assert summary["peak_spring_tangential"] == pytest.approx(max(g["tangential"] for g in summary["grippers"].values()),
+                                                              rel=1e-12)
+    assert summary["min_grip_margin"] is None  # no limits given

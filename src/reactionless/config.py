@@ -56,7 +56,7 @@ class ControlConfig:
     reactionless direction in the surface frame (``tangential``,
     ``normal``, ``moment``, a list of them, or [t, n, m]); ``gains`` the
     diagonal of K (3 numbers; 6 for a spatial robot's pose task); ``feedforward`` adds the desired tip rate (off in the paper).
-    ``hold_axis``, ``margin``, ``mu``, ``horizon``, ``rate_fraction``, ``solver``: the ``qp`` law's own
+    ``hold_axis``, ``margin``, ``mu``, ``horizon``, ``rate_fraction``, ``clearance``, ``solver``: the ``qp`` law's own
     settings (:class:`reactionless.qp.GripQP`; None: its defaults).
     """
 
@@ -72,6 +72,7 @@ class ControlConfig:
     mu: float | None = None
     horizon: float | None = None
     rate_fraction: float | None = None
+    clearance: float | None = None
     solver: str | None = None
 
     def params(self) -> dict:
@@ -113,7 +114,9 @@ class GripConfig:
 
     ``tangential_limit`` [N], ``pull_out_limit`` [N], ``moment_limit`` [N m]:
     the grip's holding limits (none by default); a run whose grip force
-    exceeds one ends ``detached``.
+    exceeds one ends ``detached``. In space the tangential limit bounds the
+    norm of the two tangential components and the moment limit the norm of
+    the moment (:class:`reactionless.reaction.GripLimits`).
     """
 
     model: str = "rigid"

@@ -153,9 +153,9 @@ def pose_error(p_d: np.ndarray, R_d: np.ndarray, p_h: np.ndarray, R_h: np.ndarra
     (world axes), the spatial counterpart of the wrapped posture difference
     of :func:`tip_error`.
     """
-    from scipy.spatial.transform import Rotation
+    import pinocchio as pin
 
-    rot = Rotation.from_matrix(np.asarray(R_d, dtype=float) @ np.asarray(R_h, dtype=float).T).as_rotvec()
+    rot = pin.log3(np.asarray(R_d, dtype=float) @ np.asarray(R_h, dtype=float).T)
     return np.concatenate([np.asarray(p_d, dtype=float) - np.asarray(p_h, dtype=float), rot])
 
 

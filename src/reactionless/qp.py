@@ -7,7 +7,8 @@ accelerations ``a`` (n,)::
     subject to  lo <= C (H_sm a + c_s) <= hi                 the grip's holding limits (margin m)
                 S (H_sm a + c_s) + km S H_sm phid = 0          strict reactionless axes (only with ``hold_axis``)
                 |phid + dt a| <= r_max                         joint rates
-                (phi_lo - phi) / h <= phid + dt a <= (phi_hi - phi) / h   joint positions (a velocity damper)
+                min(0, phi_lo + c - phi) / h <= phid + dt a <= max(0, phi_hi - c - phi) / h
+                                                               joint positions (a velocity damper, clearance c)
 
 * ``a_nom`` is what the nominal law asks through the servo: eq. 13's law
   (:class:`~reactionless.control.TaskPriorityRNS`) when axes are held
@@ -21,11 +22,14 @@ accelerations ``a`` (n,)::
   tracking last. ``mu`` (small) makes the Hessian positive definite and picks,
   among equally good answers, the nearest to ``a_nom``, so the command is as
   smooth in time as the nominal law's.
-* ``C`` (:attr:`GripContext.to_surface`) turns the generalised force on the
-  root into the grip wrench's surface components (t, n, m).
-  ``lo``, ``hi`` are the box of :class:`~reactionless.reaction.GripLimits`
-  scaled by ``margin``: ``|F_t| <= m T``, ``F_n >= -m P`` (pushing is never
-  bounded), ``|M| <= m M_max``.
+* ``C = D T`` turns the generalised force on the root into the grip wrench's
+  surface components (``T``: :attr:`GripContext.to_surface`; t, n, m in the
+  plane, t1, t2, n, m1, m2, mn in space) and those into the rows of the
+  holding limits (``D``, :func:`grip_bounds`). ``lo``, ``hi`` are the limits of
+  :class:`~reactionless.reaction.GripLimits` scaled by ``margin``: in the
+  plane the box ``|F_t| <= m T``, ``F_n >= -m P`` (pushing is never bounded),
+  ``|M| <= m M_max``; in space an octagon inside the round tangential limit
+  and a cube inside the round moment limit.
 
 How the grip wrench is predicted (:func:`predicted_grip_wrench`):
 
@@ -208,13 +212,32 @@ def predicted_grip_wrench(ctx: GripContext, terms, a: np.ndarray) -> np.ndarray:
     return ctx.to_surface @ (-kp * (x_next - anchor) - kc * xd_next)
 
 
-def grip_bounds(limits: GripLimits, m: int, margin: float, *, spring: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """``(lo, hi)`` (m,) of the grip wrench's surface components: the holding box scaled by ``margin``.
+#: The tangential force's rows in space: the regular octagon inscribed in the round limit (directions 0, 45, 90
+#: and 135 degrees, each bounded by the octagon's apothem ``cos(pi/8)`` of the radius).
+_OCTAGON = np.array([[1.0, 0.0], [0.0, 1.0], [np.sqrt(0.5), np.sqrt(0.5)], [np.sqrt(0.5), -np.sqrt(0.5)]])
+_APOTHEM = float(np.cos(np.pi / 8))
 
-    In the plane (m = 3: t, n, m): ``|F_t| <= margin T``, ``F_n >= -margin P``,
-    ``|M| <= margin M``. In space (m = 6) the same on each tangential
-    component, the normal and each moment (a box inside the limits' round
-    shapes would be the next refinement; the holding limits are planar today).
+
+def grip_bounds(limits: GripLimits, m: int, margin: float, *,
+                spring: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(D, lo, hi)``: the holding limits scaled by ``margin`` as ``lo <= D w <= hi`` on the grip wrench's
+    surface components ``w`` (m,).
+
+    In the plane (m = 3: t, n, m) ``D`` is the identity: ``|F_t| <= margin T``,
+    ``F_n >= -margin P``, ``|M| <= margin M``.
+
+    In space (m = 6: t1, t2, n, m1, m2, mn) the limits are round
+    (:class:`~reactionless.reaction.GripLimits`: ``|(F_t1, F_t2)| <= T``,
+    ``|M| <= M``), so linear rows can only lie inside them:
+
+    * the tangential force within the regular octagon inscribed in the circle
+      of radius ``margin T`` (4 rows, each bounded by the apothem
+      ``cos(pi/8) margin T``; it gives up at most 7.6 % of the circle's radius);
+    * the normal as in the plane;
+    * the moment within the cube inscribed in the sphere of radius
+      ``margin M`` (3 rows, each ``margin M / sqrt(3)``).
+
+    Every wrench that meets the rows meets the limits scaled by ``margin``.
 
     A rigid grip is never bounded when it pushes (``F_n > 0``). With ``spring``
     the bounds are on the force that drives the spring, whose rebound after a
@@ -224,11 +247,26 @@ def grip_bounds(limits: GripLimits, m: int, margin: float, *, spring: bool = Fal
     T, P, M = margin * limits.tangential, margin * limits.pull_out, margin * limits.moment
     push = P if spring else np.inf
     if m == 3:
-        return np.array([-T, -P, -M]), np.array([T, push, M])
+        return np.eye(3), np.array([-T, -P, -M]), np.array([T, push, M])
     if m == 6:
-        return np.array([-T, -T, -P, -M, -M, -M]), np.array([T, T, push, M, M, M])
+        D = np.zeros((8, 6))
+        D[:4, :2] = _OCTAGON
+        D[4, 2] = 1.0
+        D[5:, 3:] = np.eye(3)
+        t, mm = _APOTHEM * T, M / np.sqrt(3.0)
+        lo = np.array([-t] * 4 + [-P] + [-mm] * 3)
+        hi = np.array([t] * 4 + [push] + [mm] * 3)
+        return D, lo, hi
     raise ConfigError(f"qp: the grip wrench has 3 (planar) or 6 components, not {m}")
 
+
+#: ProxQP's absolute tolerance on each constraint and the optimality conditions (both engines).
+EPS_ABS = 1e-10
+#: ProxQP's tolerance of its primal-infeasibility test (both engines). Its default, 1e-4, is absolute, and on
+#: our small rows (forces of millinewtons, rate rows of norm dt = 1e-3) it declared feasible QPs infeasible:
+#: every spatial walk under grip limits ended ``infeasible`` within its first second while DAQP solved the
+#: same QPs (docs/grip-limits.md). An infeasible QP is still found (tests/test_qp.py).
+EPS_PRIMAL_INF = 1e-12
 
 _INFEASIBLE = "the QP is infeasible (grip limits, strict axes and joint limits cannot all hold)"
 _NONFINITE = "the QP solver gave a non-finite answer"
@@ -318,12 +356,14 @@ class QPProblem:
         n = self.P.shape[0]
         rows = np.isfinite(self.lo) | np.isfinite(self.hi)
         A, lo, hi = self.A[rows], self.lo[rows], self.hi[rows]
+        A_eq, b_eq = self.A_eq, self.b_eq
         big = 1e20
         qp = proxsuite.proxqp.dense.QP(n, self.A_eq.shape[0], A.shape[0])
-        qp.settings.eps_abs = 1e-10
+        qp.settings.eps_abs = EPS_ABS
         qp.settings.eps_rel = 0.0
-        qp.init(self.P, self.q, self.A_eq if self.A_eq.shape[0] else None,
-                self.b_eq if self.A_eq.shape[0] else None, A if A.shape[0] else None,
+        qp.settings.eps_primal_inf = EPS_PRIMAL_INF
+        qp.init(self.P, self.q, A_eq if A_eq.shape[0] else None,
+                b_eq if A_eq.shape[0] else None, A if A.shape[0] else None,
                 np.maximum(lo, -big) if A.shape[0] else None, np.minimum(hi, big) if A.shape[0] else None)
         qp.solve()
         status = qp.results.info.status
@@ -355,6 +395,12 @@ class GripQP(TipLaw):
     rate_fraction : float
         The joints' rates are held within this fraction of the run's
         ``max_joint_rate`` (default 0.5), which ends a run as diverged.
+    clearance : float
+        The damper aims this far [rad] inside each position limit (default 1e-3, our choice;
+        :meth:`damped_limits`). Aimed at the limit itself, a joint approaches it geometrically and
+        the integrator's error, however small, eventually carries it over (a spatial walk measured
+        6.6e-12 rad over its limit after 8 s pressed against it, which ends the run). A joint
+        that starts inside the clearance may stay there or move away; it is not driven out.
     solver : {"proxqp", "daqp"}
         ProxSuite's ProxQP (default: the compiled engine runs it too, from the same library's C++
         headers) or DAQP (an exact active-set method; the reference loop only).
@@ -365,6 +411,7 @@ class GripQP(TipLaw):
     mu: float = 1e-3
     horizon: float = 0.2
     rate_fraction: float = 0.5
+    clearance: float = 1e-3
     solver: str = "proxqp"
     name: str = "qp"
     reactionless: bool = False
@@ -382,8 +429,23 @@ class GripQP(TipLaw):
             val = getattr(self, key)
             if isinstance(val, bool) or not isinstance(val, (int, float)) or not (np.isfinite(val) and val > 0):
                 raise ConfigError(f"control.{key}: expected a number > 0, got {val!r}")
+        val = self.clearance
+        if isinstance(val, bool) or not isinstance(val, (int, float)) or not (np.isfinite(val) and val >= 0):
+            raise ConfigError(f"control.clearance: expected a number of radians >= 0, got {val!r}")
         if self.solver not in SOLVERS:
             raise ConfigError(f"control.solver: expected one of {', '.join(SOLVERS)}, got {self.solver!r}")
+
+    def damped_limits(self, joint_limits: np.ndarray | None) -> np.ndarray | None:
+        """The positions (n, 2) the velocity damper aims at: each limit moved ``clearance`` inwards (both
+        engines take them from here); a range narrower than twice the clearance aims at its middle."""
+        if joint_limits is None:
+            return None
+        jl = np.array(joint_limits, dtype=float)
+        with np.errstate(invalid="ignore"):  # (-inf + inf) / 2: a joint without limits keeps them infinite
+            mid = 0.5 * (jl[:, 0] + jl[:, 1])
+            lo = np.minimum(jl[:, 0] + self.clearance, np.where(np.isfinite(mid), mid, np.inf))
+            hi = np.maximum(jl[:, 1] - self.clearance, np.where(np.isfinite(mid), mid, -np.inf))
+        return np.column_stack([lo, hi])
 
     @property
     def compiled(self) -> bool:
@@ -410,8 +472,10 @@ class GripQP(TipLaw):
             b_eq = -(inp.S @ terms.c_s + ctx.servo.km * (Hhat @ inp.phid))
         else:
             A_eq, b_eq = np.zeros((0, n)), np.zeros(0)
-        C = np.asarray(ctx.to_surface, dtype=float)
-        g_lo, g_hi = grip_bounds(ctx.limits, C.shape[0], self.margin / ctx.spring_gain, spring=ctx.spring is not None)
+        to_surface = np.asarray(ctx.to_surface, dtype=float)
+        D, g_lo, g_hi = grip_bounds(ctx.limits, to_surface.shape[0], self.margin / ctx.spring_gain,
+                                    spring=ctx.spring is not None)
+        C = D @ to_surface
         rows = [C @ terms.H_sm]
         base = C @ terms.c_s
         lo, hi = [g_lo - base], [g_hi - base]
@@ -419,10 +483,12 @@ class GripQP(TipLaw):
         r = self.rate_fraction * ctx.max_rate
         rate_lo, rate_hi = np.full(n, -r), np.full(n, r)
         if ctx.joint_limits is not None:
-            jl = np.asarray(ctx.joint_limits, dtype=float)
+            jl = self.damped_limits(ctx.joint_limits)
             with np.errstate(invalid="ignore"):
-                rate_lo = np.maximum(rate_lo, (jl[:, 0] - ctx.phi) / self.horizon)
-                rate_hi = np.minimum(rate_hi, (jl[:, 1] - ctx.phi) / self.horizon)
+                # a joint already past its aim (it started there) may stay, is not driven back: a start at
+                # rest on a limit would otherwise need an acceleration that no grip limit allows
+                rate_lo = np.maximum(rate_lo, np.minimum(0.0, (jl[:, 0] - ctx.phi) / self.horizon))
+                rate_hi = np.minimum(rate_hi, np.maximum(0.0, (jl[:, 1] - ctx.phi) / self.horizon))
         rows.append(dt * np.eye(n))
         lo.append(rate_lo - inp.phid)
         hi.append(rate_hi - inp.phid)

@@ -75,12 +75,12 @@ class GripLimits:
     Parameters
     ----------
     tangential : float
-        Largest ``|F_t|`` [N] (sliding).
+        Largest ``|F_t|`` [N] (sliding; in space the norm of the two tangential components).
     pull_out : float
         Largest pull-out force ``max(0, -F_n)`` [N]; pushing into the rock
         (``F_n > 0``) never detaches.
     moment : float
-        Largest ``|M|`` [N m].
+        Largest ``|M|`` [N m] (in space the norm of the moment).
 
     ``inf`` (the default) means no limit. The check applies to the force
     the grip transmits: the spring-damper force (eq. 24) with the spring
@@ -102,10 +102,25 @@ class GripLimits:
     def limited(self) -> bool:
         return bool(np.isfinite([self.tangential, self.pull_out, self.moment]).any())
 
-    def loads(self, F_surface: np.ndarray) -> np.ndarray:
-        """``(|F_t| / tangential, max(0, -F_n) / pull_out, |M| / moment)``: 1 is the limit."""
+    @staticmethod
+    def _parts(F_surface: np.ndarray) -> tuple[float, float, float]:
+        """``(|F_t|, F_n, |M|)`` of a surface wrench: planar ``(t, n, m)``, or spatial ``(t1, t2, n, m1, m2, mn)``
+        whose tangential force and moment are the norms of their components (the limits are round)."""
         F = np.asarray(F_surface, dtype=float)
-        return np.array([abs(F[0]) / self.tangential, max(0.0, -F[1]) / self.pull_out, abs(F[2]) / self.moment])
+        if F.shape == (3,):
+            return abs(F[0]), float(F[1]), abs(F[2])
+        if F.shape == (6,):
+            return float(np.hypot(F[0], F[1])), float(F[2]), float(np.linalg.norm(F[3:]))
+        raise ConfigError(f"grip limits: a surface wrench has 3 (planar) or 6 (spatial) components, not shape {F.shape}")
+
+    def loads(self, F_surface: np.ndarray) -> np.ndarray:
+        """``(|F_t| / tangential, max(0, -F_n) / pull_out, |M| / moment)``: 1 is the limit.
+
+        ``F_surface`` is planar ``(t, n, m)`` or spatial ``(t1, t2, n, m1, m2, mn)``; in space ``|F_t|`` is
+        the norm of the tangential force and ``|M|`` that of the moment.
+        """
+        ft, fn, mm = self._parts(F_surface)
+        return np.array([ft / self.tangential, max(0.0, -fn) / self.pull_out, mm / self.moment])
 
     def margin(self, F_surface: np.ndarray) -> float:
         """``1 - max(loads)``: the fraction of the grip left (negative once exceeded)."""
@@ -113,13 +128,13 @@ class GripLimits:
 
     def exceeded(self, F_surface: np.ndarray) -> str | None:
         """A description of the first limit exceeded (strictly), or None."""
-        F = np.asarray(F_surface, dtype=float)
-        if abs(F[0]) > self.tangential:
-            return f"tangential reaction {abs(F[0]):.4g} N beyond the grip's {self.tangential:.4g} N"
-        if -F[1] > self.pull_out:
-            return f"pull-out force {-F[1]:.4g} N beyond the grip's {self.pull_out:.4g} N"
-        if abs(F[2]) > self.moment:
-            return f"moment {abs(F[2]):.4g} N m beyond the grip's {self.moment:.4g} N m"
+        ft, fn, mm = self._parts(F_surface)
+        if ft > self.tangential:
+            return f"tangential reaction {ft:.4g} N beyond the grip's {self.tangential:.4g} N"
+        if -fn > self.pull_out:
+            return f"pull-out force {-fn:.4g} N beyond the grip's {self.pull_out:.4g} N"
+        if mm > self.moment:
+            return f"moment {mm:.4g} N m beyond the grip's {self.moment:.4g} N m"
         return None
 
 

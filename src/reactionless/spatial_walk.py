@@ -48,7 +48,8 @@ from .records import Outcome, SpatialResult
 from .sim import simulate
 from .sim.phase import SpatialPhase
 
-__all__ = ["SpatialWalkConfig", "SpatialWalkResult", "spatial_walk", "load_spatial_walk_config"]
+__all__ = ["SpatialWalkConfig", "SpatialWalkResult", "spatial_walk", "load_spatial_walk_config", "walk_start", "step_phase",
+           "place_second_gripper", "PLACE_CLEARANCE_DEG"]
 
 
 @dataclass(frozen=True)
@@ -134,7 +135,41 @@ class SpatialWalkResult:
             "min_w": min(w) if w else float("nan"),
             "max_final_tip_error_m": max((st.get("final_tip_error_m", 0.0) for st in self.steps
                                           if st["outcome"] == "completed"), default=0.0),
-        }
+        } | self._peaks()
+
+    def _peaks(self) -> dict[str, Any]:
+        """The grip's peak forces over the walk (surface frame at each step's grip; in newtons): tangential
+        ``|(F_t1, F_t2)|``, normal ``|F_n|``, moment ``|M|``, of the rigid-grip reaction and of the spring's
+        force (0 with the rigid grip), as the planar walk's record gives them; the smallest grip margin (None
+        without grip limits)."""
+        out: dict[str, Any] = {}
+        for kind, attr in (("spring", "reaction_spring"), ("rigid", "reaction")):
+            F = [getattr(p.series, attr) for p in self.phases if len(p.series)]
+            F = np.concatenate(F) if F else np.zeros((0, 6))
+            out[f"peak_{kind}_tangential"] = float(np.max(np.hypot(F[:, 0], F[:, 1]), initial=0.0))
+            out[f"peak_{kind}_normal"] = float(np.max(np.abs(F[:, 2]), initial=0.0))
+            out[f"peak_{kind}_moment"] = float(np.max(np.linalg.norm(F[:, 3:], axis=1), initial=0.0))
+        margins = [p.info.get("min_grip_margin") for p in self.phases]
+        margins = [m for m in margins if m is not None]
+        out["min_grip_margin"] = min(margins) if margins else None
+        return out
+
+    def gripper_peaks(self) -> dict[str, dict[str, float]]:
+        """Every gripper's peak force while it held (the force it transmits: the spring's with the spring grip,
+        else the rigid-grip reaction; surface frame, newtons): tangential, normal, pull-out ``max(0, -F_n)``,
+        moment; a gripper that never held has zeros."""
+        spring = self.config.grip.model == "spring"
+        out = {g: {"tangential": 0.0, "normal": 0.0, "pull_out": 0.0, "moment": 0.0} for g in self.tree.gripper_names}
+        for step, p in zip(self.steps, self.phases):
+            if not len(p.series):
+                continue
+            F = p.series.reaction_spring if spring else p.series.reaction
+            peak = out[step["support"]]
+            peak["tangential"] = max(peak["tangential"], float(np.max(np.hypot(F[:, 0], F[:, 1]))))
+            peak["normal"] = max(peak["normal"], float(np.max(np.abs(F[:, 2]))))
+            peak["pull_out"] = max(peak["pull_out"], float(np.max(-F[:, 2], initial=0.0)))
+            peak["moment"] = max(peak["moment"], float(np.max(np.linalg.norm(F[:, 3:], axis=1))))
+        return out
 
     def write(self, out_dir: str | Path, *, figures: bool = True, animation: bool = True, log_every: int = 1) -> Path:
         """``summary.json`` and ``timeseries.parquet`` (every step, with its index and supporting gripper; every
@@ -146,7 +181,7 @@ class SpatialWalkResult:
         log_every = check_whole(log_every, "log_every", minimum=1)
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        summary = self.record() | {"steps": self.steps, "config": to_dict(self.config)}
+        summary = self.record() | {"grippers": self.gripper_peaks(), "steps": self.steps, "config": to_dict(self.config)}
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
         cols: dict[str, list] = {}
         names = self.tree.joint_names
@@ -159,6 +194,8 @@ class SpatialWalkResult:
                 part[f"reaction_world_{name}"] = s.reaction_world[:, k]
             for k, name in enumerate(("t1", "t2", "n", "m1", "m2", "mn")):
                 part[f"reaction_{name}"] = s.reaction[:, k]
+                if self.config.grip.model == "spring":
+                    part[f"reaction_spring_{name}"] = s.reaction_spring[:, k]
             part["reaction_axis"] = s.reaction_axis
             for k, name in enumerate("xyz"):
                 part[f"tip_{name}"], part[f"desired_{name}"] = s.tip_position[:, k], s.desired_position[:, k]
@@ -206,6 +243,10 @@ def plan_step(cfg: SpatialWalkConfig, terrain: FacetTerrain, start: pin.SE3, t: 
                           f"up to {max([tcfg.eps0_deg, *tcfg.relax_deg]):g} deg)")
 
 
+#: How far inside its limits [deg] the walk's first posture keeps each joint where it can (inferred).
+PLACE_CLEARANCE_DEG = 2.0
+
+
 def place_second_gripper(tree: RobotTree, support: str, tip: str, origin: pin.SE3, terrain: FacetTerrain) -> np.ndarray:
     """Joint angles near the sidecar posture that put ``tip`` on the terrain, along its inward normal.
 
@@ -213,6 +254,13 @@ def place_second_gripper(tree: RobotTree, support: str, tip: str, origin: pin.SE
     at the terrain point under where the sidecar posture puts the tip, with a
     small pull (1e-3) towards the sidecar posture, within the joint limits; raises
     if the tip cannot get within 0.1 mm and 0.1 deg.
+
+    The joints are kept ``PLACE_CLEARANCE_DEG`` inside their limits where the
+    tip can reach so (**inferred**, our choice): a robot placed on a limit
+    leaves it at its first motion (on `spatial-dual-arm`, seed 0, runs 3 and
+    4 put the elbow at its 120 deg limit and every law without a joint-limit
+    constraint ended ``diverged`` at t = 1 ms). Where it cannot, the limits
+    themselves bound the placement.
     """
     from scipy.optimize import least_squares
 
@@ -228,16 +276,70 @@ def place_second_gripper(tree: RobotTree, support: str, tip: str, origin: pin.SE
         err = pin.log6(target.actInv(pose)).vector
         return np.concatenate([err, 1e-3 * (phi - phi0)])
 
+    def place(bounds):
+        start = np.clip(phi0, *bounds) if lim is not None else phi0
+        sol = least_squares(residual, start, bounds=bounds, xtol=1e-15, ftol=1e-15, gtol=1e-15)
+        pose = R.frame_pose(model, data, np.concatenate([np.zeros(6), sol.x]), tip)
+        e = pin.log6(target.actInv(pose)).vector
+        return sol.x, bool(np.linalg.norm(e[:3]) <= 1e-4 and math.degrees(np.linalg.norm(e[3:])) <= 0.1)
+
     lim = tree.joint_limits()
-    bounds = (-np.inf, np.inf) if lim is None else (lim[:, 0], lim[:, 1])
-    sol = least_squares(residual, np.clip(phi0, *bounds) if lim is not None else phi0, bounds=bounds,
-                        xtol=1e-15, ftol=1e-15, gtol=1e-15)
-    pose = R.frame_pose(model, data, np.concatenate([np.zeros(6), sol.x]), tip)
-    e = pin.log6(target.actInv(pose)).vector
-    if np.linalg.norm(e[:3]) > 1e-4 or math.degrees(np.linalg.norm(e[3:])) > 0.1:
+    if lim is None:
+        phi, ok = place((-np.inf, np.inf))
+    else:
+        c = math.radians(PLACE_CLEARANCE_DEG)
+        with np.errstate(invalid="ignore"):  # a joint without limits keeps them infinite
+            mid = 0.5 * (lim[:, 0] + lim[:, 1])
+            inner = (np.minimum(lim[:, 0] + c, np.where(np.isfinite(mid), mid, np.inf)),
+                     np.maximum(lim[:, 1] - c, np.where(np.isfinite(mid), mid, -np.inf)))
+        phi, ok = place(inner)
+        if not ok:
+            phi, ok = place((lim[:, 0], lim[:, 1]))
+    if not ok:
         raise ConfigError(f"walk: gripper {tip!r} cannot reach the terrain at ({xy[0]:.3f}, {xy[1]:.3f}) m from the "
                           "starting posture")
-    return sol.x
+    return phi
+
+
+def walk_start(cfg: SpatialWalkConfig, seed: int = 0, run: int | None = None) -> tuple[RobotTree, FacetTerrain, pin.SE3,
+                                                                                      np.ndarray]:
+    """``(tree, terrain, origin, phi)``: where a walk starts (module docstring), checked; ``origin`` is the
+    first supporting gripper's grip pose, ``phi`` the joint angles that put the other on the terrain."""
+    from .gait import terrain_rng
+    from .model.terrain import generate_terrain_3d
+
+    tree = load_tree(cfg.robot)
+    if tree.planar:
+        raise ConfigError(f"robot {tree.name!r} is planar: `reactionless walk` walks the planar robots")
+    if len(tree.grippers) != 2:
+        raise ConfigError(f"robot {tree.name!r} has {len(tree.grippers)} grippers; the spatial walk steps with "
+                          "two (several grippers holding at once is the next step of the package)")
+    if tree.initial_joints is None:
+        raise ConfigError(f"robot {tree.name!r} has no initial posture")
+    terrain = generate_terrain_3d(cfg.terrain, terrain_rng(seed, run))
+    support, tip = tree.gripper_names
+    xy0 = terrain.grip_point(cfg.start_x, 0.0)
+    p0 = terrain.point(*xy0)
+    n0 = terrain.normal(*xy0)
+    level = np.column_stack([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])  # heading +x, z down
+    origin = pin.SE3(_tilt(level, n0), p0)
+    return tree, terrain, origin, place_second_gripper(tree, support, tip, origin, terrain)
+
+
+def step_phase(cfg: SpatialWalkConfig, rt, tree: RobotTree, terrain: FacetTerrain, support: str, tip: str,
+               origin: pin.SE3, phi: np.ndarray, phid: np.ndarray, t: float):
+    """``(phase, p1, R1, model)``: one step's swing, ``support`` holding at ``origin``, from joint state
+    ``(phi, phid)`` at time ``t`` (``rt``: :func:`reactionless.config.build_runtime` of ``cfg``); ``p1``,
+    ``R1`` are its target. Raises :class:`~reactionless.errors.TrajectoryError` if no swing is found."""
+    model = R.build_rooted(tree, support, origin=origin)
+    start = R.frame_pose(model, model.create_data(), np.concatenate([np.zeros(6), phi]), tip)
+    swing, p1, R1 = plan_step(cfg, terrain, start, t)
+    surface = surface_frame(terrain.normal(*origin.translation[:2]))
+    phase = SpatialPhase(model=model, tip=tip, trajectory=swing, controller=rt.controller, servo=rt.servo,
+                         axis=cfg.control.axis, surface=surface, x_s=np.zeros(6), phi0=phi, phid0=phid,
+                         task=cfg.task, duration=cfg.step_time + cfg.settle_time, t0=t, settings=rt.settings,
+                         grip=rt.grip)
+    return phase, p1, R1, model
 
 
 def spatial_walk(config: SpatialWalkConfig | None = None, *, seed: int = 0, run: int | None = None) -> SpatialWalkResult:
@@ -246,50 +348,25 @@ def spatial_walk(config: SpatialWalkConfig | None = None, *, seed: int = 0, run:
     The terrain's generator is :func:`reactionless.gait.terrain_rng` ``(seed, run)``,
     as for the planar walk: ``run=None`` is run 0 of the study with ``seed``.
     """
-    from .gait import terrain_rng
-    from .model.terrain import generate_terrain_3d
     with single_threaded():
         cfg = config or SpatialWalkConfig()
-        tree = load_tree(cfg.robot)
-        if tree.planar:
-            raise ConfigError(f"robot {tree.name!r} is planar: `reactionless walk` walks the planar robots")
-        if len(tree.grippers) != 2:
-            raise ConfigError(f"robot {tree.name!r} has {len(tree.grippers)} grippers; the spatial walk steps with "
-                              "two (several grippers holding at once is the next step of the package)")
-        if tree.initial_joints is None:
-            raise ConfigError(f"robot {tree.name!r} has no initial posture")
-        terrain = generate_terrain_3d(cfg.terrain, terrain_rng(seed, run))
+        tree, terrain, origin, phi = walk_start(cfg, seed, run)
         rt = build_runtime(cfg)
         support, tip = tree.gripper_names
-        xy0 = terrain.grip_point(cfg.start_x, 0.0)
-        p0 = terrain.point(*xy0)
-        n0 = terrain.normal(*xy0)
-        level = np.column_stack([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])  # heading +x, z down
-        origin = pin.SE3(_tilt(level, n0), p0)
-        phi = place_second_gripper(tree, support, tip, origin, terrain)
         phid = np.zeros(tree.n_joints)
         steps, phases, models = [], [], []
         outcome, reason = Outcome.COMPLETED, ""
         engine = "reference"
         t = 0.0
         for i in range(2 * cfg.cycles):
-            model = R.build_rooted(tree, support, origin=origin)
-            data = model.create_data()
-            q = np.concatenate([np.zeros(6), phi])
-            start = R.frame_pose(model, data, q, tip)
             try:
-                swing, p1, R1 = plan_step(cfg, terrain, start, t)
+                phase, p1, R1, model = step_phase(cfg, rt, tree, terrain, support, tip, origin, phi, phid, t)
             except TrajectoryError as exc:
                 reason = f"step {i + 1}: no swing trajectory: {exc}"
                 outcome = Outcome.TARGET_NOT_REACHED
                 steps.append({"index": i, "support": support, "tip": tip, "outcome": outcome.value, "reason": reason,
                               "t_end": t})
                 break
-            surface = surface_frame(terrain.normal(*origin.translation[:2]))
-            phase = SpatialPhase(model=model, tip=tip, trajectory=swing, controller=rt.controller, servo=rt.servo,
-                                 axis=cfg.control.axis, surface=surface, x_s=np.zeros(6), phi0=phi, phid0=phid,
-                                 task=cfg.task, duration=cfg.step_time + cfg.settle_time, t0=t, settings=rt.settings,
-                                 grip=rt.grip)
             res, engine = simulate(phase, cfg.simulation.engine)
             phases.append(res)
             models.append(model)
@@ -312,7 +389,7 @@ def spatial_walk(config: SpatialWalkConfig | None = None, *, seed: int = 0, run:
             # swap: the tip grips where it arrived (on the spring, with the support's deflection x_s), the support
             # lets go; joint rates carry over
             phi, phid = s.phi[-1].copy(), s.phid[-1].copy()
-            origin = R.frame_pose(model, data, np.concatenate([s.x_s[-1], phi]), tip)
+            origin = R.frame_pose(model, model.create_data(), np.concatenate([s.x_s[-1], phi]), tip)
             support, tip = tip, support
             t = res.t_end + rt.settings.dt
         return SpatialWalkResult(config=cfg, tree=tree, seed=seed, terrain=terrain, steps=steps, phases=phases,

@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from .. import generated, laws, singular
+from .. import generated, laws, qp, singular
 from ..errors import ConfigError
 from ..plan.swing import SpatialSwing
 from ..qp import GripQP, grip_bounds, proxqp_failure
@@ -123,18 +123,19 @@ def engine_for(phase: SpatialPhase, *, generate: bool = True):
         to_surface, spring_gain = grip_constants(phase, J_root)
         spec.qp_hold = bool(law.hold_axis)
         spec.qp_mu, spec.qp_horizon, spec.qp_rate_fraction = float(law.mu), float(law.horizon), float(law.rate_fraction)
-        spec.qp_C = to_surface
-        spec.qp_lo, spec.qp_hi = grip_bounds(phase.settings.grip_limits, model.nx, law.margin / spring_gain,
-                                             spring=spring)
+        spec.qp_eps_abs, spec.qp_eps_primal_inf = qp.EPS_ABS, qp.EPS_PRIMAL_INF
+        D, spec.qp_lo, spec.qp_hi = grip_bounds(phase.settings.grip_limits, model.nx, law.margin / spring_gain,
+                                                spring=spring)
+        spec.qp_C = D @ to_surface
         robot_limits = model.tree.joint_limits()
-        spec.qp_limits = np.zeros((0, 2)) if robot_limits is None else robot_limits
+        spec.qp_limits = np.zeros((0, 2)) if robot_limits is None else law.damped_limits(robot_limits)
     st = phase.settings
     spec.dt, spec.t0, spec.max_joint_rate, spec.min_w = st.dt, float(phase.t0), st.max_joint_rate, st.min_w
     spec.N = int(round(phase.duration / st.dt))
     limits = model.tree.joint_limits() if st.check_joint_limits else None
     spec.limits = np.zeros((0, 2)) if limits is None else limits
     glim = st.grip_limits
-    if glim.limited:  # initial_state refuses them on a spatial robot, as the Python loop does
+    if glim.limited:  # the engine checks them as GripLimits.exceeded does (round in space)
         spec.grip_limited = True
         spec.grip_limits = np.array([glim.tangential, glim.pull_out, glim.moment], dtype=float)
     motors = motor_state(phase)

@@ -255,8 +255,7 @@ def initial_state(phase: SpatialPhase) -> tuple[np.ndarray, np.ndarray, np.ndarr
     Refuses, with the field's name, a model not rooted at a gripping gripper,
     an unknown tip or task, a grip model other than the two, a negative or
     non-finite duration or start time, initial arrays of
-    the wrong size or not finite, a rigidly held gripper that moves, and grip
-    limits on a spatial robot (not checked in space yet).
+    the wrong size or not finite, and a rigidly held gripper that moves.
     """
     model = phase.model
     if not model.gripping or model.nx == 0:
@@ -279,8 +278,6 @@ def initial_state(phase: SpatialPhase) -> tuple[np.ndarray, np.ndarray, np.ndarr
         raise SimulationError("initial state: not finite")
     if isinstance(phase.grip, RigidGrip) and np.any(xd_s != 0.0):
         raise SimulationError("initial state: a rigidly held gripper cannot move (xd_s0 must be 0)")
-    if phase.settings.grip_limits.limited and not model.planar:
-        raise ConfigError("grip limits: the spatial loop checks no grip limit yet")
     return x_s, xd_s, anchor, phi, phid
 
 
