@@ -8,7 +8,8 @@ joint servo is the documented one (kv = 50, km = 10 1/s). A full run costs ~4 s
 on the reference engine and ~0.2 s on the fast one, so both keep the paper's
 horizon (a shorter swing is faster and lags more, 8.6 mm with 8 s of control,
 so the bounds below would not carry over). Also the files the command writes
-(fast engine), and that bad input gets one clear line and exit 2.
+(fast engine), and that bad input gets one clear line and exit 2. The same full runs
+compare the engines number for number (the compiled one against the reference).
 """
 
 from __future__ import annotations
@@ -68,6 +69,18 @@ def test_both_runs_reach_the_target(runs, tag):
     # the tip actually moved the commanded offset
     moved = res.series.x_h[-1, :2] - res.series.x_h[0, :2]
     np.testing.assert_allclose(moved, [0.08, 0.04], atol=1e-3)
+
+
+@needs_engine
+@pytest.mark.parametrize("tag", ["rns", "no-rns"])
+def test_fast_engine_equals_the_reference_one(tag):
+    """Both laws' full runs: every logged time series of the compiled engine equals the reference's to 1e-9
+    of its scale, the outcomes alike (test_fast.assert_series_equal)."""
+    from test_fast import assert_series_equal
+
+    ref, fst = experiment_runs("reference")[tag], experiment_runs("fast")[tag]
+    assert fst.outcome == ref.outcome
+    assert_series_equal(ref.series, fst.series)
 
 
 def test_tip_follows_the_ellipse(runs):

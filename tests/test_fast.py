@@ -3,8 +3,9 @@
 The planar scenarios run on the general core (:mod:`reactionless.sim.planar`),
 so both engines here are its own: the Python loop (``reference``) and the
 compiled loop (``fast``, ``cpp/spatial.cpp``).
-On the experiment (both laws) and on one full terrain walk (8 cycles, 16
-steps), every logged time series of the fast engine equals the reference's to
+On a terrain walk (2 cycles, 4 steps at the default step and settle times;
+the experiment's full runs are compared in test_experiment.py, which has
+them), every logged time series of the fast engine equals the reference's to
 1e-9 relative (to each signal's largest magnitude), and the outcomes and
 reasons are identical. Also: selection rules (a Python controller runs on the
 reference engine), and that the fast engine is deterministic.
@@ -41,15 +42,6 @@ def assert_series_equal(ref, fst, rtol=1e-9):
         scale = max(float(np.max(np.abs(ref_scale))), 1e-300) if a.size else 1.0
         err = float(np.max(np.abs(a - b))) / scale if a.size else 0.0
         assert err <= rtol, f"{name}: relative difference {err:.3g} > {rtol}"
-
-
-@pytest.mark.parametrize("controller", ["paper", "no-rns"])
-def test_experiment_fast_equals_reference(controller):
-    cfg = ExperimentConfig().with_control(controller=controller)
-    ref = run_experiment(cfg.with_engine("reference"))
-    fst = run_experiment(cfg.with_engine("fast"))
-    assert fst.outcome == ref.outcome
-    assert_series_equal(ref.series, fst.series)
 
 
 @pytest.mark.parametrize("grip", ["spring"])

@@ -64,12 +64,16 @@ def test_one_cycle_completes_on_its_targets_with_a_small_normal_reaction(walk_fa
     assert walk_fast.phases[1].series.t[0] > walk_fast.phases[0].series.t[-1]
 
 
-def test_python_loop_gives_the_same_walk(walk_fast):
-    ref = spatial_walk(SHORT.with_engine("reference"), seed=SEED)
-    a, b = walk_fast.record(), ref.record()
-    assert b["engine"] == "reference" and a["outcome"] == b["outcome"]
+def test_python_loop_gives_the_same_walk():
+    """One cycle with 2 s swings (both steps, the swap between them) on both loops: the same record, the same
+    last posture (half the swing time of SHORT: the reference loop took 30 s on SHORT)."""
+    cfg = SpatialWalkConfig(cycles=1, step_time=2.0, settle_time=0.5)
+    fast, ref = spatial_walk(cfg, seed=SEED), spatial_walk(cfg.with_engine("reference"), seed=SEED)
+    a, b = fast.record(), ref.record()
+    assert (a["engine"], b["engine"]) == ("fast", "reference") and a["outcome"] == b["outcome"]
+    assert a["steps_completed"] == 2
     assert b["peak_reaction_axis"] == pytest.approx(a["peak_reaction_axis"], rel=1e-6)
-    np.testing.assert_allclose(ref.phases[-1].series.phi[-1], walk_fast.phases[-1].series.phi[-1], atol=1e-9)
+    np.testing.assert_allclose(ref.phases[-1].series.phi[-1], fast.phases[-1].series.phi[-1], atol=1e-9)
 
 
 def test_same_seed_same_bits(walk_fast):
