@@ -330,9 +330,11 @@ struct SpatialSpec {
   Mat gen_R = Mat::Identity(3, 3);
   Vec gen_p = Vec::Zero(3);
   // the qp law (law QP, reactionless.qp.GripQP): hold the axis strictly (the nominal law is then eq. 13, else
-  // no-rns), its mu, horizon and rate_fraction, the grip wrench's map C (m x nx: reactionless.qp.GripContext.
-  // to_surface) and its bounds (m each: reactionless.qp.grip_bounds with margin / spring gain; inf: none), the
-  // robot's joint limits (n x 2, or none)
+  // no-rns), its mu, horizon and rate_fraction, ProxQP's eps_abs and eps_primal_inf (reactionless.qp.EPS_ABS,
+  // EPS_PRIMAL_INF), the holding limits' rows on the generalised root force (m x nx: G T, G of
+  // reactionless.qp.grip_bounds, T = GripContext.to_surface; m = 3 in the plane, 8 in space) and their bounds
+  // (m each, with margin / spring gain; inf: none), the positions the damper aims at (n x 2:
+  // GripQP.damped_limits of the robot's limits, or none)
   bool qp_hold = false;
   double qp_mu = 1e-3, qp_horizon = 0.2, qp_rate_fraction = 0.5, qp_eps_abs = 1e-10, qp_eps_primal_inf = 1e-12;
   Mat qp_C = Mat::Zero(0, 0), qp_limits = Mat::Zero(0, 2);
@@ -1138,7 +1140,7 @@ class SpatialEngine {
     if (nx == 3)
       return std::abs(F[0]) > sp.grip_limits[0] || -F[1] > sp.grip_limits[1] || std::abs(F[2]) > sp.grip_limits[2];
     return std::hypot(F[0], F[1]) > sp.grip_limits[0] || -F[2] > sp.grip_limits[1] ||
-           F.tail<3>().norm() > sp.grip_limits[2];
+           std::hypot(std::hypot(F[3], F[4]), F[5]) > sp.grip_limits[2];
   }
   bool at_target(double t, const Vec3 &p, const Mat3 &R) const {
     if (t < sp.reach_t_from - 1e-12) return false;

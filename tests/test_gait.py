@@ -383,7 +383,7 @@ def test_summary_is_the_record_with_steps_and_config():
     """``summary()``: the record's entries, then each step as a dict of its fields, then the configuration."""
     res = _hand_result()
     summary = res.summary()
-    assert list(summary) == RECORD_KEYS + ["steps", "config"]
+    assert list(summary) == RECORD_KEYS + ["grippers", "steps", "config"]  # gripper_peaks: worked numbers below
     assert {k: summary[k] for k in RECORD_KEYS} == res.record()
     assert summary["config"] == to_dict(HAND_CFG)
     assert [list(st) for st in summary["steps"]] == [STEP_KEYS] * 3
@@ -391,6 +391,23 @@ def test_summary_is_the_record_with_steps_and_config():
         "index": 1, "arm": "a", "outcome": "completed", "reason": "", "t_start": 0.5, "t_end": 0.9,
         "start": (0.0, 0.0, 0.0), "target": (0.04, 0.0, 0.0), "final_tip_error_m": 7e-4,
         "final_posture_error_rad": 0.01, "base_dx": -0.004, "base_backward_m": 0.003}
+
+
+def test_gripper_peaks_in_worked_numbers():
+    """Each gripper's peaks over the samples it supported (a: the first two, b: the last two), of the rigid
+    reaction with the rigid grip, of the spring's force with the spring grip."""
+    from reactionless.config import GripConfig
+
+    res = _hand_result()
+    assert res.config.grip.model == "spring"
+    res.series.support[:] = [0, 0, 1, 1]
+    assert res.gripper_peaks() == {"a": {"tangential": 0.3, "normal": 0.4, "pull_out": 0.4, "moment": 0.05},
+                                   "b": {"tangential": 0.2, "normal": 0.1, "pull_out": 0.0, "moment": 0.01}}
+    rigid = dataclasses.replace(res, config=HAND_CFG.replace(grip=GripConfig(model="rigid")))
+    assert rigid.gripper_peaks() == {"a": {"tangential": 3.0, "normal": 2.0, "pull_out": 2.0, "moment": 0.5},
+                                     "b": {"tangential": 2.0, "normal": 1.0, "pull_out": 1.0, "moment": 0.1}}
+    res.series.support[:] = 0
+    assert res.gripper_peaks()["b"] == {"tangential": 0.0, "normal": 0.0, "pull_out": 0.0, "moment": 0.0}
 
 
 def test_write_without_figures_writes_the_log_and_the_summary(tmp_path):

@@ -303,7 +303,7 @@ def test_joint_position_limits_bound_the_rate_towards_them():
     phid[2] = 1.0
     inp2 = dataclasses.replace(inp, phid=phid, grip=dataclasses.replace(ctx, joint_limits=jl))
     out2 = rec.law(inp2)
-    c = rec.law.clearance
+    c = rec.law.joint_clearance
     assert c == 1e-3
     # the damper aims the clearance inside the limit: at most (0.01 - 1e-3) / 0.2 = 0.045 rad/s
     assert phid[2] + ctx.dt * out2.phidd[2] <= (0.01 - c) / rec.law.horizon + 1e-12
@@ -314,18 +314,23 @@ def test_joint_position_limits_bound_the_rate_towards_them():
     inp3 = dataclasses.replace(inp, phid=np.zeros(n), grip=dataclasses.replace(ctx, joint_limits=jl))
     out3 = rec.law(inp3)
     assert out3.failure is None and ctx.dt * out3.phidd[2] <= 1e-12
+    law = rec.law
+    out_nom = law.nominal(inp3)
+    problem = law.problem(inp3, out_nom, ctx.servo.acceleration(inp3, out_nom, reactionless=False))
+    rate_hi = problem.hi[-n:]  # the rate rows come last: the next rate's upper bound, less phid (0 here)
+    assert rate_hi[2] == 0.0  # may stay: 0, not -joint_clearance / horizon (which would drive it out)
 
 
 def test_damped_limits_in_worked_numbers():
     """Each limit moved the clearance inwards; a range narrower than twice the clearance aims at its middle;
     a joint without limits keeps infinite ones; no limits at all stays None."""
-    law = GripQP(clearance=0.1)
+    law = GripQP(joint_clearance=0.1)
     jl = np.array([[-1.0, 2.0], [0.0, 0.15], [-np.inf, 0.5], [-np.inf, np.inf]])
     np.testing.assert_allclose(law.damped_limits(jl), [[-0.9, 1.9], [0.075, 0.075], [-np.inf, 0.4],
                                                        [-np.inf, np.inf]], rtol=1e-15)
     assert law.damped_limits(None) is None
-    with pytest.raises(ConfigError, match="control.clearance"):
-        GripQP(clearance=-1.0)
+    with pytest.raises(ConfigError, match="control.joint_clearance"):
+        GripQP(joint_clearance=-1.0)
 
 
 # --- the prediction ---------------------------------------------------------------------------------------------
@@ -422,7 +427,7 @@ def test_qp_is_registered_with_its_settings_and_runs_on_the_reference_loop():
     ("margin", 0.0, "control.margin"), ("margin", 1.5, "control.margin"), ("mu", -1.0, "control.mu"),
     ("horizon", 0.0, "control.horizon"), ("rate_fraction", 2.0, "control.rate_fraction"),
     ("solver", "cvx", "control.solver"), ("hold_axis", 1, "control.hold_axis"),
-    ("clearance", float("nan"), "control.clearance"), ("clearance", True, "control.clearance"),
+    ("joint_clearance", float("nan"), "control.joint_clearance"), ("joint_clearance", True, "control.joint_clearance"),
 ])
 def test_qp_settings_are_checked_by_name(field, value, message):
     with pytest.raises(ConfigError, match=message):
@@ -622,3 +627,25 @@ def test_a_round_limit_detaches_where_its_norm_crosses(engine, which):
     word = "tangential reaction" if which == "tangential" else "moment"
     assert res.reason == f"{word} {norm[k]:.4g} N{'' if which == 'tangential' else ' m'} beyond the grip's " \
                          f"{limit:.4g} N{'' if which == 'tangential' else ' m'} at t = {res.series.t[-1]:.3f} s"
+
+
+@needs_engine
+def test_compiled_qp_equals_the_reference_one_with_a_joint_starting_inside_the_clearance():
+    """spatial-dual-arm's first swing with the elbow started 0.5 mrad below its 120 deg limit (inside the
+    damper's 1 mrad clearance): on both engines it is not driven out at once (the rate bound is 0, not
+    negative), never passes its limit, and the engines agree to 1e-8."""
+    from reactionless.sim.compiled import simulate_compiled
+
+    base = _spatial_phase(GripQP(K=_SPATIAL_K), duration=0.3)
+    lim = base.model.tree.joint_limits()
+    j = 3  # the first arm's elbow (limit 120 deg)
+    assert np.degrees(lim[j, 1]) == pytest.approx(120.0)
+    phi0 = np.array(base.phi0)
+    phi0[j] = lim[j, 1] - 5e-4
+    phase = dataclasses.replace(base, phi0=phi0)
+    ref, fast = simulate_spatial_phase(phase), simulate_compiled(phase)
+    assert fast.outcome == ref.outcome == Outcome.COMPLETED, (fast.reason, ref.reason)
+    assert ref.series.phi[:, j].max() <= lim[j, 1]
+    for name in ("phi", "phid", "tau"):
+        a, b = getattr(fast.series, name), getattr(ref.series, name)
+        np.testing.assert_allclose(a, b, atol=1e-8 * max(np.abs(b).max(), 1e-300), err_msg=name)

@@ -136,6 +136,24 @@ def test_the_start_keeps_the_joints_inside_their_limits_where_it_can():
     assert res.phases[0].series.t[-1] > 1.0, res.reason
 
 
+def test_a_joint_range_narrower_than_the_clearance_is_placed_within_its_limits(monkeypatch):
+    """A joint whose range (2 deg) is narrower than twice the start's clearance: the placement skips the
+    clearance (least squares needs lo < hi) and places within the limits themselves, the tip on the terrain."""
+    from reactionless.model.tree import RobotTree
+    from reactionless.spatial_walk import walk_start
+
+    cfg = SpatialWalkConfig(cycles=1, step_time=2.0, settle_time=0.5)
+    tree, terrain, origin, phi = walk_start(cfg, 0, 0)
+    lim = tree.joint_limits().copy()
+    lim[0] = (phi[0] - np.radians(1.0), phi[0] + np.radians(1.0))
+    monkeypatch.setattr(RobotTree, "joint_limits", lambda self: lim.copy())
+    placed = place_second_gripper(tree, "a", "b", origin, terrain)
+    assert lim[0, 0] <= placed[0] <= lim[0, 1]
+    rm = R.build_rooted(tree, "a", origin=origin)
+    tip = R.frame_pose(rm, rm.create_data(), np.concatenate([np.zeros(6), placed]), "b").translation
+    assert abs(tip[2] - terrain.point(*tip[:2])[2]) < 1e-4
+
+
 def test_the_summary_gives_every_grippers_peak_force(tmp_path):
     """The spring grip under the baseline (one cycle: each gripper holds once): summary.json's record peaks and
     per-gripper peaks, recomputed here from the written time series (tangential the norm of t1, t2; pull-out

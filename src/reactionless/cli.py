@@ -228,6 +228,13 @@ def _walk_pages(result, out: Path) -> None:
     write_walk_report(out)
 
 
+def _grip_lines(peaks: dict[str, dict[str, float]], model: str) -> str:
+    """One line per gripper: its peak force while it held (the summary's ``grippers``)."""
+    what = "spring force" if model == "spring" else "rigid-grip reaction"
+    return "".join(f"  gripper {g} held with peak {what}: tangential {p['tangential']:.3g} N, pull-out "
+                   f"{p['pull_out']:.3g} N, moment {p['moment']:.3g} N m\n" for g, p in peaks.items())
+
+
 def _walk(args: argparse.Namespace) -> int:
     from .gait import walk
 
@@ -246,6 +253,7 @@ def _walk(args: argparse.Namespace) -> int:
               f"{' (' + rec['reason'] + ')' if rec['reason'] else ''}; {rec['steps_completed']} of "
               f"{rec['steps_planned']} steps in {time.perf_counter() - t0:.1f} s wall ({rec['engine']} engine)\n"
               f"  min w {rec['min_w']:.3g}; peak reaction along the axis {rec['peak_reaction_axis']:.3g}\n"
+              f"{_grip_lines(result.gripper_peaks(), cfg.grip.model)}"
               f"  wrote {out}/summary.json, timeseries.parquet{'' if args.no_figures else WALK_PAGES}")
         return EXIT_RUN_FAILED if args.strict and rec["outcome"] != "completed" else 0
     cfg = _walk_config(args)
@@ -262,6 +270,7 @@ def _walk(args: argparse.Namespace) -> int:
         f"{rec['steps_planned']} steps in {time.perf_counter() - t0:.1f} s wall\n"
         f"  min w {rec['min_w']:.3g}; peak spring reaction: tangential {rec['peak_spring_tangential']:.3g} N, "
         f"normal {rec['peak_spring_normal']:.3g} N\n"
+        f"{_grip_lines(result.gripper_peaks(), cfg.grip.model)}"
         f"  wrote {out}/summary.json, timeseries.csv{'' if args.no_figures else WALK_PAGES}"
     )
     if args.strict and rec["outcome"] != "completed":

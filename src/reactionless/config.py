@@ -56,7 +56,7 @@ class ControlConfig:
     reactionless direction in the surface frame (``tangential``,
     ``normal``, ``moment``, a list of them, or [t, n, m]); ``gains`` the
     diagonal of K (3 numbers; 6 for a spatial robot's pose task); ``feedforward`` adds the desired tip rate (off in the paper).
-    ``hold_axis``, ``margin``, ``mu``, ``horizon``, ``rate_fraction``, ``clearance``, ``solver``: the ``qp`` law's own
+    ``hold_axis``, ``margin``, ``mu``, ``horizon``, ``rate_fraction``, ``joint_clearance``, ``solver``: the ``qp`` law's own
     settings (:class:`reactionless.qp.GripQP`; None: its defaults).
     """
 
@@ -72,7 +72,7 @@ class ControlConfig:
     mu: float | None = None
     horizon: float | None = None
     rate_fraction: float | None = None
-    clearance: float | None = None
+    joint_clearance: float | None = None
     solver: str | None = None
 
     def params(self) -> dict:

@@ -63,7 +63,7 @@ LAWS: dict[str, Law] = {law.name: law for law in (
         "singularity-robust task priority (Chiaverini 1997)"),
     Law(singular.GradientRNS, ("sigma0", "lambda_max", "k_w"), 4, "dls plus a climb of w's gradient"),
     Law(NoReactionless, (), 1, "the baseline: the tip task alone, no reactionless constraint"),
-    Law(GripQP, ("hold_axis", "margin", "mu", "horizon", "rate_fraction", "clearance", "solver"), 5,
+    Law(GripQP, ("hold_axis", "margin", "mu", "horizon", "rate_fraction", "joint_clearance", "solver"), 5,
         "reaction-bounded QP: the tip task within the grip's holding limits (strict axes optional)",
         singularity_study=False),
 )}

@@ -772,9 +772,11 @@ def plot_speed(rows, path, *, target: int | None = None, runs: int | None = None
     """Completion rate against swing time, one curve per law (and the target's rate as a line)."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6.5, 4))
-    for law in dict.fromkeys(r["law"] for r in rows):
+    styles = [("o", "-", 7), ("s", "--", 5.5), ("^", ":", 4.5), ("D", "-.", 3.5)]  # curves on top of each other
+    for i, law in enumerate(dict.fromkeys(r["law"] for r in rows)):        # (all at 0, say) stay visible
         pts = sorted((r["swing_time_s"], r["completion_rate"]) for r in rows if r["law"] == law)
-        ax.plot([p[0] for p in pts], [100 * p[1] for p in pts], "o-", label=law)
+        marker, ls, size = styles[i % len(styles)]
+        ax.plot([p[0] for p in pts], [100 * p[1] for p in pts], marker=marker, ls=ls, ms=size, label=law)
     if target is not None and runs:
         ax.axhline(100 * target / runs, color="0.5", ls="--", lw=1, label=f"{target} of {runs}")
     ax.set_xlabel("swing time [s]")

@@ -22,10 +22,10 @@ accelerations ``a`` (n,)::
   tracking last. ``mu`` (small) makes the Hessian positive definite and picks,
   among equally good answers, the nearest to ``a_nom``, so the command is as
   smooth in time as the nominal law's.
-* ``C = D T`` turns the generalised force on the root into the grip wrench's
+* ``C = G T`` turns the generalised force on the root into the grip wrench's
   surface components (``T``: :attr:`GripContext.to_surface`; t, n, m in the
   plane, t1, t2, n, m1, m2, mn in space) and those into the rows of the
-  holding limits (``D``, :func:`grip_bounds`). ``lo``, ``hi`` are the limits of
+  holding limits (``G``, :func:`grip_bounds`). ``lo``, ``hi`` are the limits of
   :class:`~reactionless.reaction.GripLimits` scaled by ``margin``: in the
   plane the box ``|F_t| <= m T``, ``F_n >= -m P`` (pushing is never bounded),
   ``|M| <= m M_max``; in space an octagon inside the round tangential limit
@@ -220,10 +220,10 @@ _APOTHEM = float(np.cos(np.pi / 8))
 
 def grip_bounds(limits: GripLimits, m: int, margin: float, *,
                 spring: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(D, lo, hi)``: the holding limits scaled by ``margin`` as ``lo <= D w <= hi`` on the grip wrench's
+    """``(G, lo, hi)``: the holding limits scaled by ``margin`` as ``lo <= G w <= hi`` on the grip wrench's
     surface components ``w`` (m,).
 
-    In the plane (m = 3: t, n, m) ``D`` is the identity: ``|F_t| <= margin T``,
+    In the plane (m = 3: t, n, m) ``G`` is the identity: ``|F_t| <= margin T``,
     ``F_n >= -margin P``, ``|M| <= margin M``.
 
     In space (m = 6: t1, t2, n, m1, m2, mn) the limits are round
@@ -235,7 +235,9 @@ def grip_bounds(limits: GripLimits, m: int, margin: float, *,
       ``cos(pi/8) margin T``; it gives up at most 7.6 % of the circle's radius);
     * the normal as in the plane;
     * the moment within the cube inscribed in the sphere of radius
-      ``margin M`` (3 rows, each ``margin M / sqrt(3)``).
+      ``margin M`` (3 rows, each ``margin M / sqrt(3)``: a moment along one
+      axis is held to 58 % of the limit, our simple choice; the moment limit
+      is off by default).
 
     Every wrench that meets the rows meets the limits scaled by ``margin``.
 
@@ -249,14 +251,14 @@ def grip_bounds(limits: GripLimits, m: int, margin: float, *,
     if m == 3:
         return np.eye(3), np.array([-T, -P, -M]), np.array([T, push, M])
     if m == 6:
-        D = np.zeros((8, 6))
-        D[:4, :2] = _OCTAGON
-        D[4, 2] = 1.0
-        D[5:, 3:] = np.eye(3)
+        G = np.zeros((8, 6))
+        G[:4, :2] = _OCTAGON
+        G[4, 2] = 1.0
+        G[5:, 3:] = np.eye(3)
         t, mm = _APOTHEM * T, M / np.sqrt(3.0)
         lo = np.array([-t] * 4 + [-P] + [-mm] * 3)
         hi = np.array([t] * 4 + [push] + [mm] * 3)
-        return D, lo, hi
+        return G, lo, hi
     raise ConfigError(f"qp: the grip wrench has 3 (planar) or 6 components, not {m}")
 
 
@@ -391,16 +393,18 @@ class GripQP(TipLaw):
         Weight of ``|a - a_nom|^2`` beside the tip's acceleration error (default 1e-3).
     horizon : float
         The joints' position limits as a velocity damper: a joint may move at
-        most (its distance to the limit) / ``horizon`` [s] (default 0.2 s).
+        most (its distance to the point ``joint_clearance`` inside the limit) /
+        ``horizon`` [s] (default 0.2 s).
     rate_fraction : float
         The joints' rates are held within this fraction of the run's
         ``max_joint_rate`` (default 0.5), which ends a run as diverged.
-    clearance : float
+    joint_clearance : float
         The damper aims this far [rad] inside each position limit (default 1e-3, our choice;
         :meth:`damped_limits`). Aimed at the limit itself, a joint approaches it geometrically and
         the integrator's error, however small, eventually carries it over (a spatial walk measured
         6.6e-12 rad over its limit after 8 s pressed against it, which ends the run). A joint
-        that starts inside the clearance may stay there or move away; it is not driven out.
+        that starts inside the clearance may stay there or move away; it is not driven out (nor is a
+        joint past its limit pulled back, where the run's ``check_joint_limits`` is off).
     solver : {"proxqp", "daqp"}
         ProxSuite's ProxQP (default: the compiled engine runs it too, from the same library's C++
         headers) or DAQP (an exact active-set method; the reference loop only).
@@ -411,7 +415,7 @@ class GripQP(TipLaw):
     mu: float = 1e-3
     horizon: float = 0.2
     rate_fraction: float = 0.5
-    clearance: float = 1e-3
+    joint_clearance: float = 1e-3
     solver: str = "proxqp"
     name: str = "qp"
     reactionless: bool = False
@@ -429,22 +433,22 @@ class GripQP(TipLaw):
             val = getattr(self, key)
             if isinstance(val, bool) or not isinstance(val, (int, float)) or not (np.isfinite(val) and val > 0):
                 raise ConfigError(f"control.{key}: expected a number > 0, got {val!r}")
-        val = self.clearance
+        val = self.joint_clearance
         if isinstance(val, bool) or not isinstance(val, (int, float)) or not (np.isfinite(val) and val >= 0):
-            raise ConfigError(f"control.clearance: expected a number of radians >= 0, got {val!r}")
+            raise ConfigError(f"control.joint_clearance: expected a number of radians >= 0, got {val!r}")
         if self.solver not in SOLVERS:
             raise ConfigError(f"control.solver: expected one of {', '.join(SOLVERS)}, got {self.solver!r}")
 
     def damped_limits(self, joint_limits: np.ndarray | None) -> np.ndarray | None:
-        """The positions (n, 2) the velocity damper aims at: each limit moved ``clearance`` inwards (both
+        """The positions (n, 2) the velocity damper aims at: each limit moved ``joint_clearance`` inwards (both
         engines take them from here); a range narrower than twice the clearance aims at its middle."""
         if joint_limits is None:
             return None
         jl = np.array(joint_limits, dtype=float)
         with np.errstate(invalid="ignore"):  # (-inf + inf) / 2: a joint without limits keeps them infinite
             mid = 0.5 * (jl[:, 0] + jl[:, 1])
-            lo = np.minimum(jl[:, 0] + self.clearance, np.where(np.isfinite(mid), mid, np.inf))
-            hi = np.maximum(jl[:, 1] - self.clearance, np.where(np.isfinite(mid), mid, -np.inf))
+            lo = np.minimum(jl[:, 0] + self.joint_clearance, np.where(np.isfinite(mid), mid, np.inf))
+            hi = np.maximum(jl[:, 1] - self.joint_clearance, np.where(np.isfinite(mid), mid, -np.inf))
         return np.column_stack([lo, hi])
 
     @property
@@ -473,9 +477,9 @@ class GripQP(TipLaw):
         else:
             A_eq, b_eq = np.zeros((0, n)), np.zeros(0)
         to_surface = np.asarray(ctx.to_surface, dtype=float)
-        D, g_lo, g_hi = grip_bounds(ctx.limits, to_surface.shape[0], self.margin / ctx.spring_gain,
+        G, g_lo, g_hi = grip_bounds(ctx.limits, to_surface.shape[0], self.margin / ctx.spring_gain,
                                     spring=ctx.spring is not None)
-        C = D @ to_surface
+        C = G @ to_surface
         rows = [C @ terms.H_sm]
         base = C @ terms.c_s
         lo, hi = [g_lo - base], [g_hi - base]

@@ -110,7 +110,8 @@ class GripLimits:
         if F.shape == (3,):
             return abs(F[0]), float(F[1]), abs(F[2])
         if F.shape == (6,):
-            return float(np.hypot(F[0], F[1])), float(F[2]), float(np.linalg.norm(F[3:]))
+            # hypot, nested for the moment: the compiled engine's check is the same libm expression, bit for bit
+            return float(np.hypot(F[0], F[1])), float(F[2]), float(np.hypot(np.hypot(F[3], F[4]), F[5]))
         raise ConfigError(f"grip limits: a surface wrench has 3 (planar) or 6 (spatial) components, not shape {F.shape}")
 
     def loads(self, F_surface: np.ndarray) -> np.ndarray:

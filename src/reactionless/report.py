@@ -242,8 +242,10 @@ def _walk_fields(s: dict) -> dict[str, str]:
         "peak_rigid_tangential": _num(g("peak_rigid_tangential")), "peak_rigid_normal": _num(g("peak_rigid_normal")),
         "peak_rigid_moment": _num(g("peak_rigid_moment")),
         "reason_text": f" ({s['reason']})" if s.get("reason") else "",
-        "spring_text": (f"; the spring-damper force drawn here (eq. 24) peaks at {_num(g('peak_spring_tangential'))} N "
-                        f"tangential, {_num(g('peak_spring_normal'))} N normal" if "peak_spring_normal" in s else ""),
+        # the spring's force is 0 in a rigid grip's log: said only for a spring grip's walk
+        "spring_text": (f"; the spring-damper force (eq. 24) peaks at {_num(g('peak_spring_tangential'))} N "
+                        f"tangential, {_num(g('peak_spring_normal'))} N normal"
+                        if g("peak_spring_normal") or g("peak_spring_tangential") else ""),
     }
 
 

@@ -292,7 +292,9 @@ def place_second_gripper(tree: RobotTree, support: str, tip: str, origin: pin.SE
             mid = 0.5 * (lim[:, 0] + lim[:, 1])
             inner = (np.minimum(lim[:, 0] + c, np.where(np.isfinite(mid), mid, np.inf)),
                      np.maximum(lim[:, 1] - c, np.where(np.isfinite(mid), mid, -np.inf)))
-        phi, ok = place(inner)
+        ok = False
+        if np.all(inner[0] < inner[1]):  # least squares needs open ranges: a joint narrower than 2 clearances
+            phi, ok = place(inner)      # (or fixed) skips to the limits themselves
         if not ok:
             phi, ok = place((lim[:, 0], lim[:, 1]))
     if not ok:
