@@ -75,3 +75,20 @@ def test_speed_cli_refuses_bad_flags(tmp_path):
                            (["--controller", "qp"], "--controller"), (["--runs", "2", "--target", "5"], "--target")):
         r = run_cli("speed", *flags, "--out", str(tmp_path / "s"))
         assert r.returncode != 0 and message in r.stderr and "Traceback" not in r.stderr, (flags, r.stderr)
+
+
+def test_speed_study_of_a_spatial_robot_holds_the_round_limits(tmp_path):
+    """spatial-dual-arm, one 1-cycle walk per law at a 4 s swing with the issue's gripper: qp completes within
+    margin x the round limits (its median peaks, from the spatial record, below 0.9 x 15 mN and 0.9 x 20 mN),
+    the baseline detaches; the rows carry the spatial record's peaks."""
+    from reactionless.spatial_walk import SpatialWalkConfig
+
+    cfg = from_mapping(SpatialWalkConfig, {"cycles": 1, "settle_time": 1.0, "grip": {
+        "model": "spring", "tangential_limit": 0.015, "pull_out_limit": 0.02}}, "test")
+    res = run_speed_study(cfg, law_names=["qp", "no-rns"], swing_times=[4.0], runs=1, seed=0, target=1,
+                          out=tmp_path / "speed", workers=0, progress=False, figure=False)
+    by = {r["law"]: r for r in res["rows"]}
+    assert by["qp"]["completed"] == 1 and by["no-rns"]["detached"] == 1
+    assert 0.0 < by["qp"]["median_peak_spring_tangential"] <= 0.9 * 0.015 + 1e-9
+    assert by["qp"]["median_peak_spring_normal"] <= 0.9 * 0.02 + 1e-9
+    assert res["shortest_swing_time_s"] == {"qp": 4.0, "no-rns": None}
