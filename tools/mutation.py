@@ -75,6 +75,13 @@ def mutmut_env() -> dict:
     package in a child process (the CLI's) run the active mutant too, not an installed copy."""
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "mutants" / "src")] + [p for p in (env.get("PYTHONPATH"),) if p])
+    # the code generator's module finds CasADi's library by a path relative to its own ($ORIGIN/../casadi, the
+    # installed package's neighbour); copied into mutants/src it does not, so its tests failed mutmut's first
+    # pass ("failed to collect stats"): the loader is told where CasADi is
+    casadi = importlib.util.find_spec("casadi")
+    if casadi is not None and casadi.origin:
+        lib = str(Path(casadi.origin).parent)
+        env["LD_LIBRARY_PATH"] = os.pathsep.join([lib] + [p for p in (env.get("LD_LIBRARY_PATH"),) if p])
     return env
 
 
