@@ -450,6 +450,13 @@ def test_qp_needs_the_grip_context():
 needs_engine = pytest.mark.skipif(not _ENGINE_BUILT, reason="compiled engine not built")
 
 
+def _assert_engines_agree(ref, fast, names=("phi", "phid", "tau", "reaction", "reaction_spring")):
+    """Each series of the compiled run equals the reference run's to 1e-8 of its largest magnitude."""
+    for name in names:
+        a, b = getattr(fast.series, name), getattr(ref.series, name)
+        np.testing.assert_allclose(a, b, atol=1e-8 * max(np.abs(b).max(), 1e-300), err_msg=name)
+
+
 @needs_engine
 @pytest.mark.parametrize("grip,hold", [(RigidGrip(), False), (SpringDamperGrip(), False), (RigidGrip(), True)])
 def test_compiled_qp_equals_the_reference_one(grip, hold):
@@ -463,9 +470,7 @@ def test_compiled_qp_equals_the_reference_one(grip, hold):
     ref, fast = simulate_spatial_phase(phase), simulate_compiled(phase)
     assert fast.outcome == ref.outcome == Outcome.COMPLETED, (fast.reason, ref.reason)
     assert len(fast.series) == len(ref.series)
-    for name in ("phi", "phid", "tau", "reaction", "reaction_spring"):
-        a, b = getattr(fast.series, name), getattr(ref.series, name)
-        np.testing.assert_allclose(a, b, atol=1e-8 * max(np.abs(b).max(), 1e-300), err_msg=name)
+    _assert_engines_agree(ref, fast)
     F = ref.series.reaction
     bound = 0.99 * law.margin * 0.004 / (1.0 if isinstance(grip, RigidGrip) else 1.33)
     active = (np.abs(F[:, 0]) > bound) | (F[:, 1] < -bound)  # the tangential or the pull-out limit
@@ -599,9 +604,7 @@ def test_compiled_qp_equals_the_reference_one_in_space(grip, lim):
     ref, fast = simulate_spatial_phase(phase), simulate_compiled(phase)
     assert fast.outcome == ref.outcome == Outcome.COMPLETED, (fast.reason, ref.reason)
     assert len(fast.series) == len(ref.series)
-    for name in ("phi", "phid", "tau", "reaction", "reaction_spring"):
-        a, b = getattr(fast.series, name), getattr(ref.series, name)
-        np.testing.assert_allclose(a, b, atol=1e-8 * max(np.abs(b).max(), 1e-300), err_msg=name)
+    _assert_engines_agree(ref, fast)
 
 
 @pytest.mark.parametrize("engine", ["reference", pytest.param("fast", marks=needs_engine)])
@@ -646,6 +649,4 @@ def test_compiled_qp_equals_the_reference_one_with_a_joint_starting_inside_the_c
     ref, fast = simulate_spatial_phase(phase), simulate_compiled(phase)
     assert fast.outcome == ref.outcome == Outcome.COMPLETED, (fast.reason, ref.reason)
     assert ref.series.phi[:, j].max() <= lim[j, 1]
-    for name in ("phi", "phid", "tau"):
-        a, b = getattr(fast.series, name), getattr(ref.series, name)
-        np.testing.assert_allclose(a, b, atol=1e-8 * max(np.abs(b).max(), 1e-300), err_msg=name)
+    _assert_engines_agree(ref, fast, names=("phi", "phid", "tau"))

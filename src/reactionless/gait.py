@@ -195,16 +195,11 @@ class WalkResult:
         """Every gripper's peak force while it held (the force it transmits: the spring's with the spring grip,
         else the rigid-grip reaction; surface frame at its grip, newtons): tangential ``|F_t|``, normal
         ``|F_n|``, pull-out ``max(0, -F_n)``, moment ``|M|``; a gripper that never held has zeros."""
+        from .reaction import grip_peaks
+
         s = self.series
         F = s.reaction_spring if self.config.grip.model == "spring" else s.reaction_rigid
-        out = {}
-        for index, name in enumerate(("a", "b")):
-            on = F[s.support == index]
-            out[name] = {"tangential": float(np.max(np.abs(on[:, 0]), initial=0.0)),
-                         "normal": float(np.max(np.abs(on[:, 1]), initial=0.0)),
-                         "pull_out": max(0.0, float(np.max(-on[:, 1], initial=0.0))),  # never -0.0
-                         "moment": float(np.max(np.abs(on[:, 2]), initial=0.0))}
-        return out
+        return {name: grip_peaks(F[s.support == index]) for index, name in enumerate(("a", "b"))}
 
     def summary(self) -> dict[str, Any]:
         out = self.record()

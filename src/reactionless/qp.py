@@ -442,14 +442,9 @@ class GripQP(TipLaw):
     def damped_limits(self, joint_limits: np.ndarray | None) -> np.ndarray | None:
         """The positions (n, 2) the velocity damper aims at: each limit moved ``joint_clearance`` inwards (both
         engines take them from here); a range narrower than twice the clearance aims at its middle."""
-        if joint_limits is None:
-            return None
-        jl = np.array(joint_limits, dtype=float)
-        with np.errstate(invalid="ignore"):  # (-inf + inf) / 2: a joint without limits keeps them infinite
-            mid = 0.5 * (jl[:, 0] + jl[:, 1])
-            lo = np.minimum(jl[:, 0] + self.joint_clearance, np.where(np.isfinite(mid), mid, np.inf))
-            hi = np.maximum(jl[:, 1] - self.joint_clearance, np.where(np.isfinite(mid), mid, -np.inf))
-        return np.column_stack([lo, hi])
+        from .model.tree import limits_inside
+
+        return None if joint_limits is None else limits_inside(joint_limits, self.joint_clearance)
 
     @property
     def compiled(self) -> bool:

@@ -24,7 +24,29 @@ import numpy as np
 
 from .errors import ConfigError
 
-__all__ = ["RigidGrip", "SpringDamperGrip", "GripLimits", "make_grip"]
+__all__ = ["RigidGrip", "SpringDamperGrip", "GripLimits", "make_grip", "wrench_parts", "grip_peaks"]
+
+
+def wrench_parts(F_surface: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(|F_t|, F_n, |M|)`` of surface wrenches (..., 3) planar ``(t, n, m)`` or (..., 6) spatial
+    ``(t1, t2, n, m1, m2, mn)``, whose tangential force and moment are the norms of their components (the
+    limits are round; ``hypot``, nested for the moment: the compiled engine's check is the same libm
+    expression, bit for bit)."""
+    F = np.asarray(F_surface, dtype=float)
+    if F.shape[-1:] == (3,):
+        return np.abs(F[..., 0]), F[..., 1], np.abs(F[..., 2])
+    if F.shape[-1:] == (6,):
+        return np.hypot(F[..., 0], F[..., 1]), F[..., 2], np.hypot(np.hypot(F[..., 3], F[..., 4]), F[..., 5])
+    raise ConfigError(f"grip limits: a surface wrench has 3 (planar) or 6 (spatial) components, not shape {F.shape}")
+
+
+def grip_peaks(F_surface: np.ndarray) -> dict[str, float]:
+    """The peaks of surface wrenches (N, 3) or (N, 6) (:func:`wrench_parts`): tangential ``|F_t|``, normal
+    ``|F_n|``, pull-out ``max(0, -F_n)``, moment ``|M|``; zeros for no rows."""
+    ft, fn, mm = wrench_parts(F_surface)
+    return {"tangential": float(np.max(ft, initial=0.0)), "normal": float(np.max(np.abs(fn), initial=0.0)),
+            "pull_out": max(0.0, float(np.max(-fn, initial=0.0))),  # never -0.0
+            "moment": float(np.max(mm, initial=0.0))}
 
 
 @dataclass(frozen=True)
@@ -107,12 +129,10 @@ class GripLimits:
         """``(|F_t|, F_n, |M|)`` of a surface wrench: planar ``(t, n, m)``, or spatial ``(t1, t2, n, m1, m2, mn)``
         whose tangential force and moment are the norms of their components (the limits are round)."""
         F = np.asarray(F_surface, dtype=float)
-        if F.shape == (3,):
-            return abs(F[0]), float(F[1]), abs(F[2])
-        if F.shape == (6,):
-            # hypot, nested for the moment: the compiled engine's check is the same libm expression, bit for bit
-            return float(np.hypot(F[0], F[1])), float(F[2]), float(np.hypot(np.hypot(F[3], F[4]), F[5]))
-        raise ConfigError(f"grip limits: a surface wrench has 3 (planar) or 6 (spatial) components, not shape {F.shape}")
+        if F.ndim != 1:
+            raise ConfigError(f"grip limits: a surface wrench has 3 (planar) or 6 (spatial) components, not shape "
+                              f"{F.shape}")
+        return tuple(float(x) for x in wrench_parts(F))
 
     def loads(self, F_surface: np.ndarray) -> np.ndarray:
         """``(|F_t| / tangential, max(0, -F_n) / pull_out, |M| / moment)``: 1 is the limit.

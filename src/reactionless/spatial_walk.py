@@ -42,8 +42,9 @@ from .errors import ConfigError, TrajectoryError
 from .model import load_tree
 from .model import rooted as R
 from .model.terrain import FacetTerrain, TerrainParams3D, surface_frame
-from .model.tree import RobotTree
+from .model.tree import RobotTree, limits_inside
 from .plan.swing import plan_spatial_swing
+from .reaction import grip_peaks, wrench_parts
 from .records import Outcome, SpatialResult
 from .sim import simulate
 from .sim.phase import SpatialPhase
@@ -145,10 +146,10 @@ class SpatialWalkResult:
         out: dict[str, Any] = {}
         for kind, attr in (("spring", "reaction_spring"), ("rigid", "reaction")):
             F = [getattr(p.series, attr) for p in self.phases if len(p.series)]
-            F = np.concatenate(F) if F else np.zeros((0, 6))
-            out[f"peak_{kind}_tangential"] = float(np.max(np.hypot(F[:, 0], F[:, 1]), initial=0.0))
-            out[f"peak_{kind}_normal"] = float(np.max(np.abs(F[:, 2]), initial=0.0))
-            out[f"peak_{kind}_moment"] = float(np.max(np.linalg.norm(F[:, 3:], axis=1), initial=0.0))
+            ft, fn, mm = wrench_parts(np.concatenate(F) if F else np.zeros((0, 6)))
+            out[f"peak_{kind}_tangential"] = float(np.max(ft, initial=0.0))
+            out[f"peak_{kind}_normal"] = float(np.max(np.abs(fn), initial=0.0))
+            out[f"peak_{kind}_moment"] = float(np.max(mm, initial=0.0))
         margins = [p.info.get("min_grip_margin") for p in self.phases]
         margins = [m for m in margins if m is not None]
         out["min_grip_margin"] = min(margins) if margins else None
@@ -159,17 +160,10 @@ class SpatialWalkResult:
         else the rigid-grip reaction; surface frame, newtons): tangential, normal, pull-out ``max(0, -F_n)``,
         moment; a gripper that never held has zeros."""
         spring = self.config.grip.model == "spring"
-        out = {g: {"tangential": 0.0, "normal": 0.0, "pull_out": 0.0, "moment": 0.0} for g in self.tree.gripper_names}
+        held = {g: [np.zeros((0, 6))] for g in self.tree.gripper_names}
         for step, p in zip(self.steps, self.phases):
-            if not len(p.series):
-                continue
-            F = p.series.reaction_spring if spring else p.series.reaction
-            peak = out[step["support"]]
-            peak["tangential"] = max(peak["tangential"], float(np.max(np.hypot(F[:, 0], F[:, 1]))))
-            peak["normal"] = max(peak["normal"], float(np.max(np.abs(F[:, 2]))))
-            peak["pull_out"] = max(peak["pull_out"], float(np.max(-F[:, 2], initial=0.0)))
-            peak["moment"] = max(peak["moment"], float(np.max(np.linalg.norm(F[:, 3:], axis=1))))
-        return out
+            held[step["support"]].append(p.series.reaction_spring if spring else p.series.reaction)
+        return {g: grip_peaks(np.concatenate(F)) for g, F in held.items()}
 
     def write(self, out_dir: str | Path, *, figures: bool = True, animation: bool = True, log_every: int = 1) -> Path:
         """``summary.json`` and ``timeseries.parquet`` (every step, with its index and supporting gripper; every
@@ -287,14 +281,10 @@ def place_second_gripper(tree: RobotTree, support: str, tip: str, origin: pin.SE
     if lim is None:
         phi, ok = place((-np.inf, np.inf))
     else:
-        c = math.radians(PLACE_CLEARANCE_DEG)
-        with np.errstate(invalid="ignore"):  # a joint without limits keeps them infinite
-            mid = 0.5 * (lim[:, 0] + lim[:, 1])
-            inner = (np.minimum(lim[:, 0] + c, np.where(np.isfinite(mid), mid, np.inf)),
-                     np.maximum(lim[:, 1] - c, np.where(np.isfinite(mid), mid, -np.inf)))
+        inner = limits_inside(lim, math.radians(PLACE_CLEARANCE_DEG))
         ok = False
-        if np.all(inner[0] < inner[1]):  # least squares needs open ranges: a joint narrower than 2 clearances
-            phi, ok = place(inner)      # (or fixed) skips to the limits themselves
+        if np.all(inner[:, 0] < inner[:, 1]):  # least squares needs open ranges: a joint narrower than 2
+            phi, ok = place((inner[:, 0], inner[:, 1]))  # clearances (or fixed) skips to the limits themselves
         if not ok:
             phi, ok = place((lim[:, 0], lim[:, 1]))
     if not ok:

@@ -35,7 +35,18 @@ import numpy as np
 from ..checks import check_axis, check_inertia, check_number, check_rotation, check_vector
 from ..errors import RobotFileError
 
-__all__ = ["TreeBody", "TreeJoint", "TreeGripper", "RobotTree", "tree_from_planar", "rot_z"]
+__all__ = ["TreeBody", "TreeJoint", "TreeGripper", "RobotTree", "tree_from_planar", "rot_z", "limits_inside"]
+
+
+def limits_inside(limits: np.ndarray, clearance: float) -> np.ndarray:
+    """Joint limits (n, 2) moved ``clearance`` inwards: a range narrower than twice the clearance closes on
+    its middle (lo == hi), a joint without a limit on a side keeps it infinite."""
+    jl = np.array(limits, dtype=float)
+    with np.errstate(invalid="ignore"):  # (-inf + inf) / 2
+        mid = 0.5 * (jl[:, 0] + jl[:, 1])
+        lo = np.minimum(jl[:, 0] + clearance, np.where(np.isfinite(mid), mid, np.inf))
+        hi = np.maximum(jl[:, 1] - clearance, np.where(np.isfinite(mid), mid, -np.inf))
+    return np.column_stack([lo, hi])
 
 JOINT_KINDS = ("revolute", "prismatic")
 APPROACH_AXES = {"x": 0, "y": 1, "z": 2}
