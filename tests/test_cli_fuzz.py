@@ -389,6 +389,15 @@ def test_an_output_folder_that_cannot_be_made_is_named(argv):
                        f"{root / 'in' / 'afile'} is not a folder\n")
 
 
+@pytest.mark.parametrize("command", ["walk", "montecarlo"])
+def test_the_preview_of_a_spatial_walk_is_refused_in_one_line(command):
+    with workspace() as root:
+        check([command, "--robot", "spatial-dual-arm", "--preview"], root, valid_ok=False)
+        code, _, err = call([command, "--robot", "spatial-dual-arm", "--preview"])
+        assert code == 2 and err == ("reactionless: error: trajectory.preview: the swing preview is for planar "
+                                     "walks only; a spatial walk plans its steps without it\n")
+
+
 def test_montecarlo_default_output_folder_is_checked_too():
     """Without --out the study goes to out/montecarlo-AXIS; an ``out`` that is a file is named."""
     with workspace() as root:
@@ -628,12 +637,12 @@ FLAG_VALUES = ["0", "1", "2", "-1", "-0", "1.5", "1e3", "nan", "inf", "", "x", "
                "in/valid.toml"]
 FLAGS = {  # flag: takes a value
     "walk": {"--robot": 1, "--axis": 1, "--controller": 1, "--seed": 1, "--cycles": 1, "--config": 1, "--engine": 1,
-             "--out": 1, "--no-figures": 0, "--strict": 0, "--log-every": 1},
+             "--out": 1, "--no-figures": 0, "--strict": 0, "--log-every": 1, "--preview": 0},
     "experiment": {"--no-rns": 0, "--controller": 1, "--config": 1, "--robot": 1, "--axis": 1, "--engine": 1,
                    "--out": 1, "--no-figures": 0, "--strict": 0, "--log-every": 1},
     "montecarlo": {"--robot": 1, "--axis": 1, "--controller": 1, "--seed": 1, "--cycles": 1, "--config": 1,
                    "--engine": 1, "--runs": 1, "--workers": 1, "--scheduler": 1, "--scheduler-timeout": 1,
-                   "--out": 1, "--no-progress": 0},
+                   "--out": 1, "--no-progress": 0, "--preview": 0},
     "paper": {"--out": 1, "--runs": 1, "--cycles": 1, "--workers": 1, "--scheduler": 1, "--scheduler-timeout": 1,
               "--no-progress": 0, "--log-every": 1},
     "compare": {"--out": 1, "--runs": 1, "--cycles": 1, "--workers": 1, "--no-progress": 0},

@@ -31,7 +31,8 @@ SCENARIOS = {
 }
 STRINGS = {"controller": ("paper", "dls"), "model": ("rigid", "spring"), "engine": ("fast", "reference"),
            "sensing": ("motor", "link"), "solver": ("daqp", "proxqp")}
-REFUSED = {("spatial-experiment", "grip", "model"): "a spatial robot's gripper is held rigidly"}
+REFUSED = {("spatial-experiment", "grip", "model"): "a spatial robot's gripper is held rigidly",
+           ("spatial-walk", "trajectory", "preview"): "the swing preview is for planar walks only"}
 
 
 def _other(kind: str, section: str, name: str, default, hint):

@@ -308,3 +308,22 @@ def test_generate_terrain_argument_checks():
         terrain_from_seed(-1)
     with pytest.raises(ConfigError, match="seed"):
         terrain_from_seed(1.5)
+
+
+def test_a_limit_of_minus_zero_gives_the_same_terrain_as_zero():
+    """``max_inclination_deg = -0.0`` and ``max_height_step = -0.0`` pass the checks (they are >= 0); the terrain
+    is the one of 0.0, not numpy's ``high - low < 0`` (found by the CLI fuzz)."""
+    import numpy as np
+    from reactionless.model.terrain import TerrainParams3D, generate_terrain_3d
+    from reactionless.surface import TerrainParams, generate_terrain
+
+    a = generate_terrain(TerrainParams(max_inclination_deg=-0.0, max_height_step=-0.0), np.random.default_rng(1))
+    b = generate_terrain(TerrainParams(max_inclination_deg=0.0, max_height_step=0.0), np.random.default_rng(1))
+    np.testing.assert_array_equal(a.xs, b.xs)
+    np.testing.assert_array_equal(a.ys, b.ys)
+    assert np.all(a.ys == 0.0)
+    c = generate_terrain_3d(TerrainParams3D(max_inclination_deg=-0.0, max_height_step=-0.0), np.random.default_rng(1))
+    d = generate_terrain_3d(TerrainParams3D(max_inclination_deg=0.0, max_height_step=0.0), np.random.default_rng(1))
+    for name in ("centre", "slope_x", "slope_y"):
+        np.testing.assert_array_equal(getattr(c, name), getattr(d, name))
+    assert np.all(c.centre == 0.0) and np.all(c.slope_x == 0.0)

@@ -190,6 +190,8 @@ def _experiment(args: argparse.Namespace) -> int:
 
 def _walk_config(args: argparse.Namespace, *, spatial: bool = False):
     """The walk's configuration (planar, or spatial over 3-D terrain) from the file and the flags."""
+    import dataclasses
+
     from .control import axis_rows
 
     if spatial:
@@ -212,6 +214,8 @@ def _walk_config(args: argparse.Namespace, *, spatial: bool = False):
         if args.cycles < 1:
             raise ReactionlessError(f"--cycles: must be >= 1, got {args.cycles}")
         cfg = cfg.replace(cycles=args.cycles)
+    if args.preview:
+        cfg = cfg.replace(trajectory=dataclasses.replace(cfg.trajectory, preview=True))
     axis_rows(cfg.control.axis, 6 if spatial else 3)  # a bad axis: one line before anything runs
     return cfg
 
@@ -356,6 +360,8 @@ def _add_walk_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cycles", type=int, help="motion cycles, one step of each arm (default: 8)")
     p.add_argument("--config", metavar="FILE", help="TOML configuration overriding the defaults")
     p.add_argument("--engine", choices=ENGINES, help="compiled (fast, default) or Python reference loop")
+    p.add_argument("--preview", action="store_true", help="plan each step's hold by previewing its swing under "
+                   "the law (trajectory.preview; planar walks)")
 
 
 def _paper(args: argparse.Namespace) -> int:

@@ -210,6 +210,11 @@ class TrajectoryConfig:
     the tangent tolerances relaxed to each of ``relax_deg`` in turn (the
     paper's eps exist "to address cases in which a perfect elliptical
     trajectory cannot be generated").
+
+    ``preview`` (default False, the paper's rule): also preview each candidate
+    swing kinematically under the walk's law (:mod:`reactionless.plan.preview`)
+    and take the first hold whose preview keeps ``w >= preview_w_min`` and
+    reaches the target; the preview steps by ``preview_dt`` [s]. Planar walks.
     """
 
     eps0_deg: float = 2.0
@@ -217,8 +222,15 @@ class TrajectoryConfig:
     clearance: float = 0.002
     relax_deg: tuple[float, ...] = (5.0, 10.0, 20.0)
     target_search: float = 0.008
+    preview: bool = False
+    preview_w_min: float = 1e-3
+    preview_dt: float = 0.02
 
     def __post_init__(self) -> None:
+        if not isinstance(self.preview, bool):
+            raise ConfigError(f"trajectory.preview: expected true or false, got {self.preview!r}")
+        check_number(self.preview_w_min, "trajectory.preview_w_min", nonneg=True)
+        check_number(self.preview_dt, "trajectory.preview_dt", positive=True)
         for k, val in enumerate(self.relax_deg):
             check_number(val, f"trajectory.relax_deg[{k}]", positive=True)
         check_number(self.target_search, "trajectory.target_search", nonneg=True)

@@ -350,6 +350,21 @@ def grip_reaction(
     return pin.rnea(chain.model, data, q, v, a)[:NX].copy()
 
 
+def moving_com(chain: ChainModel, data: pin.Data, q: np.ndarray) -> np.ndarray:
+    """Centre of mass (x, y) of every body but the supporting gripper (the root body), world frame.
+
+    While the supporting gripper is still, the linear rows of ``H_sm phid`` are
+    this point's velocity times the bodies' mass: a reactionless axis holds it.
+    """
+    pin.forwardKinematics(chain.model, data, q)
+    mass, first = 0.0, np.zeros(3)
+    for j in range(NX + 1, chain.model.njoints):
+        inertia = chain.model.inertias[j]
+        mass += inertia.mass
+        first += inertia.mass * data.oMi[j].act(inertia.lever)
+    return first[:2] / mass
+
+
 def centroidal_momentum(chain: ChainModel, data: pin.Data, q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Planar momentum (px, py, L_z about the centre of mass), world frame, shape (3,)."""
     h = pin.computeCentroidalMomentum(chain.model, data, q, v)

@@ -68,6 +68,7 @@ from .sim.planar import PlanarModels, simulate_planar
 from .simulation import Reach
 from .surface import PolylineSurface, TerrainParams, generate_terrain
 from .trajectory import plan_swing
+from .plan.preview import preview_swing
 
 __all__ = ["WalkConfig", "StepRecord", "WalkResult", "walk", "place_robot", "plan_step", "terrain_rng", "load_walk_config"]
 
@@ -325,12 +326,15 @@ def walk(config: WalkConfig | None = None, *, seed: int = 0, run: int | None = N
         chain = chains["a"]
         data = chain.create_data()
         q = place_robot(robot, terrain, start_x=cfg.start_x, phi0=phi0)
+        # the centre of mass's height the holds steer back to (trajectory.preview): the start's
+        height = com_height(chain, data, q, float(dyn.tip_pose(chain, data, q)[1]))
         v = np.zeros(chain.nv)
         t = 0.0
         steps: list[StepRecord] = []
         parts: list[TimeSeries] = []
         outcome, reason = Outcome.COMPLETED, ""
         ang_tol = math.radians(cfg.ang_tol_deg)
+        check = _preview_check(cfg, rt, terrain, chains) if cfg.trajectory.preview else None
         for k in range(2 * cfg.cycles):
             # The planner (SLSQP from several starts) is not continuous at rounding
             # level: inputs that differ by 1e-15 can pick another local optimum. So
@@ -339,7 +343,8 @@ def walk(config: WalkConfig | None = None, *, seed: int = 0, run: int | None = N
             # the two engines (equal to ~1e-12) plan the same swings.
             start = np.round(dyn.tip_pose(chain, data, q), 9)
             try:
-                traj, target = plan_step(cfg, terrain, start, t)
+                traj, target = plan_step(cfg, terrain, start, t,
+                                         check=check(chain, q, k == 2 * cfg.cycles - 1, height) if check else None)
             except TrajectoryError as exc:
                 target = np.array([start[0] + cfg.stride, float(terrain.height(start[0] + cfg.stride)), start[2]])
                 outcome, reason = Outcome.TARGET_NOT_REACHED, f"step {k}: no swing trajectory: {exc}"
@@ -384,26 +389,92 @@ def _target_offsets(search: float, step: float = 0.002) -> list[float]:
     return out
 
 
-def plan_step(cfg: WalkConfig, terrain: PolylineSurface, start: np.ndarray, t: float):
-    """Target and swing of one step: the nominal target, or the nearest one an ellipse reaches.
+def _preview_check(cfg: WalkConfig, rt, terrain: PolylineSurface, chains):
+    """``check(chain, q, t)``: the preview of each candidate swing from ``q`` (``trajectory.preview``).
 
-    Our rule: when no ellipse reaches the nominal target within the tangent
-    tolerances (a step next to it can block the arrival along its normal),
-    the gripper aims at the nearest grippable point up to
-    ``trajectory.target_search`` before or after it; failing that, the same
-    with the tolerances relaxed to each of ``trajectory.relax_deg``.
+    A candidate passes when its own preview passes (:func:`~reactionless.plan.preview.preview_swing`)
+    and, from the configuration its preview ends in, the next step (the other
+    gripper swinging) has a candidate hold whose preview passes: a one-step
+    look-ahead, since the held axis fixes the centre of mass for the next
+    swing where this one leaves it. Like the start pose, the configuration is
+    rounded to 1 nrad, so that a hold's choice is a function of the state well
+    beyond the engines' agreement (1e-12).
+    """
+    tcfg, settings = cfg.trajectory, rt.settings
+    data = {root: chain.create_data() for root, chain in chains.items()}
+
+    def preview(chain, q0, traj):
+        tangent = float(terrain.slope_angle(q0[0]))
+        return preview_swing(chain, rt.controller, q0, traj, axis=cfg.control.axis, tangent_angle=tangent,
+                             swing_time=cfg.step_time, settle_time=cfg.settle_time, w_min=tcfg.preview_w_min,
+                             max_rate=settings.max_joint_rate, pos_tol=cfg.pos_tol,
+                             ang_tol=math.radians(cfg.ang_tol_deg), dt=tcfg.preview_dt)
+
+    def next_feasible(chain, q_end, t_next) -> bool:
+        nxt = chains[chain.idle]
+        q1 = np.round(dyn.reroot_configuration(chain, data[chain.root], q_end), 9)
+        start = np.round(dyn.tip_pose(nxt, data[nxt.root], q1), 9)
+        return any(preview(nxt, q1, traj).passed for traj, _ in _candidate_swings(cfg, terrain, start, t_next, []))
+
+    def check(chain, q, last: bool, height=None):
+        q0 = np.round(q, 9)
+
+        def run(traj, target):
+            seen = preview(chain, q0, traj)
+            if seen.passed and not last:
+                t_next = traj.t0 + seen.duration + settings.dt
+                seen = dataclasses.replace(seen, passed=next_feasible(chain, seen.q_end, t_next))
+            return seen
+        run.rank = None if height is None else _height_rank(cfg, terrain, chain, data[chain.root], q0, height)
+        return run
+    return check
+
+
+def com_height(chain, data, q: np.ndarray, tip_y: float) -> float:
+    """Height of the moving bodies' centre of mass above the mean height of the two grips [m]."""
+    return float(dyn.moving_com(chain, data, q)[1] - 0.5 * (q[1] + tip_y))
+
+
+def _height_rank(cfg: WalkConfig, terrain: PolylineSurface, chain, data, q: np.ndarray, height: float):
+    """``rank(target)``: how far from ``height`` a hold leaves the centre of mass after the next swing [m].
+
+    Held along the support's normal, the centre of mass travels along the
+    support's tangent: over a swing it rises by about ``stride / 2 * tan(a)``,
+    ``a`` the support's inclination, while the robot advances half a stride.
+    After this swing (support ``a_S``) and the next one (support: the hold,
+    ``a_T``), its height above the grips' mean is about
+    ``h_now + stride / 2 * (tan a_S + tan a_T) - (y_T - y_P) / 2``, ``y_P``
+    the swinging tip's height now (the next step's terrain change unknown: 0).
+    """
+    x_tip = dyn.tip_pose(chain, data, q)
+    h_now = com_height(chain, data, q, float(x_tip[1]))
+    rise_now = 0.5 * cfg.stride * math.tan(float(terrain.slope_angle(q[0])))
+
+    def rank(target) -> float:
+        rise_next = 0.5 * cfg.stride * math.tan(float(terrain.slope_angle(target[0])))
+        return abs(h_now + rise_now + rise_next - 0.5 * (target[1] - x_tip[1]) - height)
+    return rank
+
+
+def _candidate_swings(cfg: WalkConfig, terrain: PolylineSurface, start: np.ndarray, t: float, errors: list):
+    """Every candidate ``(swing, target)`` of one step, in the planner's order (:func:`plan_step`).
+
+    The nominal target first, then the others within ``trajectory.target_search``, nearest
+    first; then, for the targets no ellipse reached, the same with the tolerances relaxed.
+    The ellipse solver's errors are appended to ``errors``.
     """
     tcfg = cfg.trajectory
-    first_error = None
     ladder = [(tcfg.eps0_deg, tcfg.epsd_deg)] + [(max(e, tcfg.eps0_deg), max(e, tcfg.epsd_deg))
                                                    for e in tcfg.relax_deg]
+    planned = set()
     for eps0_deg, epsd_deg in ladder:
         tried = set()
         for offset in _target_offsets(tcfg.target_search):
             x_t = grip_x(terrain, start[0] + cfg.stride + offset)
-            if round(x_t, 9) in tried:
+            key = round(x_t, 9)
+            if key in tried or key in planned:
                 continue
-            tried.add(round(x_t, 9))
+            tried.add(key)
             target = np.array([x_t, float(terrain.height(x_t)), 0.0])
             target[2] = _wrap_near(float(terrain.normal_angle(x_t)) - math.pi, start[2])
             try:
@@ -412,12 +483,49 @@ def plan_step(cfg: WalkConfig, terrain: PolylineSurface, start: np.ndarray, t: f
                     duration=cfg.step_time, surface=terrain, t0=t, eps0=math.radians(eps0_deg),
                     epsd=math.radians(epsd_deg), clearance=tcfg.clearance,
                 )
-                return traj, target
             except TrajectoryError as exc:
-                first_error = first_error or exc
+                errors.append(exc)
+                continue
+            planned.add(key)
+            yield traj, target
+
+
+def plan_step(cfg: WalkConfig, terrain: PolylineSurface, start: np.ndarray, t: float, *, check=None):
+    """Target and swing of one step: the nominal target, or the nearest one an ellipse reaches.
+
+    Our rule: when no ellipse reaches the nominal target within the tangent
+    tolerances (a step next to it can block the arrival along its normal),
+    the gripper aims at the nearest grippable point up to
+    ``trajectory.target_search`` before or after it; failing that, the same
+    with the tolerances relaxed to each of ``trajectory.relax_deg``.
+
+    With ``check`` (``check(traj, target) -> SwingPreview``, the walk's
+    :mod:`~reactionless.plan.preview` when ``trajectory.preview`` is on), a
+    candidate is taken only if its preview passes; when none does, the one
+    whose preview kept ``w`` highest (the walk then tells whether it holds).
+    A ``check.rank(target)`` (lower first) orders the candidates before they are
+    checked; every candidate's ellipse is then planned first.
+    """
+    tcfg = cfg.trajectory
+    errors: list = []
+    best = None  # (score, traj, target) of the best candidate that did not pass
+    candidates = _candidate_swings(cfg, terrain, start, t, errors)
+    if check is not None and getattr(check, "rank", None) is not None:
+        candidates = sorted(candidates, key=lambda c: check.rank(c[1]))  # stable: the planner's order on ties
+    for traj, target in candidates:
+        if check is None:
+            return traj, target
+        seen = check(traj, target)
+        if seen.passed:
+            return traj, target
+        score = (seen.w_min >= tcfg.preview_w_min, seen.w_min)  # passed itself, failed the look-ahead: first
+        if best is None or score > best[0]:
+            best = (score, traj, target)
+    if best is not None:
+        return best[1], best[2]
     raise TrajectoryError(
-        f"{first_error} (also at every target within {1000 * tcfg.target_search:g} mm, with tolerances up to "
-        f"{max([tcfg.eps0_deg, *tcfg.relax_deg]):g} deg)")
+        f"{errors[0] if errors else 'no candidate'} (also at every target within {1000 * tcfg.target_search:g} mm, "
+        f"with tolerances up to {max([tcfg.eps0_deg, *tcfg.relax_deg]):g} deg)")
 
 
 def _step_record(k, chain, outcome, reason, t0, t1, start, target, x_end, series) -> StepRecord:

@@ -75,6 +75,9 @@ class SpatialWalkConfig(Scenario):
 
     def __post_init__(self) -> None:
         check_walk_timing(self)
+        if self.trajectory.preview:
+            raise ConfigError("trajectory.preview: the swing preview is for planar walks only; "
+                              "a spatial walk plans its steps without it")
         rows = 6 if self.task == "pose" else 3
         if self.task not in ("pose", "position"):
             raise ConfigError(f"task: expected 'pose' or 'position', got {self.task!r}")

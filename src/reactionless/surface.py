@@ -361,9 +361,11 @@ def generate_terrain(params: TerrainParams, rng: np.random.Generator) -> Polylin
     if not isinstance(rng, np.random.Generator):
         raise ConfigError(f"rng: expected numpy.random.Generator, got {type(rng).__name__}")
     n = params.n_lines
-    max_inc = math.radians(params.max_inclination_deg)
+    # abs(): a limit given as -0.0 passes the checks (it is >= 0) but numpy's uniform(0.0, -0.0) refuses it
+    max_inc = abs(math.radians(params.max_inclination_deg))
+    max_step = abs(params.max_height_step)
     inclinations = rng.uniform(-max_inc, max_inc, size=n)
-    steps = rng.uniform(-params.max_height_step, params.max_height_step, size=n - 1)
+    steps = rng.uniform(-max_step, max_step, size=n - 1)
     centres = params.start_height + np.concatenate([[0.0], np.cumsum(steps)])
     period = params.line_length + params.connector_length
     x0 = params.x_start + period * np.arange(n)

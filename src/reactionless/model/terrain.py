@@ -199,9 +199,10 @@ def generate_terrain_3d(params: TerrainParams3D, rng: np.random.Generator) -> Fa
         raise ConfigError(f"rng: expected numpy.random.Generator, got {type(rng).__name__}")
     nx, ny = params.count(params.length), params.count(params.width)
     period = params.facet + params.gap
-    a = math.radians(params.max_inclination_deg)
+    # abs(): a limit given as -0.0 passes the checks (it is >= 0) but numpy's uniform(0.0, -0.0) refuses it
+    a = abs(math.radians(params.max_inclination_deg))
     incl_x = rng.uniform(-a, a, size=(ny, nx))
-    s = params.max_height_step
+    s = abs(params.max_height_step)
     first_steps = rng.uniform(-s, s, size=nx - 1)
     b = math.radians(params.cross_inclination_deg)
     incl_y = rng.uniform(-b, b, size=(ny, nx)) if b > 0.0 else np.zeros((ny, nx))
