@@ -326,15 +326,17 @@ def walk(config: WalkConfig | None = None, *, seed: int = 0, run: int | None = N
         chain = chains["a"]
         data = chain.create_data()
         q = place_robot(robot, terrain, start_x=cfg.start_x, phi0=phi0)
-        # the centre of mass's height the holds steer back to (trajectory.preview): the start's
-        height = com_height(chain, data, q, float(dyn.tip_pose(chain, data, q)[1]))
         v = np.zeros(chain.nv)
         t = 0.0
         steps: list[StepRecord] = []
         parts: list[TimeSeries] = []
         outcome, reason = Outcome.COMPLETED, ""
         ang_tol = math.radians(cfg.ang_tol_deg)
-        check = _preview_check(cfg, rt, terrain, chains) if cfg.trajectory.preview else None
+        # the holds steer the centre of mass back to its height at the start (trajectory.preview)
+        check = None
+        if cfg.trajectory.preview:
+            height = com_height(chain, data, q, float(dyn.tip_pose(chain, data, q)[1]))
+            check = _preview_check(cfg, rt, terrain, chains, height)
         for k in range(2 * cfg.cycles):
             # The planner (SLSQP from several starts) is not continuous at rounding
             # level: inputs that differ by 1e-15 can pick another local optimum. So
@@ -344,7 +346,7 @@ def walk(config: WalkConfig | None = None, *, seed: int = 0, run: int | None = N
             start = np.round(dyn.tip_pose(chain, data, q), 9)
             try:
                 traj, target = plan_step(cfg, terrain, start, t,
-                                         check=check(chain, q, k == 2 * cfg.cycles - 1, height) if check else None)
+                                         check=check(chain, q, k == 2 * cfg.cycles - 1) if check else None)
             except TrajectoryError as exc:
                 target = np.array([start[0] + cfg.stride, float(terrain.height(start[0] + cfg.stride)), start[2]])
                 outcome, reason = Outcome.TARGET_NOT_REACHED, f"step {k}: no swing trajectory: {exc}"
@@ -389,8 +391,8 @@ def _target_offsets(search: float, step: float = 0.002) -> list[float]:
     return out
 
 
-def _preview_check(cfg: WalkConfig, rt, terrain: PolylineSurface, chains):
-    """``check(chain, q, t)``: the preview of each candidate swing from ``q`` (``trajectory.preview``).
+def _preview_check(cfg: WalkConfig, rt, terrain: PolylineSurface, chains, height: float | None = None):
+    """``check(chain, q, last)``: the preview of each candidate swing from ``q`` (``trajectory.preview``).
 
     A candidate passes when its own preview passes (:func:`~reactionless.plan.preview.preview_swing`)
     and, from the configuration its preview ends in, the next step (the other
@@ -398,7 +400,8 @@ def _preview_check(cfg: WalkConfig, rt, terrain: PolylineSurface, chains):
     look-ahead, since the held axis fixes the centre of mass for the next
     swing where this one leaves it. Like the start pose, the configuration is
     rounded to 1 nrad, so that a hold's choice is a function of the state well
-    beyond the engines' agreement (1e-12).
+    beyond the engines' agreement (1e-12). With ``height`` the candidates are
+    ranked by :func:`_height_rank` against it; ``last``: the walk's last step (no look-ahead).
     """
     tcfg, settings = cfg.trajectory, rt.settings
     data = {root: chain.create_data() for root, chain in chains.items()}
@@ -416,7 +419,7 @@ def _preview_check(cfg: WalkConfig, rt, terrain: PolylineSurface, chains):
         start = np.round(dyn.tip_pose(nxt, data[nxt.root], q1), 9)
         return any(preview(nxt, q1, traj).passed for traj, _ in _candidate_swings(cfg, terrain, start, t_next, []))
 
-    def check(chain, q, last: bool, height=None):
+    def check(chain, q, last: bool):
         q0 = np.round(q, 9)
 
         def run(traj, target):
