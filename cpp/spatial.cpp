@@ -339,6 +339,11 @@ struct SpatialSpec {
   double qp_mu = 1e-3, qp_horizon = 0.2, qp_rate_fraction = 0.5, qp_eps_abs = 1e-10, qp_eps_primal_inf = 1e-12;
   Mat qp_C = Mat::Zero(0, 0), qp_limits = Mat::Zero(0, 2);
   Vec qp_lo = Vec::Zero(0), qp_hi = Vec::Zero(0);
+  // gravity (reactionless.model.rooted.gravity_twin): `weight` is `model` with the supporting gripper's real
+  // inertia; its generalised gravity under `gravity` (world, m/s^2) joins the bias, the plants' ABA and, off the
+  // reactionless axes' bias, the servo's and qp's (control.swing_bias). Zero: none (the paper's).
+  ModelSpec weight;
+  Vec gravity = Vec::Zero(3);
 };
 
 // One function of a generated library (CasADi's calling convention: pointers to the inputs and outputs,
@@ -478,6 +483,16 @@ class SpatialEngine {
         if (g->size() != nx) throw std::invalid_argument("spatial spec: kp, kc, anchor, xd_s0 need nx entries");
     }
     fdata = pin::Data(fixed);
+    if (sp.gravity.size() != 3) throw std::invalid_argument("spatial spec: gravity needs 3 entries");
+    weighs = !sp.gravity.isZero(0.0);
+    if (weighs) {
+      std::vector<pin::FrameIndex> none;
+      weight = build_model(sp.weight, none);
+      if (weight.nv != nv) throw std::invalid_argument("spatial spec: the weight model's nv is not nx + n");
+      weight.gravity.linear(Vec3(sp.gravity));
+    }
+    wdata = pin::Data(weight);
+    g_pin = Vec::Zero(nv), g_q = Vec::Zero(nv), weight_s = Vec::Zero(nx);
     if (sp.flexible) {
       for (const Vec *g : {&sp.fk, &sp.fd, &sp.fB, &sp.theta0, &sp.thetad0})
         if (g->size() != n) throw std::invalid_argument("spatial spec: fk, fd, fB, theta0, thetad0 need n entries");
@@ -556,6 +571,11 @@ class SpatialEngine {
       pin::computeFrameJacobian(model, data, qp, frames[1], pin::LOCAL_WORLD_ALIGNED, J6);
       tip_R = data.oMf[frames[1]].rotation();
       tip_p = data.oMf[frames[1]].translation();
+    }
+    if (weighs) {  // the weight joins the bias (Pinocchio's order): c_s, c_m and the servo's torque see it
+      pin::computeGeneralizedGravity(weight, wdata, qp);
+      data.nle += wdata.g;
+      weight_s = wdata.g.head(nx);
     }
     const Mat &M = data.M;
     for (int j = 0; j < n; ++j) {
@@ -656,6 +676,12 @@ class SpatialEngine {
     joints_to_pin(phi, qf);
     joints_to_pin(phid, vf);
     joints_to_pin(tq, tf);
+    if (weighs) {  // the welded tree weighs as the rooted one with its root held at x_s
+      g_q.head(nx) = sp.x_s;
+      g_q.tail(n) = qf;
+      pin::computeGeneralizedGravity(weight, wdata, g_q);
+      tf -= wdata.g.tail(n);
+    }
     if (gen) {
       gen->aba_fixed.call({qf.data(), vf.data(), tf.data()}, {fdata.ddq.data()});
     } else {
@@ -676,6 +702,10 @@ class SpatialEngine {
     to_pin(v, vp);
     tp.head(nx) = F_sa;
     joints_to_pin(tq, tp.tail(n));
+    if (weighs) {
+      pin::computeGeneralizedGravity(weight, wdata, qp);
+      tp -= wdata.g;
+    }
     if (gen) {
       gen->aba.call({qp.data(), vp.data(), tp.data()}, {data_plant.ddq.data()});
     } else {
@@ -975,6 +1005,7 @@ class SpatialEngine {
     if (qp_neq) {  // S (H_sm a + c_s) + km Hhat phid = 0
       qAeq = Hhat;
       qbeq.noalias() = sp.S * c_s;
+      if (weighs) qbeq.noalias() -= sp.S * weight_s;  // beyond the weight (control.swing_bias)
       tmp_s.noalias() = Hhat * phid;
       qbeq += sp.km * tmp_s;
       qbeq = -qbeq;
@@ -1037,6 +1068,7 @@ class SpatialEngine {
     if (sp.reactionless && sp.project && ns) {  // phidd = R phidd_c - Hpinv (S c_s + km Hhat phid)
       tmp_s.noalias() = Hhat * phidd_c;
       tmp_s.noalias() += sp.S * c_s;
+      if (weighs) tmp_s.noalias() -= sp.S * weight_s;  // the reaction beyond the weight (control.swing_bias)
       tmp_s2.noalias() = Hhat * phid;
       tmp_s += sp.km * tmp_s2;
       phidd_c.noalias() -= Hpinv * tmp_s;
@@ -1346,8 +1378,10 @@ class SpatialEngine {
   }
 
   SpatialSpec sp;
-  pin::Model model, fixed;
-  pin::Data data, data_plant, fdata, data_eval;  // data_eval: w-gradient's dynamics at perturbed joints
+  pin::Model model, fixed, weight;
+  pin::Data data, data_plant, fdata, data_eval, wdata;
+  bool weighs = false;  // gravity: the weight model's generalised gravity g (Pinocchio's order), weight_s its root rows
+  Vec g_pin, g_q, weight_s;  // data_eval: w-gradient's dynamics at perturbed joints
   std::vector<pin::FrameIndex> frames, fixed_frames;
   int n = 0, nx = 6, nv = 6, nr = 6, ns = 0;  // joints, root, both; task rows; reactionless rows
   std::vector<int> inv;                       // canonical joint j is Pinocchio's joint coordinate nx + inv[j]
@@ -1498,6 +1532,8 @@ void bind_spatial(nb::module_ &m) {
       .def_rw("thetad0", &SpatialSpec::thetad0)
       .def_rw("substeps", &SpatialSpec::substeps)
       .def_rw("generated", &SpatialSpec::generated)
+      .def_rw("weight", &SpatialSpec::weight)
+      .def_rw("gravity", &SpatialSpec::gravity)
       .def_rw("gen_R", &SpatialSpec::gen_R)
       .def_rw("gen_p", &SpatialSpec::gen_p)
       .def_rw("qp_hold", &SpatialSpec::qp_hold)

@@ -75,7 +75,7 @@ RUNNERS = [("reactionless.gait", "walk"), ("reactionless.spatial_walk", "spatial
            ("reactionless.experiment", "run_experiment"),
            ("reactionless.spatial_experiment", "run_spatial_experiment"), ("reactionless.study", "run_study"),
            ("reactionless.paper", "run_paper"), ("reactionless.compare", "run_compare"),
-           ("reactionless.bench", "run_bench")]
+           ("reactionless.bench", "run_bench"), ("reactionless.support", "hold_posture")]
 REAL = {(m, n): getattr(importlib.import_module(m), n) for m, n in RUNNERS}
 
 
@@ -648,6 +648,7 @@ FLAGS = {  # flag: takes a value
     "compare": {"--out": 1, "--runs": 1, "--cycles": 1, "--workers": 1, "--no-progress": 0},
     "bench": {"--json": 1, "--repeats": 1, "--runs": 1, "--no-studies": 0, "--workers": 1, "--robot": 1},
     "robot": {"--list": 0},
+    "stand": {"--robot": 1, "--grippers": 1, "--gravity": 1, "--contact": 1, "--json": 1},
 }
 
 

@@ -46,6 +46,8 @@ def _other(kind: str, section: str, name: str, default, hint):
         return not default
     if name == "substeps":  # an integer or none
         return 3
+    if name == "gravity":  # a vector (names resolve to vectors: tests/test_gravity.py)
+        return (0.0, -1e-4, 0.0)
     if isinstance(default, tuple):
         return tuple(0.5 * x for x in default) if name == "gains" else (7.0,)
     if default is None or default == 0:

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import functools
 import math
+import re
 
 import numpy as np
 import pytest
@@ -278,8 +279,9 @@ def scenario(name: str, root: str):
 
 
 @functools.lru_cache(maxsize=None)
-def logged_phase(name: str, root: str, engine: str, grip_kind: str, anchor_offset=None):
-    """``PHASE`` s of the swing on ``engine`` with the paper's law (K = 12), the default servo and the given grip."""
+def logged_phase(name: str, root: str, engine: str, grip_kind: str, anchor_offset=None, gravity=(0.0, 0.0, 0.0)):
+    """``PHASE`` s of the swing on ``engine`` with the paper's law (K = 12), the default servo and the given grip
+    (and ``gravity``, world frame)."""
     robot, chain, q0, traj, axis, tangent = scenario(name, root)
     law = TaskPriorityRNS(K=[12.0] * 3)
     if grip_kind == "rigid":
@@ -290,7 +292,8 @@ def logged_phase(name: str, root: str, engine: str, grip_kind: str, anchor_offse
         grip = SpringDamperGrip(kp=[3000.0, 1500.0, 4.0e6], kc=[3000.0, 700.0, 2.0e6])
     anchor = None if anchor_offset is None else q0[:NX] + np.asarray(anchor_offset)
     kw = dict(q0=q0, v0=np.zeros(chain.nv), trajectory=traj, controller=law, servo=ComputedTorqueServo(), grip=grip,
-              axis=axis, tangent_angle=tangent, duration=PHASE, settings=SimSettings(dt=DT), anchor=anchor)
+              axis=axis, tangent_angle=tangent, duration=PHASE, settings=SimSettings(dt=DT, gravity=gravity),
+              anchor=anchor)
     if engine == "planar":
         res = simulate_phase(chain, **kw)
     else:
@@ -407,3 +410,45 @@ def test_rigid_grip_phase_replays_in_mujoco(name, root, engine):
     Q, V = s.q[:, NX:], s.v[:, NX:]
     ratios = step_errors(Q, V, *replay(m, Q, V, s.tau), {"joints": np.s_[:]})
     assert max(ratios.values()) <= 1.0, ratios
+
+
+# The lab's gravity in the plane of motion, along the floor (-x): a planar robot on a vertical wall. Along the
+# reactionless axis (the floor's normal here) the weight could not be nulled: the law would have to let the robot
+# fall (docs/gravity.md).
+LAB_IN_PLANE = (-9.81, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("engine", ["reference", pytest.param("fast", marks=needs_engine)])
+@pytest.mark.parametrize("grip_kind", ["rigid", "paper"])
+@pytest.mark.parametrize("root", ROOTS)
+def test_phases_under_gravity_replay_in_mujoco(root, grip_kind, engine):
+    """The lab's gravity (9.81 m/s^2 in the plane, along the wall) on the general core's two loops, against
+    MuJoCo's own gravity.
+
+    The package weighs the real masses only (the virtual gripping inertia has none:
+    ``rooted.gravity_twin``); the MJCF gives the gripping body MuJoCo's ``gravcomp = 1 - m / m_grip``, so that its
+    1000 kg weigh its real mass. Each logged RK4 step lands on MuJoCo's to the tolerance of the zero-gravity
+    replays. Teeth: the same replay in zero gravity, or with the whole virtual mass weighing, misses by more
+    than 100 times the tolerance. The weight shows in the log: the grip carries it.
+    """
+    robot, grip, anchor, res = logged_phase("planar-6dof", root, engine, grip_kind, None, LAB_IN_PLANE)
+    s = res.series
+    if grip_kind == "rigid":
+        kw, Q, V, groups = dict(fixed_pose=anchor), s.q[:, NX:], s.v[:, NX:], {"joints": np.s_[:]}
+    else:
+        kw, Q, V, groups = dict(kp=grip.kp, kc=grip.kc, anchor=anchor), s.q, s.v, SPRING_GROUPS
+    m = mj_model(robot, root, gravity=LAB_IN_PLANE, **kw)
+    ratios = step_errors(Q, V, *replay(m, Q, V, s.tau), groups)
+    assert max(ratios.values()) <= 1.0, ratios
+    wrong = [mj_model(robot, root, **kw)]  # no gravity
+    if grip_kind != "rigid":  # the virtual 1000 kg weighing in full
+        xml = mjcf(robot, root, gravity=LAB_IN_PLANE, **kw)
+        assert xml.count(' gravcomp="') == 1
+        wrong.append(mujoco.MjModel.from_xml_string(re.sub(r' gravcomp="[^"]*"', ' gravcomp="0"', xml)))
+    for w in wrong:
+        assert max(step_errors(Q, V, *replay(w, Q, V, s.tau), groups).values()) > 100.0
+    # the grip carries the robot's weight (the rigid reaction at rest, at the first sample: 4.2 kg x 9.81)
+    weight = sum(b.mass for b in robot.chain(root)) * 9.81
+    assert weight == pytest.approx(robot.total_mass * 9.81)
+    if grip_kind == "rigid":
+        np.testing.assert_allclose(np.linalg.norm(s.reaction_rigid[0][:2]), weight, rtol=1e-2)  # (t, n) of the grip

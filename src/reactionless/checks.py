@@ -35,6 +35,8 @@ __all__ = [
     "check_axis",
     "check_whole",
     "check_seed",
+    "check_gravity",
+    "GRAVITY",
     "read_toml_file",
     "wrap_angle",
 ]
@@ -139,6 +141,39 @@ def check_whole(value: Any, where: str, *, minimum: int = 0, error: type[Excepti
 def check_seed(value: Any, where: str = "seed", *, error: type[Exception] = ConfigError) -> int:
     """A random seed: a whole number >= 0 (numpy's ``SeedSequence`` takes no negative one)."""
     return check_whole(value, where, minimum=0, error=error)
+
+
+#: Named gravity vectors [m/s^2], world frame, z up (a planar robot's plane is x-y: these act across it, carried
+#: by the plane, as on the paper's air table; give [0, -9.81, 0] for a planar robot in a vertical plane).
+#: ``asteroid``: 1e-4 m/s^2, the order of a small asteroid's surface gravity (issue 10's example; inferred: the
+#: paper has no gravity).
+GRAVITY: dict[str, tuple[float, float, float]] = {
+    "zero": (0.0, 0.0, 0.0),
+    "asteroid": (0.0, 0.0, -1.0e-4),
+    "lab": (0.0, 0.0, -9.81),
+}
+
+
+def check_gravity(value: Any, where: str = "gravity", *, error: type[Exception] = ConfigError) -> tuple[float, ...]:
+    """A gravity vector (gx, gy, gz) [m/s^2] from a name of :data:`GRAVITY`, three finite numbers, or a string
+    of three numbers separated by commas or spaces."""
+    if isinstance(value, str):
+        text = value.strip()
+        if text in GRAVITY:
+            return GRAVITY[text]
+        parts: list = [p for p in text.replace(",", " ").split() if p]
+    elif isinstance(value, (list, tuple, np.ndarray)):
+        parts = list(np.ravel(np.asarray(value, dtype=object)))
+    else:
+        parts = []
+    try:
+        g = tuple(float(p) for p in parts if not isinstance(p, bool))
+    except (TypeError, ValueError):
+        g = ()
+    if len(g) != 3 or len(parts) != 3 or not all(math.isfinite(x) for x in g):
+        raise error(f"{where}: expected one of {', '.join(GRAVITY)} or three finite numbers gx, gy, gz "
+                    f"[m/s^2], got {value!r}")
+    return tuple(x + 0.0 for x in g)  # -0.0 -> 0.0
 
 
 def read_toml_file(path: str | Path, *, what: str = "configuration file",

@@ -30,7 +30,7 @@ import time
 import warnings
 from pathlib import Path
 
-from .checks import check_seed, check_whole
+from .checks import check_gravity, check_seed, check_whole
 from .engines import ENGINES
 from .errors import ReactionlessError
 from .laws import NAMES as LAW_NAMES
@@ -457,6 +457,42 @@ def _robot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _stand(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from . import support
+    from .model import load_tree
+
+    tree = load_tree(args.robot)
+    gravity = check_gravity(args.gravity, "--gravity")
+    grippers = None if args.grippers is None else [g.strip() for g in args.grippers.split(",") if g.strip()]
+    stance = support.hold_posture(tree, grippers=grippers, gravity=gravity, contact=args.contact)
+    rec = stance.record()
+    if args.json:
+        Path(args.json).write_text(json.dumps({"robot": tree.name, **rec}, indent=2) + "\n")
+    print(f"stand {tree.name} ({stance.contact} contacts, gravity {_vector(stance.gravity)} m/s^2): weight "
+          f"{rec['weight_N']:.4g} N on {len(stance.grippers)} grips")
+    print(f"  {'gripper':8s} {'normal [N]':>11s} {'tangential':>11s} {'|F| [N]':>10s} {'share':>7s}")
+    for name, w, share in zip(stance.grippers, stance.wrenches, stance.share()):
+        normal = w[2]  # flat ground in the preset's frame: the surface's normal is +z, a push is positive
+        tangential = math.hypot(w[0], w[1])
+        print(f"  {name:8s} {normal:11.4g} {tangential:11.4g} {math.hypot(normal, tangential):10.4g} {share:7.4f}")
+    pulled = [name for name, w in zip(stance.grippers, stance.wrenches) if w[2] < 0.0]
+    if tree.holding_force is not None:
+        over = [name for name, w in zip(stance.grippers, stance.wrenches)
+                if w[2] < 0.0 and np.linalg.norm(w[:3]) > tree.holding_force]
+        print(f"  holding force {tree.holding_force:g} N (a grip fails when pulled with |F| above it): "
+              f"{'grips over it: ' + ', '.join(over) if over else 'every grip holds'}"
+              f"{'; pulled: ' + ', '.join(pulled) if pulled else ''}")
+    print(f"  largest joint torque {np.max(np.abs(stance.torques)):.4g} N m"
+          f"{chr(10) + '  wrote ' + args.json if args.json else ''}")
+    return 0
+
+
+def _vector(v) -> str:
+    return "(" + ", ".join(f"{x:g}" for x in v) + ")"
+
+
 DEBUG_HELP = "on an error, show the Python traceback instead of one line"
 LOG_EVERY_HELP = ("write every N-th sample of the time series, the first always (default: %(default)s, every "
                   "sample); the summary, its peaks and the figures still use every sample")
@@ -577,6 +613,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, help="Dask worker processes (default: one per CPU; 0 = serial)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=_compare)
+
+    p = sub.add_parser("stand", help="standing still on several grips: each grip's share of the weight and the "
+                                     "joint torques that hold the posture (flat ground, the preset's z up)")
+    p.add_argument("--robot", metavar="NAME|FILE", default="quadruped-hubrobo",
+                   help="robot preset or file, spatial (default: %(default)s)")
+    p.add_argument("--grippers", metavar="A,B,...", help="the grippers that hold (default: all)")
+    p.add_argument("--gravity", default="lab", metavar="NAME|GX,GY,GZ",
+                   help="zero, asteroid (1e-4 m/s^2), lab (9.81 m/s^2) or a vector gx,gy,gz [m/s^2], world frame, z up "
+                        "(a leading minus needs --gravity=-9.81,0,0) (default: %(default)s)")
+    p.add_argument("--contact", choices=("point", "6d"), default="point",
+                   help="a grip transmits a force (point) or a force and a moment (6d) (default: %(default)s)")
+    p.add_argument("--json", metavar="FILE", help="also write the result as JSON")
+    p.set_defaults(func=_stand)
 
     p = sub.add_parser("robot", help="validate and print a robot description")
     p.add_argument("spec", nargs="?", metavar="NAME|FILE")

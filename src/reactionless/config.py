@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from . import engines, laws
-from .checks import check_number, read_toml_file
+from .checks import check_gravity, check_number, read_toml_file
 from .control import ComputedTorqueServo
 from .flexible import FlexibleJoints
 from .reaction import SpringDamperGrip, make_grip
@@ -184,15 +184,21 @@ class SimulationConfig:
 
     ``engine``: ``fast`` (the compiled loop, default; a controller written in
     Python still runs on the reference) or ``reference`` (the Python loop).
+    ``gravity``: ``[gx, gy, gz]`` [m/s^2] in the world frame, or ``"zero"`` (the
+    default, the paper's), ``"asteroid"`` (1e-4), ``"lab"`` (9.81), each along -z
+    (:data:`reactionless.checks.GRAVITY`). A planar robot moves in the x-y plane: give
+    it ``[0, -9.81, 0]`` for a vertical plane. Both engines have it.
     """
 
     dt: float = SimSettings.dt  # the loop's own defaults: one source
     max_joint_rate: float = SimSettings.max_joint_rate
     min_w: float = SimSettings.min_w
     engine: str = engines.DEFAULT
+    gravity: Any = SimSettings.gravity
 
     def __post_init__(self) -> None:
         engines.check(self.engine, "simulation.engine")
+        object.__setattr__(self, "gravity", check_gravity(self.gravity, "simulation.gravity"))
         check_number(self.dt, "simulation.dt", positive=True)
         if self.dt > 0.1:
             raise ConfigError(f"simulation.dt: a step of {self.dt} s is too long (at most 0.1 s)")
@@ -290,7 +296,8 @@ def build_runtime(cfg) -> Runtime:
         servo=ComputedTorqueServo(kv=cfg.servo.kv, km=cfg.servo.km, project=cfg.servo.project),
         grip=make_grip(cfg.grip.model, kp=cfg.grip.kp, kc=cfg.grip.kc),
         settings=SimSettings(dt=cfg.simulation.dt, max_joint_rate=cfg.simulation.max_joint_rate,
-                             min_w=cfg.simulation.min_w, grip_limits=cfg.grip.limits()),
+                             min_w=cfg.simulation.min_w, grip_limits=cfg.grip.limits(),
+                             gravity=cfg.simulation.gravity),
     )
 
 

@@ -27,6 +27,7 @@ from .dynamics import DynamicTerms
 from .errors import ConfigError
 
 __all__ = [
+    "swing_bias",
     "AXES",
     "AXES_3D",
     "surface_rotation",
@@ -248,7 +249,10 @@ class ControlInput:
     tip error when the caller computes it (a spatial task: :func:`pose_error`
     or its position rows), else ``tip_error(x_d, terms.x_h)``; ``grip``: what a
     grip-aware law needs (:class:`reactionless.qp.GripContext`: the grip
-    wrench's map, limits, servo, joints), given by the general core's loop.
+    wrench's map, limits, servo, joints), given by the general core's loop;
+    ``weight``: under gravity, the root rows ``g_s(q)`` of the generalised
+    gravity (part of ``terms.c_s``): the grip's static load, which the
+    reactionless axes leave to the grip (:func:`swing_bias`); None in zero gravity.
     """
 
     terms: DynamicTerms
@@ -260,6 +264,18 @@ class ControlInput:
     evaluate: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
     error: np.ndarray | None = None
     grip: object | None = None
+    weight: np.ndarray | None = None
+
+
+def swing_bias(inp: ControlInput) -> np.ndarray:
+    """The bias of the reaction that the reactionless axes null: ``c_s``, less the weight under gravity.
+
+    ``S (H_sm phidd + c_s - g_s(q)) = 0``: the swing adds nothing along the axes to
+    the static load that holding the posture takes. In zero gravity (``weight``
+    None) it is the paper's ``S F_s = 0``. Nulling the weight's part too would
+    mean letting the robot fall along the axis (docs/gravity.md, measured).
+    """
+    return inp.terms.c_s if inp.weight is None else inp.terms.c_s - inp.weight
 
 
 @dataclass(frozen=True)
@@ -390,11 +406,12 @@ class ComputedTorqueServo:
 
     With a reactionless controller the command is then kept in the reaction
     null-space at the acceleration level, so that the selected reaction
-    ``S F_s = S (H_sm phidd + c_s)`` is zero, and any drift of the
+    ``S F_s = S (H_sm phidd + c_s)`` is zero (under gravity: beyond the
+    weight, :func:`swing_bias`), and any drift of the
     selected momentum ``Hhat_sm phid`` is pulled back to zero with gain
     ``km`` [1/s]::
 
-        phidd = R_rns phidd_c - Hhat_sm^+ (S c_s + km Hhat_sm phid)
+        phidd = R_rns phidd_c - Hhat_sm^+ (S c_s + km Hhat_sm phid)     (c_s - g_s under gravity)
 
     The torque is eq. 2::
 
@@ -434,7 +451,7 @@ class ComputedTorqueServo:
             return out.phidd
         phidd = self.kv * (out.phid_d - inp.phid)
         if reactionless and self.project and out.Hhat_sm.shape[0]:
-            drift = inp.S @ inp.terms.c_s + self.km * (out.Hhat_sm @ inp.phid)
+            drift = inp.S @ swing_bias(inp) + self.km * (out.Hhat_sm @ inp.phid)
             phidd = out.R_rns @ phidd - out.Hhat_pinv @ drift
         return phidd
 

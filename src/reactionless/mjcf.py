@@ -23,7 +23,7 @@ The chain mirrors the conventions of :mod:`reactionless.dynamics`:
   diagonal inertia ``(I, I, I)`` about it (``dynamics._inertia``: only ``I_zz``
   acts in the plane); the supporting gripper carries ``robot.grip_mass`` /
   ``robot.grip_inertia`` while it grips (``build_chain(gripping=True)``);
-* zero gravity, no geoms (nothing can collide, contacts disabled too), zero
+* gravity as asked (zero by default), no geoms (nothing can collide, contacts disabled too), zero
   armature, friction loss and damping except where intended, no joint or
   control limits, one motor (gear 1) per arm joint, ``integrator="RK4"``,
   timestep ``timestep`` (1 ms);
@@ -53,7 +53,7 @@ def _num(x) -> str:
 
 
 def mjcf(robot, root: str, *, gripping: bool = True, kp=0.0, kc=0.0, anchor=(0.0, 0.0, 0.0), fixed_pose=None,
-         timestep: float = DT) -> str:
+         timestep: float = DT, gravity=(0.0, 0.0, 0.0)) -> str:
     """MJCF of ``robot`` rooted at gripper ``root``, from ``robot.chain(root)`` only.
 
     ``fixed_pose=None``: planar root (slide-x, slide-y, hinge-z at the grip
@@ -62,14 +62,18 @@ def mjcf(robot, root: str, *, gripping: bool = True, kp=0.0, kc=0.0, anchor=(0.0
     the supporting gripper is welded to the world at ``fixed_pose`` (x, y, theta)
     and only the arm joints move. ``gripping`` gives the supporting gripper the
     virtual grip inertia (ignored when it is welded: it does not move).
-    ``timestep``: the RK4 step (s).
+    ``timestep``: the RK4 step (s). ``gravity`` [m/s^2]: MuJoCo's own; a gripping
+    supporting gripper gets ``gravcomp = 1 - m / m_grip``, so that its virtual
+    mass weighs what its real mass ``m`` does (the package's
+    :func:`~reactionless.model.rooted.gravity_twin`, modelled independently).
     """
     bodies = robot.chain(root)
     kp, kc, anchor = (np.broadcast_to(np.asarray(a, dtype=float), (3,)) for a in (kp, kc, anchor))
     xml = [
         f'<mujoco model="{robot.name}@{root}">',
         '  <compiler angle="radian" inertiafromgeom="false" autolimits="false"/>',
-        f'  <option timestep="{_num(timestep)}" integrator="RK4" gravity="0 0 0" viscosity="0" density="0">',
+        f'  <option timestep="{_num(timestep)}" integrator="RK4" gravity="{" ".join(_num(g) for g in gravity)}" '
+        'viscosity="0" density="0">',
         '    <flag contact="disable"/>',
         '  </option>',
         '  <default>',
@@ -85,7 +89,8 @@ def mjcf(robot, root: str, *, gripping: bool = True, kp=0.0, kc=0.0, anchor=(0.0
             x, y, th = fixed_pose
             xml.append(f'<body name="body0" pos="{_num(x)} {_num(y)} 0" axisangle="0 0 1 {_num(th)}">')
         elif k == 0:
-            xml.append('<body name="body0" pos="0 0 0">')
+            weighs = f' gravcomp="{_num(1.0 - body.mass / robot.grip_mass)}"' if gripping and any(gravity) else ""
+            xml.append(f'<body name="body0" pos="0 0 0"{weighs}>')
             for j, (name, kind, axis) in enumerate((("root_x", "slide", "1 0 0"), ("root_y", "slide", "0 1 0"),
                                                     ("root_theta", "hinge", "0 0 1"))):
                 xml.append(f'<joint name="{name}" type="{kind}" axis="{axis}" pos="0 0 0" stiffness="{_num(kp[j])}" '

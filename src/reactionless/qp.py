@@ -5,7 +5,8 @@ accelerations ``a`` (n,)::
 
     minimise    |J_m (a - a_nom)|^2 + mu |a - a_nom|^2
     subject to  lo <= C (H_sm a + c_s) <= hi                 the grip's holding limits (margin m)
-                S (H_sm a + c_s) + km S H_sm phid = 0          strict reactionless axes (only with ``hold_axis``)
+                S (H_sm a + c_s) + km S H_sm phid = 0          strict reactionless axes (only with ``hold_axis``;
+                                                              c_s less the weight under gravity)
                 |phid + dt a| <= r_max                         joint rates
                 min(0, phi_lo + c - phi) / h <= phid + dt a <= max(0, phi_hi - c - phi) / h
                                                                joint positions (a velocity damper, clearance c)
@@ -87,7 +88,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .control import ComputedTorqueServo, ControlInput, ControlOutput, NoReactionless, TaskPriorityRNS, TipLaw
+from .control import (ComputedTorqueServo, ControlInput, ControlOutput, NoReactionless, TaskPriorityRNS, TipLaw,
+                      swing_bias)
 from .errors import ConfigError
 from .reaction import GripLimits
 
@@ -468,7 +470,7 @@ class GripQP(TipLaw):
         if self.hold_axis and inp.S.shape[0]:
             Hhat = out_nom.Hhat_sm
             A_eq = Hhat
-            b_eq = -(inp.S @ terms.c_s + ctx.servo.km * (Hhat @ inp.phid))
+            b_eq = -(inp.S @ swing_bias(inp) + ctx.servo.km * (Hhat @ inp.phid))
         else:
             A_eq, b_eq = np.zeros((0, n)), np.zeros(0)
         to_surface = np.asarray(ctx.to_surface, dtype=float)

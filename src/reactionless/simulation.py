@@ -27,7 +27,7 @@ import numpy as np
 
 from . import dynamics as dyn
 from ._threads import single_threaded
-from .checks import is_number
+from .checks import check_gravity, is_number
 from .control import ComputedTorqueServo, ControlInput, Controller, selection_matrix, surface_rotation, tip_error
 from .dynamics import NX, ChainModel
 from .errors import ConfigError, SimulationError
@@ -57,6 +57,12 @@ class SimSettings:
     grip_limits : GripLimits
         The supporting grip's holding limits; exceeding one ends the run as
         detached (default: none).
+    gravity : (3,) tuple
+        Gravity [m/s^2], world frame (default zero, the paper's; a name of
+        :data:`reactionless.checks.GRAVITY` is accepted). It acts on the real
+        masses only: the virtual gripping inertia has no weight
+        (:func:`reactionless.model.rooted.gravity_twin`). The general core's
+        two loops have it; the planar chain's own loop refuses it.
     """
 
     dt: float = 1e-3
@@ -64,6 +70,7 @@ class SimSettings:
     min_w: float = 0.0
     check_joint_limits: bool = True
     grip_limits: GripLimits = GripLimits()
+    gravity: tuple = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         if not (is_number(self.dt) and math.isfinite(self.dt) and 0 < self.dt <= 0.1):
@@ -72,6 +79,7 @@ class SimSettings:
             raise ConfigError(f"simulation.max_joint_rate: expected a number > 0, got {self.max_joint_rate!r}")
         if not (is_number(self.min_w) and math.isfinite(self.min_w) and self.min_w >= 0):
             raise ConfigError(f"simulation.min_w: expected a number >= 0, got {self.min_w!r}")
+        object.__setattr__(self, "gravity", check_gravity(self.gravity, "simulation.gravity"))
 
 
 @dataclass(frozen=True)
@@ -286,6 +294,9 @@ def simulate_phase(
         check_phase_times(duration, t0)
         if isinstance(grip, RigidGrip) and np.any(v0[:NX] != 0.0):
             raise SimulationError("initial state: a rigidly held gripper cannot move (v0[:3] must be 0)")
+        if any(settings.gravity):
+            raise ConfigError("simulation.gravity: the planar chain's own loop has no gravity; the general core's "
+                              "(reactionless.sim.simulate, engine 'reference') has")
         if reach is not None:
             if stop is not None:
                 raise ConfigError("simulate_phase: give stop or reach, not both")

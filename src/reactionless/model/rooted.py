@@ -65,6 +65,8 @@ __all__ = [
     "frame_jacobian",
     "centroidal_momentum",
     "kinetic_energy",
+    "gravity_twin",
+    "generalized_gravity",
     "PLANAR_ROWS",
 ]
 
@@ -362,6 +364,34 @@ def forward_dynamics(rm: RootedModel, data: pin.Data, q: np.ndarray, v: np.ndarr
         tau_full[: rm.nx] = force
     a = pin.aba(rm.model, data, rm.to_pinocchio(q), rm.to_pinocchio(v), rm.to_pinocchio(tau_full))
     return rm.from_pinocchio(a)
+
+
+def gravity_twin(rm: RootedModel, gravity) -> pin.Model | None:
+    """The model that weighs ``rm``'s tree under ``gravity`` (3,) [m/s^2, world frame]; None in zero gravity.
+
+    It is ``rm``'s own Pinocchio model (same joints, placements, coordinates),
+    with gravity, and the supporting gripper's **real** inertia in place of the
+    virtual gripping one: the paper's 1000 kg and 1e9 kg m^2 stand for the grip's
+    hold on the surface, not for mass that weighs (a 1000 kg gripper would hang
+    9.8 kN on the spring in the lab). :func:`generalized_gravity` evaluates it.
+    """
+    g = np.asarray(gravity, dtype=float)
+    if not np.any(g):
+        return None
+    twin = rm.model.copy()
+    start = rm.tree.gripper(rm.root).body
+    frame = twin.frames[rm.body_frames[start]]
+    twin.inertias[frame.parentJoint] = frame.placement.act(_body_inertia(rm.tree, start, virtual=False))
+    twin.gravity = pin.Motion(g, np.zeros(3))
+    return twin
+
+
+def generalized_gravity(rm: RootedModel, twin: pin.Model | None, data: pin.Data, q: np.ndarray) -> np.ndarray:
+    """The generalised gravity force ``g(q)`` (nv,), canonical order, of :func:`gravity_twin`'s model (``data``
+    its own); zeros for None. It joins the bias of eq. 1: ``H qdd + c + g = [F_s, tau]``."""
+    if twin is None:
+        return np.zeros(rm.nv)
+    return rm.from_pinocchio(pin.computeGeneralizedGravity(twin, data, rm.to_pinocchio(q)))
 
 
 def centroidal_momentum(rm: RootedModel, data: pin.Data, q: np.ndarray, v: np.ndarray) -> np.ndarray:

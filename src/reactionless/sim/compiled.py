@@ -16,8 +16,9 @@ and the singularity-robust ``dls``, ``sr-tp``, ``w-gradient`` of
 in Python), a swing of :class:`reactionless.plan.swing.SpatialSwing`, the gripper
 held rigidly or on the spring-damper of eq. 24
 (:class:`~reactionless.reaction.SpringDamperGrip`), rigid or flexible joints
-(:mod:`reactionless.flexible`), grip limits (planar robots) and a
-reach target (:class:`~reactionless.sim.phase.PoseReach`); spatial and planar robots alike.
+(:mod:`reactionless.flexible`), grip limits (planar robots), a
+reach target (:class:`~reactionless.sim.phase.PoseReach`) and gravity (``SimSettings.gravity``: the weight model
+of :func:`~reactionless.model.rooted.gravity_twin`); spatial and planar robots alike.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import pinocchio as pin
 
 from .. import generated, laws, qp, singular
 from ..errors import ConfigError
+from ..model import rooted as R
 from ..plan.swing import SpatialSwing
 from ..qp import GripQP, grip_bounds, proxqp_failure
 from ..reaction import RigidGrip, SpringDamperGrip
@@ -64,7 +66,7 @@ def supports(phase: SpatialPhase) -> bool:
     """True if the compiled engine runs ``phase``: a law it has (:func:`reactionless.laws.runs_compiled`:
     every built-in law, not a user's own), a :class:`SpatialSwing`, a grip it has (rigid or the spring-damper);
     grip limits (planar robots, as the Python loop) and a :class:`~reactionless.sim.phase.PoseReach` target are
-    checked in C++ too."""
+    checked in C++ too, and gravity (the weight model of :func:`~reactionless.model.rooted.gravity_twin`)."""
     return (laws.runs_compiled(phase.controller) and isinstance(phase.trajectory, SpatialSwing)
             and isinstance(phase.grip, (RigidGrip, SpringDamperGrip)))
 
@@ -130,6 +132,9 @@ def engine_for(phase: SpatialPhase, *, generate: bool = True):
         robot_limits = model.tree.joint_limits()
         spec.qp_limits = np.zeros((0, 2)) if robot_limits is None else law.damped_limits(robot_limits)
     st = phase.settings
+    twin = R.gravity_twin(model, st.gravity)
+    if twin is not None:  # the weight of the real masses (the Python loop's weight(q): one twin for both)
+        spec.weight, spec.gravity = model_spec(twin, []), np.asarray(st.gravity, dtype=float)
     spec.dt, spec.t0, spec.max_joint_rate, spec.min_w = st.dt, float(phase.t0), st.max_joint_rate, st.min_w
     spec.N = int(round(phase.duration / st.dt))
     limits = model.tree.joint_limits() if st.check_joint_limits else None

@@ -334,6 +334,19 @@ def _simulate(phase: SpatialPhase) -> SpatialResult:
     data_true = model.create_data() if motor_side else data
     q_root = np.concatenate([x_s, np.zeros(n)])
     J_root = root_jacobian(model, data, q_root)
+    weigh = R.gravity_twin(model, settings.gravity)  # None in zero gravity (the paper's)
+    wdata = None if weigh is None else weigh.createData()
+
+    def weight(q):
+        """The generalised gravity ``g(q)`` (nv,): part of the bias that the law, the servo and the plant see."""
+        return R.generalized_gravity(model, weigh, wdata, q)
+
+    def with_weight(terms, q):
+        if weigh is None:
+            return terms
+        g = weight(q)
+        return dataclasses.replace(terms, c_s=terms.c_s + g[:nx], c_m=terms.c_m + g[nx:])
+
     fixed = fdata = None
     if not spring:
         fixed = welded_model(model, x_s)
@@ -379,8 +392,13 @@ def _simulate(phase: SpatialPhase) -> SpatialResult:
     def link_accel(y, tau):
         """The links' accelerations (``[xdd_s, phidd]`` on the spring, ``phidd`` held) under joint torques ``tau``."""
         if spring:
-            return R.forward_dynamics(model, data_plant, y[:nv], y[half:half + nv], tau,
-                                      spring_force(y[:nx], y[half:half + nx]))
+            force = spring_force(y[:nx], y[half:half + nx])
+            if weigh is not None:
+                g = weight(y[:nv])
+                force, tau = force - g[:nx], tau - g[nx:]
+            return R.forward_dynamics(model, data_plant, y[:nv], y[half:half + nv], tau, force)
+        if weigh is not None:  # the welded plant weighs as the rooted model does with its root held at x_s
+            tau = tau - weight(np.concatenate([x_s, y[:n]]))[nx:]
         return R.forward_dynamics(fixed, fdata, y[:n], y[half:half + n], tau)
 
     def derivative(tau):
@@ -397,8 +415,8 @@ def _simulate(phase: SpatialPhase) -> SpatialResult:
         q = np.concatenate([xs, phi])
         v = np.concatenate([xsd, phid])
         q_c, v_c = (np.concatenate([xs, theta]), np.concatenate([xsd, thetad])) if motor_side else (q, v)
-        terms = R.compute_terms(model, data, q_c, v_c, phase.tip)  # what the controller sees
-        true = R.compute_terms(model, data_true, q, v, phase.tip) if motor_side else terms  # the links
+        terms = with_weight(R.compute_terms(model, data, q_c, v_c, phase.tip), q_c)  # what the controller sees
+        true = with_weight(R.compute_terms(model, data_true, q, v, phase.tip), q) if motor_side else terms  # the links
         J_m = terms.J_m if model.planar else terms.J_m[rows]  # a planar model's Jacobians keep the planar rows
         p_d, R_d = phase.trajectory.desired(t)
         twist_d = np.asarray(phase.trajectory.desired_velocity(t), dtype=float)
@@ -416,7 +434,7 @@ def _simulate(phase: SpatialPhase) -> SpatialResult:
                            joint_limits=robot_limits, max_rate=settings.max_joint_rate, dt=dt,
                            spring=(xs, xsd, anchor, kp, kc) if spring else None, spring_gain=spring_gain)
         inp = ControlInput(terms=law_terms, S=S, x_d=None, xd_d=twist_d[rows], phid=v_c[nx:], t=t, evaluate=evaluate,
-                           error=e, grip=grip)
+                           error=e, grip=grip, weight=None if weigh is None else weight(q_c)[:nx])
         out = phase.controller(inp)
         if out.failure:
             outcome, reason = failure_verdict(t, out.failure)
