@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 
 import numpy as np
 import pinocchio as pin
@@ -143,9 +144,10 @@ def test_the_configuration_takes_names_and_vectors(value, expected):
     assert SimSettings(gravity=value).gravity == expected
 
 
-@pytest.mark.parametrize("value", ["moon", [0, 0], [0, 0, math.nan], "1,2", 9.81, [0, 0, "x"]])
+@pytest.mark.parametrize("value", ["moon", [0, 0], [0, 0, math.nan], "1,2", 9.81, [0, 0, "x"], [0, 0, 1e308]])
 def test_a_bad_gravity_is_named(value):
-    with pytest.raises(ConfigError, match="simulation.gravity: expected one of zero, asteroid, lab"):
+    expected = "at most 1000 m/s^2" if value == [0, 0, 1e308] else "expected one of zero, asteroid, lab"
+    with pytest.raises(ConfigError, match=re.escape(f"simulation.gravity: {expected}")):
         SimulationConfig(gravity=value)
     with pytest.raises(ConfigError, match="simulation.gravity"):
         SimSettings(gravity=value)
@@ -182,7 +184,7 @@ def test_the_links_weigh_on_flexible_joints_too():
 def test_under_gravity_the_axis_holds_the_reaction_beyond_the_weight(law):
     """The lab's gravity along the floor's normal, strict RNS on the normal axis: the logged normal reaction stays
     at the weight's part (the grip's static load, -m g . n). Nulling the weight too would mean letting the robot
-    fall: the law would command 6.4 rad/s within 0.08 s (docs/gravity.md).
+    fall: on this phase the law would command 6.4 rad/s within 0.08 s (measured; docs/gravity.md gives the walk's).
 
     What the swing adds along the axis is the zero-order hold of the weight's torque: the servo's torque is held
     over the 1 ms step while the weight's torque changes with the posture. Measured 1.09 mN (2.6e-5 of the weight)
@@ -305,3 +307,20 @@ def test_compiled_runs_under_gravity_equal_the_python_loop(case):
     _assert_same_run(a, b, len(a.series), noise=1e-9 if case == "planar-qp" else 0.0)
     zero = dataclasses.replace(phase, settings=dataclasses.replace(phase.settings, gravity=(0.0, 0.0, 0.0)))
     assert np.abs(compiled.simulate_compiled(zero).series.tau - b.series.tau).max() > 1e-2  # the weight shows
+
+
+@pytest.mark.parametrize("engine", ["reference", pytest.param("fast", marks=needs_engine)])
+def test_qp_on_the_spring_under_gravity_bounds_the_weight_too_and_says_so(engine):
+    """A known restriction (docs/gravity.md): with the spring grip, qp bounds a push as a pull (the rebound of a
+    pulse), and under gravity the force it bounds includes the static weight, which does not rebound. A weight
+    above the pull-out limit then leaves no room: the run ends ``infeasible``, named, on both engines alike."""
+    from reactionless.reaction import GripLimits
+
+    robot, chain, kw = planar_kw((0.0, -9.81, 0.0))
+    kw.update(duration=0.3, grip=SpringDamperGrip(), controller=laws.make("qp", K=[12.0] * 3),
+              settings=SimSettings(gravity=(0.0, -9.81, 0.0), grip_limits=GripLimits(pull_out=20.0)))
+    assert robot.total_mass * 9.81 > 20.0
+    res, used = sim.simulate(planar_phase(PlanarModels(robot), chain, **kw), engine)
+    assert used == engine
+    assert res.outcome.value == "infeasible" and "QP is infeasible" in res.reason
+    assert np.all(np.isfinite(res.series.tau))

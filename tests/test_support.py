@@ -145,6 +145,8 @@ def test_zero_gravity_needs_no_force_and_the_named_vectors():
 
 @pytest.mark.parametrize("kwargs, needle", [
     ({"grippers": ["a"]}, "cannot hold this posture with point contacts"),
+    ({"grippers": ["a"], "gravity": [0, 0, -1e-9]}, "cannot hold this posture"),  # relative, however small g is
+    ({"gravity": [1e308, 0, 0]}, "gravity: at most 1000 m/s^2"),
     ({"grippers": ["a", "z"]}, "no gripper 'z'"),
     ({"grippers": ["a", "a", "b"]}, "named twice"),
     ({"grippers": []}, "at least one gripper"),
@@ -182,7 +184,7 @@ def test_stand_on_the_command_line(tmp_path):
     assert rec["weight_N"] == pytest.approx(urdf_mass("quadruped-hubrobo") * 9.81, rel=1e-9)
     wall = run_cli("stand", "--gravity=-9.81,0,0", "--grippers", "a,b,c")  # a wall, x down, on three grips
     assert wall.returncode == 0, wall.stderr
-    assert "pulled" in wall.stdout
+    assert "grips over it: a; pulled: a" in wall.stdout  # a is pulled off the wall with |F| = 9.19 N > 9 N
     for argv, needle in [(["--gravity", "up"], "--gravity: expected"), (["--grippers", "a"], "cannot hold"),
                          (["--robot", "no-such-robot"], "no-such-robot")]:
         bad = run_cli("stand", *argv)

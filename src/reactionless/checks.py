@@ -154,6 +154,11 @@ GRAVITY: dict[str, tuple[float, float, float]] = {
 }
 
 
+#: The largest gravity accepted [m/s^2]: past it the forces of a 1 kg robot stop being numbers worth printing
+#: (1e308 overflows to inf and NaN); about 100 times the lab's, far beyond any planet's surface.
+GRAVITY_MAX = 1.0e3
+
+
 def check_gravity(value: Any, where: str = "gravity", *, error: type[Exception] = ConfigError) -> tuple[float, ...]:
     """A gravity vector (gx, gy, gz) [m/s^2] from a name of :data:`GRAVITY`, three finite numbers, or a string
     of three numbers separated by commas or spaces."""
@@ -173,6 +178,8 @@ def check_gravity(value: Any, where: str = "gravity", *, error: type[Exception] 
     if len(g) != 3 or len(parts) != 3 or not all(math.isfinite(x) for x in g):
         raise error(f"{where}: expected one of {', '.join(GRAVITY)} or three finite numbers gx, gy, gz "
                     f"[m/s^2], got {value!r}")
+    if math.hypot(*g) > GRAVITY_MAX:
+        raise error(f"{where}: at most {GRAVITY_MAX:g} m/s^2 (about 100 times the lab's), got {math.hypot(*g):.4g}")
     return tuple(x + 0.0 for x in g)  # -0.0 -> 0.0
 
 

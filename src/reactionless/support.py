@@ -140,8 +140,9 @@ def hold_posture(tree: RobotTree, phi: Sequence[float] | None = None, grippers: 
     A = J[:, :6].T  # the base rows of sum J_i^T w_i
     w, *_ = np.linalg.lstsq(A, g_gen[:6], rcond=None)  # least-norm wrenches that carry the weight
     residual = np.linalg.norm(A @ w - g_gen[:6])
-    if residual > _RESIDUAL * max(1.0, np.linalg.norm(g_gen[:6])):
-        raise ConfigError(f"grippers: {', '.join(names)} cannot hold this posture with {contact} contacts "
+    if residual > _RESIDUAL * np.linalg.norm(g_gen[:6]):  # relative: in zero gravity both are exactly zero
+        hint = " (a planar robot's grips lie on one line)" if tree.planar and contact == "point" else ""
+        raise ConfigError(f"grippers: {', '.join(names)} cannot hold this posture with {contact} contacts{hint} "
                           f"(the base's balance is off by {residual:.3g}); add a gripper or use contact '6d'")
     tau = fm.joints_from_pinocchio(g_gen - J.T @ w)
     wrenches = np.zeros((len(names), 6))
