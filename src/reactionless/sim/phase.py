@@ -341,10 +341,10 @@ def _simulate(phase: SpatialPhase) -> SpatialResult:
         """The generalised gravity ``g(q)`` (nv,): part of the bias that the law, the servo and the plant see."""
         return R.generalized_gravity(model, weigh, wdata, q)
 
-    def with_weight(terms, q):
-        if weigh is None:
+    def with_weight(terms, g):
+        """``terms`` with the weight ``g`` (from :func:`weight`, None in zero gravity) in their bias."""
+        if g is None:
             return terms
-        g = weight(q)
         return dataclasses.replace(terms, c_s=terms.c_s + g[:nx], c_m=terms.c_m + g[nx:])
 
     fixed = fdata = None
@@ -415,8 +415,12 @@ def _simulate(phase: SpatialPhase) -> SpatialResult:
         q = np.concatenate([xs, phi])
         v = np.concatenate([xsd, phid])
         q_c, v_c = (np.concatenate([xs, theta]), np.concatenate([xsd, thetad])) if motor_side else (q, v)
-        terms = with_weight(R.compute_terms(model, data, q_c, v_c, phase.tip), q_c)  # what the controller sees
-        true = with_weight(R.compute_terms(model, data_true, q, v, phase.tip), q) if motor_side else terms  # the links
+        g_c = None if weigh is None else weight(q_c)  # once per sample: the bias and the law's weight share it
+        terms = with_weight(R.compute_terms(model, data, q_c, v_c, phase.tip), g_c)  # what the controller sees
+        if motor_side:  # the links
+            true = with_weight(R.compute_terms(model, data_true, q, v, phase.tip), None if weigh is None else weight(q))
+        else:
+            true = terms
         J_m = terms.J_m if model.planar else terms.J_m[rows]  # a planar model's Jacobians keep the planar rows
         p_d, R_d = phase.trajectory.desired(t)
         twist_d = np.asarray(phase.trajectory.desired_velocity(t), dtype=float)
@@ -434,7 +438,7 @@ def _simulate(phase: SpatialPhase) -> SpatialResult:
                            joint_limits=robot_limits, max_rate=settings.max_joint_rate, dt=dt,
                            spring=(xs, xsd, anchor, kp, kc) if spring else None, spring_gain=spring_gain)
         inp = ControlInput(terms=law_terms, S=S, x_d=None, xd_d=twist_d[rows], phid=v_c[nx:], t=t, evaluate=evaluate,
-                           error=e, grip=grip, weight=None if weigh is None else weight(q_c)[:nx])
+                           error=e, grip=grip, weight=None if g_c is None else g_c[:nx])
         out = phase.controller(inp)
         if out.failure:
             outcome, reason = failure_verdict(t, out.failure)
