@@ -296,6 +296,7 @@ struct SpatialSpec {
   Vec kp, kc, anchor, xd_s0;  // (nx,) each, spring only
   // swing: the planar ellipse in the plane (origin, basis), SLERP from R0 by rotvec
   double a = 0, b = 0, psi = 0, rx = 0, ry = 0, theta1 = 0, theta2 = 0, traj_t0 = 0, traj_duration = 1;
+  bool traj_min_jerk = false;  // the swing's timing: minimum jerk, else the paper's linear one
   Vec origin = Vec::Zero(3), rotvec = Vec::Zero(3);
   Mat basis = Mat::Identity(3, 3), R0 = Mat::Identity(3, 3);
   // law and servo: the law's code (reactionless.laws.code: the enum Law below, bound as _engine.Law), the robust laws'
@@ -717,8 +718,10 @@ class SpatialEngine {
 
   // Stage: desired pose and twist (reactionless.plan.swing.SpatialSwing).
   void desired(double t, Vec3 &p, Mat3 &R, Vec6 &twist) const {
-    double s = (t - sp.traj_t0) / sp.traj_duration;
-    s = std::min(std::max(s, 0.0), 1.0);
+    double tau = (t - sp.traj_t0) / sp.traj_duration;
+    tau = std::min(std::max(tau, 0.0), 1.0);
+    // the timing profile (trajectory.SwingTrajectory.profile): the paper's linear one, or minimum jerk
+    const double s = sp.traj_min_jerk ? tau * tau * tau * (10.0 - 15.0 * tau + 6.0 * tau * tau) : tau;
     const double th = sp.theta1 + s * (sp.theta2 - sp.theta1);
     const double c = std::cos(th), sn = std::sin(th), cp = std::cos(sp.psi), spp = std::sin(sp.psi);
     double ex = sp.a * c, ey = sp.b * sn;
@@ -727,9 +730,16 @@ class SpatialEngine {
     const Vec3 rv = sp.rotvec;
     R = sp.R0 * pin::exp3(Vec3(s * rv));
     const bool inside = t >= sp.traj_t0 && t <= sp.traj_t0 + sp.traj_duration;
-    const double rate = (sp.theta2 - sp.theta1) / sp.traj_duration;
     ex = -sp.a * sn;
     ey = sp.b * c;
+    if (sp.traj_min_jerk) {
+      const double srate = inside ? 30.0 * tau * tau * (1.0 - tau) * (1.0 - tau) / sp.traj_duration : 0.0;
+      const double rate = (sp.theta2 - sp.theta1) * srate;
+      twist.head<3>() = sp.basis.col(0) * ((cp * ex - spp * ey) * rate) + sp.basis.col(1) * ((spp * ex + cp * ey) * rate);
+      twist.tail<3>() = Vec3(sp.R0 * rv * srate);
+      return;
+    }
+    const double rate = (sp.theta2 - sp.theta1) / sp.traj_duration;
     const double du = inside ? (cp * ex - spp * ey) * rate : 0.0, dw = inside ? (spp * ex + cp * ey) * rate : 0.0;
     twist.head<3>() = sp.basis.col(0) * du + sp.basis.col(1) * dw;
     twist.tail<3>() = inside ? Vec3(sp.R0 * rv / sp.traj_duration) : Vec3::Zero();
@@ -1493,6 +1503,7 @@ void bind_spatial(nb::module_ &m) {
       .def_rw("theta2", &SpatialSpec::theta2)
       .def_rw("traj_t0", &SpatialSpec::traj_t0)
       .def_rw("traj_duration", &SpatialSpec::traj_duration)
+      .def_rw("traj_min_jerk", &SpatialSpec::traj_min_jerk)
       .def_rw("origin", &SpatialSpec::origin)
       .def_rw("rotvec", &SpatialSpec::rotvec)
       .def_rw("basis", &SpatialSpec::basis)

@@ -49,6 +49,7 @@ from hypothesis import strategies as st
 import reactionless
 from reactionless import cli
 from reactionless.config import to_dict
+from reactionless.crawl import CrawlConfig
 from reactionless.experiment import ExperimentConfig
 from reactionless.gait import WalkConfig
 from reactionless.spatial_experiment import SpatialExperimentConfig
@@ -75,7 +76,8 @@ RUNNERS = [("reactionless.gait", "walk"), ("reactionless.spatial_walk", "spatial
            ("reactionless.experiment", "run_experiment"),
            ("reactionless.spatial_experiment", "run_spatial_experiment"), ("reactionless.study", "run_study"),
            ("reactionless.paper", "run_paper"), ("reactionless.compare", "run_compare"),
-           ("reactionless.bench", "run_bench"), ("reactionless.support", "hold_posture")]
+           ("reactionless.bench", "run_bench"), ("reactionless.support", "hold_posture"),
+           ("reactionless.crawl", "crawl")]
 REAL = {(m, n): getattr(importlib.import_module(m), n) for m, n in RUNNERS}
 
 
@@ -289,6 +291,7 @@ CONFIGS = {  # command line, default document
     "walk": (["walk"], _strip_none(to_dict(WalkConfig()))),
     "experiment": (["experiment"], _strip_none(to_dict(ExperimentConfig()))),
     "spatial-walk": (["walk", "--robot", "spatial-dual-arm"], _strip_none(to_dict(SpatialWalkConfig()))),
+    "crawl": (["walk", "--robot", "quadruped-hubrobo"], _strip_none(to_dict(CrawlConfig()))),
     "spatial-experiment": (["experiment", "--robot", "spatial-dual-arm"],
                            _strip_none(to_dict(SpatialExperimentConfig()))),
 }
@@ -396,6 +399,17 @@ def test_the_preview_of_a_spatial_walk_is_refused_in_one_line(command):
         code, _, err = call([command, "--robot", "spatial-dual-arm", "--preview"])
         assert code == 2 and err == ("reactionless: error: trajectory.preview: the swing preview is for planar "
                                      "walks only; a spatial walk plans its steps without it\n")
+
+
+@pytest.mark.parametrize("flags, needle", [(["--axis", "normal"], "no reactionless axis"),
+                                          (["--preview"], "planar walks only"),
+                                          (["--controller", "paper"], "a crawl runs no-rns or qp"),
+                                          (["--cycles", "0"], "--cycles")])
+def test_a_crawl_refuses_what_it_does_not_do_in_one_line(flags, needle):
+    with workspace() as root:
+        check(["walk", "--robot", "quadruped-hubrobo", *flags], root, valid_ok=False)
+        code, _, err = call(["walk", "--robot", "quadruped-hubrobo", *flags])
+        assert code == 2 and needle in err
 
 
 def test_montecarlo_default_output_folder_is_checked_too():
@@ -517,7 +531,11 @@ def test_what_the_fuzzing_found_in_urdfs(old, new, needle):
 
 @pytest.mark.parametrize("argv, text, needle", [
     (["walk"], "[terrain]\nlength = 1e300\n", "more than a terrain may have"),  # ValueError deep in numpy
-    (["walk", "--robot", "spatial-dual-arm"], "[terrain]\nwidth = 1e300\n", "more than a terrain may have"),
+    (["walk", "--robot", "spatial-dual-arm"], "[terrain]\nwidth = 1e300\n", "terrain.width: at most 1000 m"),
+    (["walk", "--robot", "spatial-dual-arm"], "[terrain]\nwidth = 999\nlength = 999\n", "more than a terrain may have"),
+    (["experiment"], "[flexible]\nstiffness = [0, []]\n", "flexible.stiffness"),
+    (["walk", "--robot", "spatial-dual-arm"], "[terrain]\nmax_height_step = 1e300\n", "terrain.max_height_step"),
+    (["walk", "--robot", "quadruped-hubrobo"], "stride = 1e300\n", "longer than the terrain"),
     (["experiment"], "support_tangent_deg = nan\n", "expected a finite number"),  # IndexError after the run
     (["experiment"], "support_pose = [inf, 0.0, -90.0]\n", "support_pose[0]: expected a finite number"),
     (["experiment"], "target_posture_deg = 1e400\n", "expected a finite number"),
@@ -674,7 +692,8 @@ def test_fuzz_flags(data, command):
 
 TINY = {"experiment": {"control_time": 0.05, "measure_time": 0.06},
         "spatial-experiment": {"control_time": 0.05, "measure_time": 0.06},
-        "walk": {"cycles": 1, "step_time": 0.2, "settle_time": 0.05}}
+        "walk": {"cycles": 1, "step_time": 0.2, "settle_time": 0.05},
+        "crawl": {"cycles": 1, "step_time": 0.2, "settle_time": 0.05}}
 # kept: the run stays short (dt is not made tiny, the walk not long)
 FIXED = {"control_time", "measure_time", "dt", "robot", "cycles", "step_time", "settle_time"}
 
@@ -686,7 +705,8 @@ def test_fuzz_short_experiments_that_really_run(data, kind):
     its outcome) or 2 (refused, one line); only ``--out`` is written."""
     with pytest.MonkeyPatch.context() as mp:
         for module, name in (("reactionless.experiment", "run_experiment"), ("reactionless.gait", "walk"),
-                             ("reactionless.spatial_experiment", "run_spatial_experiment")):
+                             ("reactionless.spatial_experiment", "run_spatial_experiment"),
+                             ("reactionless.crawl", "crawl")):
             mp.setattr(importlib.import_module(module), name, REAL[(module, name)])
         _short_experiment(data, kind)
 

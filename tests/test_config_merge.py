@@ -17,6 +17,7 @@ import pytest
 from test_robot import toml_value  # the suite's one TOML writer
 
 from reactionless.config import ControlConfig, GripConfig, from_mapping
+from reactionless.crawl import CrawlConfig, load_crawl_config
 from reactionless.errors import ConfigError
 from reactionless.experiment import ExperimentConfig, load_experiment_config
 from reactionless.gait import WalkConfig, load_walk_config
@@ -28,11 +29,17 @@ SCENARIOS = {
     "spatial-walk": (SpatialWalkConfig, load_spatial_walk_config),
     "experiment": (ExperimentConfig, load_experiment_config),
     "spatial-experiment": (SpatialExperimentConfig, load_spatial_experiment_config),
+    "crawl": (CrawlConfig, load_crawl_config),
 }
 STRINGS = {"controller": ("paper", "dls"), "model": ("rigid", "spring"), "engine": ("fast", "reference"),
-           "sensing": ("motor", "link"), "solver": ("daqp", "proxqp")}
+           "sensing": ("motor", "link"), "solver": ("daqp", "proxqp"), "profile": ("linear", "min-jerk")}
 REFUSED = {("spatial-experiment", "grip", "model"): "a spatial robot's gripper is held rigidly",
-           ("spatial-walk", "trajectory", "preview"): "the swing preview is for planar walks only"}
+           ("spatial-walk", "trajectory", "preview"): "the swing preview is for planar walks only",
+           ("crawl", "trajectory", "preview"): "the swing preview is for planar walks only",
+           ("crawl", "control", "controller"): "a crawl runs no-rns or qp",
+           ("crawl", "control", "axis"): "a crawl holds no reactionless axis",
+           ("crawl", "control", "hold_axis"): "a crawl holds no reactionless axis",
+           ("crawl", "grip", "model"): "a crawl's grips are spring-dampers"}
 
 
 def _other(kind: str, section: str, name: str, default, hint):

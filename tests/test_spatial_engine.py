@@ -137,6 +137,35 @@ def test_whole_run_equals_the_python_loop(phase):
         np.testing.assert_allclose(y, x, rtol=1e-9, atol=1e-12 * (1 + np.abs(x).max()), err_msg=name)
 
 
+def _min_jerk(phase):
+    """``phase`` with the swing's minimum-jerk timing (trajectory.SwingTrajectory.profile)."""
+    sw = phase.trajectory
+    return dataclasses.replace(phase, trajectory=dataclasses.replace(
+        sw, planar=dataclasses.replace(sw.planar, profile="min-jerk")))
+
+
+def test_the_min_jerk_profile_in_cpp_is_python_s(phase):
+    """The desired stage with the min-jerk timing equals plan.swing's (it differs from the linear one), and a whole
+    run equals the Python loop's."""
+    smooth = _min_jerk(phase)
+    eng, linear = engine_for(smooth), engine_for(phase)
+    sw = smooth.trajectory
+    for t in (-0.5, 0.0, 0.3, 0.77, 1.0, 1.5):
+        p, Rm, tw = eng.desired(t)
+        p_ref, R_ref = sw.desired(t)
+        np.testing.assert_allclose(p, p_ref, atol=1e-15)
+        np.testing.assert_allclose(Rm, R_ref, atol=1e-15)
+        np.testing.assert_allclose(tw, sw.desired_velocity(t), atol=1e-15)
+    assert np.abs(eng.desired(0.3)[0] - linear.desired(0.3)[0]).max() > 1e-4
+    assert np.abs(eng.desired(0.0)[2]).max() == 0.0 < np.abs(linear.desired(0.0)[2]).max()  # starts at rest
+    assert supports(smooth)
+    a, b = simulate_spatial_phase(smooth), simulate_compiled(smooth)
+    assert a.outcome == b.outcome and len(a.series) == len(b.series) == 1001
+    for name in ("phi", "phid", "tau", "reaction", "tip_position"):
+        x, y = getattr(a.series, name), getattr(b.series, name)
+        np.testing.assert_allclose(y, x, rtol=1e-9, atol=1e-12 * (1 + np.abs(x).max()), err_msg=name)
+
+
 def test_an_outcome_found_in_cpp_is_worded_as_python_words_it(phase):
     """A joint-rate limit the run exceeds: same sample, same reason, from both engines."""
     slow = dataclasses.replace(phase, settings=dataclasses.replace(phase.settings, max_joint_rate=0.05))

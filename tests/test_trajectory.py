@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 
@@ -328,6 +329,43 @@ def test_swing_velocity_matches_finite_differences(swing):
     np.testing.assert_array_equal(swing.desired_velocity(1.0), np.zeros(3))
     np.testing.assert_array_equal(swing.desired_velocity(19.0), np.zeros(3))
     assert swing.desired_velocity(np.array([1.0, 5.0, 30.0])).shape == (3, 3)
+
+
+@pytest.fixture(scope="module")
+def smooth(swing) -> SwingTrajectory:
+    return dataclasses.replace(swing, profile="min-jerk")
+
+
+def test_the_min_jerk_swing_has_the_same_path_and_ends_at_rest(swing, smooth):
+    """Same start, target and path as the paper's profile; s(1/2) = 1/2; velocity zero at both ends and
+    continuous there; the velocity is the finite difference of the pose."""
+    for t in (-1.0, 2.0, 18.0, 30.0):
+        np.testing.assert_allclose(smooth.desired(t), swing.desired(t), atol=1e-15)
+    np.testing.assert_allclose(smooth.desired(10.0), swing.desired(10.0), atol=1e-15)  # halfway: s = 1/2
+    e = smooth.ellipse
+    tau = 0.25  # s = 10/64 - 15/256 + 6/1024 by hand
+    s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+    assert s == pytest.approx(0.103515625, abs=1e-15)
+    np.testing.assert_allclose(smooth.desired(2.0 + 16 * tau)[:2], e.point(e.theta1 + s * (e.theta2 - e.theta1)),
+                               atol=1e-15)
+    for t in (2.0, 18.0, 2.0 + 1e-9, 18.0 - 1e-9):
+        assert np.max(np.abs(smooth.desired_velocity(t))) < 1e-12
+    h = 1e-5
+    for t in (2.5, 6.0, 10.0, 17.5):
+        fd = (smooth.desired(t + h) - smooth.desired(t - h)) / (2 * h)
+        np.testing.assert_allclose(smooth.desired_velocity(t), fd, rtol=1e-6, atol=1e-10)
+    # peak speed 15/8 of the mean, at mid-swing
+    assert smooth.desired_velocity(10.0)[2] == pytest.approx(15 / 8 * swing.desired_velocity(10.0)[2], rel=1e-12)
+    assert smooth.desired_velocity(np.array([1.0, 5.0, 30.0])).shape == (3, 3)
+
+
+def test_an_unknown_profile_is_named(swing):
+    with pytest.raises(ConfigError, match="trajectory.profile"):
+        dataclasses.replace(swing, profile="cubic")
+    from reactionless.config import TrajectoryConfig
+
+    with pytest.raises(ConfigError, match="trajectory.profile"):
+        TrajectoryConfig(profile="fast")
 
 
 @pytest.mark.parametrize(("kwargs", "field"), [({"duration": 0.0}, "duration"), ({"t0": float("nan")}, "t0")])

@@ -188,6 +188,17 @@ def _experiment(args: argparse.Namespace) -> int:
     return 0
 
 
+def _engine_and_cycles(cfg, args: argparse.Namespace):
+    """``cfg`` with a walk's ``--engine`` and ``--cycles`` applied (checked)."""
+    if args.engine:
+        cfg = cfg.with_engine(args.engine)
+    if args.cycles is not None:
+        if args.cycles < 1:
+            raise ReactionlessError(f"--cycles: must be >= 1, got {args.cycles}")
+        cfg = cfg.replace(cycles=args.cycles)
+    return cfg
+
+
 def _walk_config(args: argparse.Namespace, *, spatial: bool = False):
     """The walk's configuration (planar, or spatial over 3-D terrain) from the file and the flags."""
     import dataclasses
@@ -208,12 +219,7 @@ def _walk_config(args: argparse.Namespace, *, spatial: bool = False):
         changes["controller"] = args.controller
     if changes:
         cfg = cfg.with_control(**changes)
-    if args.engine:
-        cfg = cfg.with_engine(args.engine)
-    if args.cycles is not None:
-        if args.cycles < 1:
-            raise ReactionlessError(f"--cycles: must be >= 1, got {args.cycles}")
-        cfg = cfg.replace(cycles=args.cycles)
+    cfg = _engine_and_cycles(cfg, args)
     if args.preview:
         cfg = cfg.replace(trajectory=dataclasses.replace(cfg.trajectory, preview=True))
     axis_rows(cfg.control.axis, 6 if spatial else 3)  # a bad axis: one line before anything runs
@@ -239,9 +245,52 @@ def _grip_lines(peaks: dict[str, dict[str, float]], model: str) -> str:
                    f"{p['pull_out']:.3g} N, moment {p['moment']:.3g} N m\n" for g, p in peaks.items())
 
 
+def _is_crawl(spec: str | None) -> bool:
+    """Whether ``spec`` names a robot with more than two grippers (it walks by crawling)."""
+    if spec is None:
+        return False
+    from .model import load_tree
+
+    return len(load_tree(spec).grippers) > 2
+
+
+def _crawl(args: argparse.Namespace) -> int:
+    """``walk`` for a robot with more than two grippers: the crawl (:mod:`reactionless.crawl`)."""
+    from tqdm import tqdm
+
+    from .crawl import crawl, load_crawl_config
+
+    if args.axis is not None:
+        raise ReactionlessError("--axis: a crawl holds no reactionless axis (its grips share the reaction; "
+                                "--controller qp keeps each within its holding limits)")
+    if args.preview:
+        raise ReactionlessError("--preview: the swing preview is for planar walks only")
+    cfg = load_crawl_config(args.config).replace(robot=args.robot)
+    if args.controller is not None:
+        cfg = cfg.with_control(controller=args.controller)
+    cfg = _engine_and_cycles(cfg, args)
+    t0 = time.perf_counter()
+    with tqdm(total=1, desc="crawl", unit="swing", disable=None) as bar:
+        def progress(done, total):
+            bar.total = total
+            bar.update(done - bar.n)
+
+        result = crawl(cfg, seed=args.seed, progress=progress)
+    out = result.write(args.out, figures=not args.no_figures, log_every=args.log_every)
+    rec = result.record()
+    print(f"crawl {rec['robot']} ({rec['controller']}, order {' '.join(rec['order'])}, seed {args.seed}): "
+          f"{rec['outcome']}{' (' + rec['reason'] + ')' if rec['reason'] else ''}; {rec['steps_completed']} of "
+          f"{rec['steps_planned']} swings in {time.perf_counter() - t0:.1f} s wall ({rec['engine']} engine)\n"
+          f"{_grip_lines(result.gripper_peaks(), cfg.grip.model)}"
+          f"  wrote {out}/summary.json, timeseries.parquet{'' if args.no_figures else ', grip_forces.png'}")
+    return EXIT_RUN_FAILED if args.strict and rec["outcome"] != "completed" else 0
+
+
 def _walk(args: argparse.Namespace) -> int:
     from .gait import walk
 
+    if _is_crawl(args.robot):
+        return _crawl(args)
     if _is_spatial(args.robot):
         from .spatial_walk import spatial_walk
 
@@ -532,7 +581,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--strict", action="store_true", help="exit 3 unless the run completed")
     p.set_defaults(func=_experiment)
 
-    p = sub.add_parser("walk", help="walk the 6-DOF robot over one random terrain (section 5)")
+    p = sub.add_parser("walk", help="walk the 6-DOF robot over one random terrain (section 5); a spatial robot walks "
+                                    "over 3-D terrain, one with more than two grippers crawls (docs/crawl.md)")
     _add_walk_args(p)
     p.add_argument("--out", metavar="DIR", default="out/walk", help="output folder (default: %(default)s)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures, the animations and the report")

@@ -221,6 +221,12 @@ class TrajectoryConfig:
     swing kinematically under the walk's law (:mod:`reactionless.plan.preview`)
     and take the first hold whose preview keeps ``w >= preview_w_min`` and
     reaches the target; the preview steps by ``preview_dt`` [s]. Planar walks.
+
+    ``profile``: the timing along the swing's path, ``"linear"`` (the paper's:
+    constant rates, the tip's velocity steps at both ends) or ``"min-jerk"``
+    (starts and ends at rest; :class:`reactionless.trajectory.SwingTrajectory`).
+    A swing with the min-jerk profile runs on the reference loop (the compiled
+    loop has the paper's timing only).
     """
 
     eps0_deg: float = 2.0
@@ -231,6 +237,7 @@ class TrajectoryConfig:
     preview: bool = False
     preview_w_min: float = 1e-3
     preview_dt: float = 0.02
+    profile: str = "linear"
 
     def __post_init__(self) -> None:
         if not isinstance(self.preview, bool):
@@ -243,15 +250,21 @@ class TrajectoryConfig:
         check_number(self.eps0_deg, "trajectory.eps0_deg", nonneg=True)
         check_number(self.epsd_deg, "trajectory.epsd_deg", nonneg=True)
         check_number(self.clearance, "trajectory.clearance", nonneg=True)
+        from .trajectory import PROFILES
+
+        if self.profile not in PROFILES:
+            raise ConfigError(f"trajectory.profile: expected one of {', '.join(PROFILES)}, got {self.profile!r}")
 
 
 def check_walk_timing(cfg) -> None:
     """A walk's timing and tolerance fields, for the planar and the spatial walk alike.
 
-    ``stride``, ``step_time``, ``pos_tol``, ``ang_tol_deg`` > 0; ``settle_time`` >= 0;
-    ``cycles`` a whole number >= 1 (not a bool).
+    ``stride``, ``step_time``, ``pos_tol``, ``ang_tol_deg`` (where the walk has one) > 0;
+    ``settle_time`` >= 0; ``cycles`` a whole number >= 1 (not a bool).
     """
     for name in ("stride", "step_time", "pos_tol", "ang_tol_deg"):
+        if not hasattr(cfg, name):  # the crawl's tip task is its position: it has no angle tolerance
+            continue
         val = getattr(cfg, name)
         if not (math.isfinite(val) and val > 0):
             raise ConfigError(f"{name}: must be a number > 0, got {val!r}")
@@ -259,6 +272,10 @@ def check_walk_timing(cfg) -> None:
         raise ConfigError(f"settle_time: must be >= 0, got {cfg.settle_time!r}")
     if isinstance(cfg.cycles, bool) or not isinstance(cfg.cycles, int) or cfg.cycles < 1:
         raise ConfigError(f"cycles: must be a whole number >= 1, got {cfg.cycles!r}")
+    terrain = getattr(cfg, "terrain", None)
+    if hasattr(terrain, "length") and cfg.stride > terrain.length:  # the 3-D walks' facet terrain
+        raise ConfigError(f"stride: a step of {cfg.stride!r} m is longer than the terrain "
+                          f"(terrain.length = {terrain.length!r} m)")
 
 
 class Scenario:

@@ -240,7 +240,7 @@ def plan_experiment(cfg: ExperimentConfig):
         trajectory = plan_swing(
             start_pose=start, target_pose=target, depart_angle=depart, arrive_angle=arrive,
             duration=cfg.control_time, surface=surface, eps0=math.radians(tcfg.eps0_deg),
-            epsd=math.radians(tcfg.epsd_deg), clearance=tcfg.clearance,
+            epsd=math.radians(tcfg.epsd_deg), clearance=tcfg.clearance, profile=tcfg.profile,
         )
         return robot, chain, q0, start, target, surface, trajectory
 

@@ -93,7 +93,9 @@ class FlexibleJoints:
             raise ConfigError(f"flexible.substeps: expected an integer in 1..10000 or none, got {self.substeps!r}")
         for name in ("stiffness", "damping", "rotor_inertia"):
             value = getattr(self, name)
-            _per_joint(value, int(np.size(value)) or 1, name, positive=name != "damping")
+            # a list's length, not np.size: a ragged list ([0, []]) has no size, and _per_joint names it
+            count = len(value) if isinstance(value, (list, tuple)) else int(np.size(value))
+            _per_joint(value, count or 1, name, positive=name != "damping")
 
     def resolved(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(k, d, B)`` of ``n`` joints (canonical order), each (n,); a ConfigError if a list has another size."""

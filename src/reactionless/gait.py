@@ -484,7 +484,7 @@ def _candidate_swings(cfg: WalkConfig, terrain: PolylineSurface, start: np.ndarr
                 traj = plan_swing(
                     start_pose=start, target_pose=target, depart_angle=start[2] + math.pi, arrive_angle=target[2],
                     duration=cfg.step_time, surface=terrain, t0=t, eps0=math.radians(eps0_deg),
-                    epsd=math.radians(epsd_deg), clearance=tcfg.clearance,
+                    epsd=math.radians(epsd_deg), clearance=tcfg.clearance, profile=tcfg.profile,
                 )
             except TrajectoryError as exc:
                 errors.append(exc)

@@ -789,3 +789,36 @@ def plot_speed(rows, path, *, target: int | None = None, runs: int | None = None
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def crawl_figure(result, path) -> Path:
+    """A crawl's grip forces: for each gripper, its spring force's tangential norm and normal component [mN]
+    while it holds (surface frame), the holding limits dashed, the swings' boundaries dotted and named."""
+    plt = _plt()
+    names = result.tree.gripper_names
+    fig, axes = plt.subplots(len(names), 1, sharex=True, figsize=(9, 1.9 * len(names) + 0.8), squeeze=False)
+    limits = result.config.grip.limits()
+    for k, (g, ax) in enumerate(zip(names, axes[:, 0])):
+        for phase in result.phases:
+            if not len(phase):
+                continue
+            held = phase.gripping[:, k]
+            F = np.where(held[:, None], phase.surface[:, k], np.nan)
+            ax.plot(phase.t, 1e3 * np.hypot(F[:, 0], F[:, 1]), color="C0", lw=1.0)
+            ax.plot(phase.t, 1e3 * F[:, 2], color="C1", lw=1.0)
+        if np.isfinite(limits.tangential):
+            ax.axhline(1e3 * limits.tangential, color="C0", ls="--", lw=0.8)
+        if np.isfinite(limits.pull_out):
+            ax.axhline(-1e3 * limits.pull_out, color="C1", ls="--", lw=0.8)
+        ax.set_ylabel(f"{g} [mN]")
+        ax.grid(alpha=0.3)
+        for step, phase in zip(result.steps, result.phases):
+            if len(phase) and step["index"]:
+                ax.axvline(phase.t[0], color="0.4", lw=0.8, ls=":")
+    axes[0, 0].plot([], [], color="C0", label="|F_t| tangential")
+    axes[0, 0].plot([], [], color="C1", label="F_n normal (< 0 pulls out)")
+    axes[0, 0].legend(loc="upper right", fontsize=8)
+    axes[0, 0].set_title(f"Grip forces of a crawl, {result.tree.name}, {result.config.control.controller}, "
+                         f"seed {result.seed} (gaps: the gripper swings)", fontsize=10)
+    axes[-1, 0].set_xlabel("t [s]")
+    return _save(axes[0, 0], Path(path))

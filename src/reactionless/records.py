@@ -25,6 +25,17 @@ from .dynamics import NX
 __all__ = ["Outcome", "TimeSeries", "PhaseResult", "SpatialSeries", "SpatialResult"]
 
 
+def write_summary(out_dir, summary: dict):
+    """``out_dir/summary.json`` (the folder made if needed): a run's summary, indented JSON; returns the folder."""
+    import json
+    from pathlib import Path
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    return out
+
+
 class Outcome(str, enum.Enum):
     """How a run ended."""
 

@@ -291,7 +291,8 @@ def spatial_experiment_phase(cfg: SpatialExperimentConfig):
         normal = np.array([0.0, 0.0, 1.0])
         swing = plan_spatial_swing(start=(start.translation, start.rotation), target=(p1, R1), start_normal=normal,
                                    target_normal=normal, duration=cfg.control_time, eps0=math.radians(tcfg.eps0_deg),
-                                   epsd=math.radians(tcfg.epsd_deg), clearance=tcfg.clearance)
+                                   epsd=math.radians(tcfg.epsd_deg), clearance=tcfg.clearance,
+                                   profile=tcfg.profile)
         rt = build_runtime(cfg)
         phase = SpatialPhase(model=model, tip=tip, trajectory=swing, controller=rt.controller, servo=rt.servo,
                              axis=cfg.control.axis, surface=np.eye(3), x_s=np.zeros(6), phi0=phi0,

@@ -25,7 +25,6 @@ Choices (**inferred**; the paper's walk is planar):
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,7 +44,7 @@ from .model.terrain import FacetTerrain, TerrainParams3D, surface_frame
 from .model.tree import RobotTree, limits_inside
 from .plan.swing import plan_spatial_swing
 from .reaction import grip_peaks, wrench_parts
-from .records import Outcome, SpatialResult
+from .records import Outcome, SpatialResult, write_summary
 from .sim import simulate
 from .sim.phase import SpatialPhase
 
@@ -176,10 +175,8 @@ class SpatialWalkResult:
         import pyarrow.parquet as pq
 
         log_every = check_whole(log_every, "log_every", minimum=1)
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        summary = self.record() | {"grippers": self.gripper_peaks(), "steps": self.steps, "config": to_dict(self.config)}
-        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+        out = write_summary(out_dir, self.record() | {"grippers": self.gripper_peaks(), "steps": self.steps,
+                                                      "config": to_dict(self.config)})
         cols: dict[str, list] = {}
         names = self.tree.joint_names
         for i, (step, phase) in enumerate(zip(self.steps, self.phases)):
@@ -232,7 +229,7 @@ def plan_step(cfg: SpatialWalkConfig, terrain: FacetTerrain, start: pin.SE3, t: 
                 swing = plan_spatial_swing(start=(p0, start.rotation), target=(p1, R1), start_normal=n0,
                                            target_normal=n1, duration=cfg.step_time, t0=t, terrain=terrain,
                                            eps0=math.radians(eps0_deg), epsd=math.radians(epsd_deg),
-                                           clearance=tcfg.clearance)
+                                           clearance=tcfg.clearance, profile=tcfg.profile)
                 return swing, p1, R1
             except TrajectoryError as exc:
                 first = first or exc
@@ -308,7 +305,7 @@ def walk_start(cfg: SpatialWalkConfig, seed: int = 0, run: int | None = None) ->
         raise ConfigError(f"robot {tree.name!r} is planar: `reactionless walk` walks the planar robots")
     if len(tree.grippers) != 2:
         raise ConfigError(f"robot {tree.name!r} has {len(tree.grippers)} grippers; the spatial walk steps with "
-                          "two (several grippers holding at once is the next step of the package)")
+                          "two; `reactionless walk` crawls a robot with more (reactionless.crawl), studies of crawls are not built")
     if tree.initial_joints is None:
         raise ConfigError(f"robot {tree.name!r} has no initial posture")
     terrain = generate_terrain_3d(cfg.terrain, terrain_rng(seed, run))

@@ -781,14 +781,25 @@ def solve_ellipse(problem: EllipseProblem, *, raise_on_failure: bool = True, max
 
 
 # ------------------------------------------------------------- trajectory
+#: The swing's timing profiles (:class:`SwingTrajectory`), the paper's first.
+PROFILES = ("linear", "min-jerk")
+
+
 @dataclass(frozen=True)
 class SwingTrajectory:
     """Desired tip pose ``(x, y, gamma)`` over one swing.
 
     ``theta`` runs from ``ellipse.theta1`` to ``ellipse.theta2`` and the tip
-    posture angle from ``gamma0`` to ``gamma_f``, both at constant rates over
-    ``[t0, t0 + duration]``; before ``t0`` the start pose is held, after
-    ``t0 + duration`` the end pose.
+    posture angle from ``gamma0`` to ``gamma_f`` over ``[t0, t0 + duration]``,
+    with the progress ``s(tau)`` of ``profile`` (``tau`` the elapsed fraction of
+    the swing); before ``t0`` the start pose is held, after ``t0 + duration``
+    the end pose.
+
+    * ``"linear"`` (the paper's): ``s = tau``, both at constant rates; the tip's
+      velocity steps at both ends;
+    * ``"min-jerk"``: ``s = 10 tau^3 - 15 tau^4 + 6 tau^5``, which starts and ends
+      at rest with zero acceleration (**our** option: the velocity steps of the
+      paper's profile are what a crawl's grips feel most, ``docs/crawl.md``).
 
     Parameters
     ----------
@@ -799,6 +810,8 @@ class SwingTrajectory:
         Swing time ``T`` [s], positive.
     t0 : float, optional
         Start time [s].
+    profile : {"linear", "min-jerk"}, optional
+        The timing along the path (default the paper's ``"linear"``).
     """
 
     ellipse: Ellipse
@@ -806,12 +819,15 @@ class SwingTrajectory:
     gamma_f: float
     duration: float
     t0: float = 0.0
+    profile: str = "linear"
 
     def __post_init__(self) -> None:
         if not isinstance(self.ellipse, Ellipse):
             raise ConfigError(f"ellipse: expected Ellipse, got {type(self.ellipse).__name__}")
         for name in ("gamma0", "gamma_f", "duration", "t0"):
             object.__setattr__(self, name, check_number(getattr(self, name), name))
+        if self.profile not in PROFILES:
+            raise ConfigError(f"trajectory.profile: expected one of {', '.join(PROFILES)}, got {self.profile!r}")
         if not self.duration > 0.0:
             raise ConfigError(f"duration: must be positive, got {self.duration!r}")
 
@@ -820,8 +836,24 @@ class SwingTrajectory:
         """End time ``t0 + duration`` [s]."""
         return self.t0 + self.duration
 
-    def _progress(self, t):
+    def _fraction(self, t):
         return np.clip((np.asarray(t, dtype=float) - self.t0) / self.duration, 0.0, 1.0)
+
+    def _progress(self, t):
+        """The progress ``s`` in [0, 1] along the path at time(s) ``t`` (the ``profile``)."""
+        tau = self._fraction(t)
+        if self.profile == "linear":
+            return tau
+        return tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+
+    def _rate(self, t):
+        """``ds/dt`` [1/s] at time(s) ``t`` (zero outside the swing)."""
+        ta = np.asarray(t, dtype=float)
+        inside = ((ta >= self.t0) & (ta <= self.t_end)).astype(float)
+        if self.profile == "linear":
+            return inside / self.duration
+        tau = self._fraction(ta)
+        return inside * 30.0 * tau**2 * (1.0 - tau) ** 2 / self.duration
 
     def desired(self, t) -> np.ndarray:
         """Desired pose at time(s) ``t``.
@@ -849,13 +881,18 @@ class SwingTrajectory:
         numpy.ndarray, shape (3,) or (n, 3)
         """
         ta = np.asarray(t, dtype=float)
-        inside = ((ta >= self.t0) & (ta <= self.t_end)).astype(float)
         tau = self._progress(ta)
         e = self.ellipse
-        rate = (e.theta2 - e.theta1) / self.duration
-        v = e.tangent(e.theta1 + tau * (e.theta2 - e.theta1)) * rate
-        gdot = np.full(ta.shape, (self.gamma_f - self.gamma0) / self.duration)
-        return np.concatenate([v, gdot[..., None]], axis=-1) * inside[..., None]
+        if self.profile == "linear":  # the paper's, as it always was computed (bit for bit)
+            inside = ((ta >= self.t0) & (ta <= self.t_end)).astype(float)
+            rate = (e.theta2 - e.theta1) / self.duration
+            v = e.tangent(e.theta1 + tau * (e.theta2 - e.theta1)) * rate
+            gdot = np.full(ta.shape, (self.gamma_f - self.gamma0) / self.duration)
+            return np.concatenate([v, gdot[..., None]], axis=-1) * inside[..., None]
+        rate = self._rate(ta)
+        v = e.tangent(e.theta1 + tau * (e.theta2 - e.theta1)) * ((e.theta2 - e.theta1) * rate)[..., None]
+        gdot = (self.gamma_f - self.gamma0) * rate
+        return np.concatenate([v, gdot[..., None]], axis=-1)
 
 
 def plan_swing(
@@ -870,6 +907,7 @@ def plan_swing(
     eps0: float = _DEFAULT_EPS,
     epsd: float = _DEFAULT_EPS,
     clearance: float = 0.002,
+    profile: str = "linear",
 ) -> SwingTrajectory:
     """Solve the swing ellipse and wrap it in a :class:`SwingTrajectory`.
 
@@ -911,4 +949,4 @@ def plan_swing(
         clearance=clearance,
     )
     result = solve_ellipse(problem)
-    return SwingTrajectory(result.ellipse, float(poses[0][2]), float(poses[1][2]), duration, t0)
+    return SwingTrajectory(result.ellipse, float(poses[0][2]), float(poses[1][2]), duration, t0, profile)

@@ -41,6 +41,8 @@ __all__ = ["TerrainParams3D", "FacetTerrain", "generate_terrain_3d", "terrain_3d
 
 
 MAX_FACETS = 1_000_000  # a bound on the facets of a terrain (the default has 6000)
+#: The largest length or height [m] a terrain's settings may give (a kilometre: far beyond any robot's reach).
+MAX_EXTENT = 1000.0
 
 
 @dataclass(frozen=True)
@@ -72,6 +74,9 @@ class TerrainParams3D:
         for name in ("x_start", "y_start", "start_height"):
             check_number(getattr(self, name), f"terrain.{name}")
         check_number(self.max_height_step, "terrain.max_height_step", nonneg=True)
+        for name in ("facet", "gap", "length", "width", "x_start", "y_start", "start_height", "max_height_step"):
+            if abs(getattr(self, name)) > MAX_EXTENT:  # heights of 1e300 overflowed deep inside the walks
+                raise ConfigError(f"terrain.{name}: at most {MAX_EXTENT:g} m in size, got {getattr(self, name)!r}")
         for name in ("max_inclination_deg", "max_cross_inclination_deg"):
             value = getattr(self, name)
             if value is None and name.startswith("max_cross"):

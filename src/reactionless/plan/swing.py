@@ -94,7 +94,10 @@ class SpatialSwing:
         """Twist ``(v, w)`` (6,), world axes: ``v`` the tip's velocity, ``w`` its (constant) angular velocity."""
         uvd = self.planar.desired_velocity(t)[:2]
         inside = self.t0 <= t <= self.t_end
-        w = self.R0 @ self._rotation_vector() / self.duration if inside else np.zeros(3)
+        if self.planar.profile == "linear":  # the paper's, as it always was computed (bit for bit)
+            w = self.R0 @ self._rotation_vector() / self.duration if inside else np.zeros(3)
+        else:
+            w = self.R0 @ self._rotation_vector() * float(self.planar._rate(t))
         return np.concatenate([self.basis[:, :2] @ uvd, w])
 
 
@@ -118,7 +121,8 @@ def _section(terrain, p0: np.ndarray, basis: np.ndarray, chord: float, step: flo
 def plan_spatial_swing(*, start: tuple[np.ndarray, np.ndarray], target: tuple[np.ndarray, np.ndarray],
                        start_normal: np.ndarray, target_normal: np.ndarray, duration: float, t0: float = 0.0,
                        terrain=None, eps0: float = math.radians(2.0), epsd: float = math.radians(2.0),
-                       clearance: float = 0.002, section_step: float = 0.0005) -> SpatialSwing:
+                       clearance: float = 0.002, section_step: float = 0.0005,
+                       profile: str = "linear") -> SpatialSwing:
     """Solve the swing from ``start = (p0, R0)`` to ``target = (p1, R1)``.
 
     ``start_normal``/``target_normal`` are the outward surface normals at the
@@ -150,5 +154,5 @@ def plan_spatial_swing(*, start: tuple[np.ndarray, np.ndarray], target: tuple[np
                              arrive_angle=angle(-np.asarray(target_normal, dtype=float)),
                              eps0=eps0, epsd=epsd, surface=surface, clearance=clearance)
     result = solve_ellipse(problem)
-    planar = SwingTrajectory(result.ellipse, 0.0, 0.0, duration, t0)
+    planar = SwingTrajectory(result.ellipse, 0.0, 0.0, duration, t0, profile)
     return SpatialSwing(planar=planar, origin=p0, basis=basis, R0=R0, R1=R1)

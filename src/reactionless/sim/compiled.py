@@ -64,7 +64,7 @@ def model_spec(model: pin.Model, frames: list[int]):
 
 def supports(phase: SpatialPhase) -> bool:
     """True if the compiled engine runs ``phase``: a law it has (:func:`reactionless.laws.runs_compiled`:
-    every built-in law, not a user's own), a :class:`SpatialSwing`, a grip it has (rigid or the spring-damper);
+    every built-in law, not a user's own), a :class:`SpatialSwing` (either timing profile), a grip it has (rigid or the spring-damper);
     grip limits (planar robots, as the Python loop) and a :class:`~reactionless.sim.phase.PoseReach` target are
     checked in C++ too, and gravity (the weight model of :func:`~reactionless.model.rooted.gravity_twin`)."""
     return (laws.runs_compiled(phase.controller) and isinstance(phase.trajectory, SpatialSwing)
@@ -109,6 +109,7 @@ def engine_for(phase: SpatialPhase, *, generate: bool = True):
     spec.a, spec.b, spec.psi, spec.rx, spec.ry, spec.theta1, spec.theta2 = e.a, e.b, e.psi, e.rx, e.ry, e.theta1, \
         e.theta2
     spec.traj_t0, spec.traj_duration = sw.planar.t0, sw.planar.duration
+    spec.traj_min_jerk = sw.planar.profile == "min-jerk"
     spec.origin, spec.basis, spec.R0 = sw.origin, sw.basis, sw.R0
     spec.rotvec = pin.log3(sw.R0.T @ sw.R1)
     law = phase.controller
