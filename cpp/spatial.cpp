@@ -340,6 +340,11 @@ struct SpatialSpec {
   double qp_mu = 1e-3, qp_horizon = 0.2, qp_rate_fraction = 0.5, qp_eps_abs = 1e-10, qp_eps_primal_inf = 1e-12;
   Mat qp_C = Mat::Zero(0, 0), qp_limits = Mat::Zero(0, 2);
   Vec qp_lo = Vec::Zero(0), qp_hi = Vec::Zero(0);
+  // the spring's force gain and step peak (reactionless.qp.spring_force_gain, spring_step_peak; qp_lo, qp_hi are
+  // margin * limit / gain): under gravity on the spring, the static load reaches the spring through the step
+  // response (up to qp_step times the load) and only what the swing adds is bounded with the gain, within the
+  // room the load leaves (GripQP.problem)
+  double qp_gain = 1.0, qp_step = 1.0;
   // gravity (reactionless.model.rooted.gravity_twin): `weight` is `model` with the supporting gripper's real
   // inertia; its generalised gravity under `gravity` (world, m/s^2) joins the bias, the plants' ABA and, off the
   // reactionless axes' bias, the servo's and qp's (control.swing_bias). Zero: none (the paper's).
@@ -997,7 +1002,7 @@ class SpatialEngine {
     const int nin = (int)qp_rows.size() + n;
     qP = Mat::Zero(n, n), qAeq = Mat::Zero(qp_neq, n), qA = Mat::Zero(nin, n), qGH = Mat::Zero(m, n);
     qq = Vec::Zero(n), qbeq = Vec::Zero(qp_neq), qlo = Vec::Zero(nin), qhi = Vec::Zero(nin), qx = Vec::Zero(n);
-    qbase = Vec::Zero(m), qres = Vec::Zero(nin), qres_eq = Vec::Zero(qp_neq);
+    qbase = Vec::Zero(m), qstat = Vec::Zero(m), qres = Vec::Zero(nin), qres_eq = Vec::Zero(qp_neq);
     qsolver = std::make_unique<reactionless::DenseQP>(n, qp_neq, nin, sp.qp_eps_abs, sp.qp_eps_primal_inf);
   }
 
@@ -1022,11 +1027,22 @@ class SpatialEngine {
     }
     qGH.noalias() = sp.qp_C * H_sm;
     qbase.noalias() = sp.qp_C * c_s;
+    const bool beyond = sp.spring && weighs;
+    if (beyond) qstat.noalias() = sp.qp_C * weight_s;
     for (int i = 0; i < ng; ++i) {
       const int g = qp_rows[i];
       qA.row(i) = qGH.row(g);
-      qlo[i] = sp.qp_lo[g] - qbase[g];
-      qhi[i] = sp.qp_hi[g] - qbase[g];
+      if (beyond) {
+        const double st = qstat[g];
+        const double peak = sp.qp_step * st;  // a new grip's spring overshoots the load it takes at once
+        const double half = std::min(sp.qp_hi[g] * sp.qp_gain - std::max(0.0, peak),
+                                     std::min(0.0, peak) - sp.qp_lo[g] * sp.qp_gain) / sp.qp_gain;
+        qlo[i] = st - half - qbase[g];
+        qhi[i] = st + half - qbase[g];
+      } else {
+        qlo[i] = sp.qp_lo[g] - qbase[g];
+        qhi[i] = sp.qp_hi[g] - qbase[g];
+      }
     }
     const double rmax = sp.qp_rate_fraction * sp.max_joint_rate;
     for (int j = 0; j < n; ++j) {
@@ -1056,6 +1072,10 @@ class SpatialEngine {
       return true;
     }
     for (int i = 0; i < qlo.size(); ++i) {
+      if (qlo[i] > qhi[i]) {  // an empty row (a static load beyond a limit): infeasible as posed (QPProblem.solve)
+        qp_status = 2;        // ProxQP's PROXQP_PRIMAL_INFEASIBLE
+        return false;
+      }
       qlo[i] = std::max(qlo[i], -big);  // an infinite bound: ProxQP's large one
       qhi[i] = std::min(qhi[i], big);
     }
@@ -1422,7 +1442,7 @@ class SpatialEngine {
   std::vector<int> qp_rows;
   int qp_neq = 0, qp_status = 0;
   Mat qP, qAeq, qA, qGH;
-  Vec qq, qbeq, qlo, qhi, qx, qbase, qres, qres_eq;
+  Vec qq, qbeq, qlo, qhi, qx, qbase, qstat, qres, qres_eq;
   std::unique_ptr<reactionless::DenseQP> qsolver;
   Eigen::LLT<Mat6> hs_llt;
   Vec qp, vp, tp, qf, vf, tf, k1, k2, k3, k4, yt;
@@ -1556,6 +1576,8 @@ void bind_spatial(nb::module_ &m) {
       .def_rw("qp_C", &SpatialSpec::qp_C)
       .def_rw("qp_lo", &SpatialSpec::qp_lo)
       .def_rw("qp_hi", &SpatialSpec::qp_hi)
+      .def_rw("qp_gain", &SpatialSpec::qp_gain)
+      .def_rw("qp_step", &SpatialSpec::qp_step)
       .def_rw("qp_limits", &SpatialSpec::qp_limits);
   nb::class_<SpatialOut>(m, "SpatialOut")
       .def_ro("code", &SpatialOut::code)

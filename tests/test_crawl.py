@@ -99,33 +99,49 @@ def test_the_spring_force_is_eq_24_with_worked_numbers(start, rng):
 
 @pytest.mark.parametrize("gravity", [(0.0, 0.0, 0.0), (0.0, 0.0, -9.81)])
 def test_the_robot_s_momentum_changes_at_the_grips_forces_plus_its_real_weight(start, rng, gravity):
-    """d/dt of the plant's linear momentum equals the springs' forces plus the real weight m g (the virtual masses
-    do not weigh): the plant's accelerations through Pinocchio's centroidal momentum rate, which knows nothing of
-    how the forces were applied."""
+    """d/dt of the plant's momentum equals the springs' forces plus the real weight m g (the virtual masses do not
+    weigh), and its moment about the centre of mass theirs, each at its grip point, the weight at the real centre
+    of mass: the plant's accelerations through Pinocchio's centroidal momentum rate, which knows nothing of how the
+    forces were applied."""
     tree, fm, _, _, base, phi, anchors = start
     grips = {g: anchors[g] + rng.normal(size=3) * 1e-3 for g in ("a", "c", "d")}
     plant = CrawlPlant(fm, grips, SpringDamperGrip(), np.array(gravity), tree.grip_mass)
     q = fm.configuration(base, phi)
     v = np.zeros(fm.model.nv)
     a = plant.acceleration(q, v, rng.normal(size=tree.n_joints) * 0.01)
-    # the plant's whole momentum (the virtual masses', which carry no weight, included)
-    dh = np.array(pin.computeCentroidalMomentumTimeVariation(plant.model, plant.model.createData(), q, v, a).linear)
+    # the plant's whole momentum (the virtual masses', which carry no weight, included), about its centre of mass
+    pdata = plant.model.createData()
+    dh = pin.computeCentroidalMomentumTimeVariation(plant.model, pdata, q, v, a)
+    c = pdata.com[0].copy()
     forces = plant.forces(q, v)
-    np.testing.assert_allclose(dh, sum(forces.values()) + tree.total_mass * np.array(gravity),
-                               atol=1e-9 * (1 + np.linalg.norm(dh)))
+    weight = tree.total_mass * np.array(gravity)
+    np.testing.assert_allclose(dh.linear, sum(forces.values()) + weight, atol=1e-9 * (1 + np.linalg.norm(dh.linear)))
+    # the moment: each force where its grip point is, the real weight at the real centre of mass
+    rdata = fm.model.createData()
+    c_real = pin.centerOfMass(fm.model, rdata, q)
+    pdata2 = plant.model.createData()
+    pin.framesForwardKinematics(plant.model, pdata2, q)
+    moment = sum(np.cross(pdata2.oMf[fm.grip_frames[g]].translation - c, f) for g, f in forces.items())
+    moment = moment + np.cross(c_real - c, weight)
+    np.testing.assert_allclose(dh.angular, moment, atol=1e-9 * (1 + np.linalg.norm(dh.angular)))
     assert np.linalg.norm(sum(forces.values())) > 1.0  # the springs are loaded (1 mm at 3000 N/m)
 
 
-def constrained(fm, gravity, supports, q, v, tau):
-    """Pinocchio's constrained dynamics on the real robot, rigid point contacts at ``supports``: (a, forces)."""
+def constrained(fm, gravity, supports, q, v, tau, kv=0.0):
+    """Pinocchio's constrained dynamics on the real robot, rigid point contacts at ``supports``: (a, forces);
+    ``kv`` its Baumgarte velocity gain (the contact points' acceleration is ``-kv`` times their velocity)."""
     model = fm.model.copy()
     model.gravity = pin.Motion(np.asarray(gravity, dtype=float), np.zeros(3))
     data = model.createData()
     cmodels = pin.StdVec_RigidConstraintModel()
     for g in supports:
         frame = model.frames[fm.grip_frames[g]]
-        cmodels.append(pin.RigidConstraintModel(pin.ContactType.CONTACT_3D, model, frame.parentJoint,
-                                                frame.placement, pin.LOCAL_WORLD_ALIGNED))
+        cm = pin.RigidConstraintModel(pin.ContactType.CONTACT_3D, model, frame.parentJoint, frame.placement,
+                                      pin.LOCAL_WORLD_ALIGNED)
+        gains = cm.m_baumgarte_parameters
+        gains.Kd = kv * np.ones(np.shape(gains.Kd)) if np.ndim(gains.Kd) else kv
+        cm.m_baumgarte_parameters = gains
+        cmodels.append(cm)
     cdatas = pin.StdVec_RigidConstraintData()
     for cm in cmodels:
         cdatas.append(cm.createData())
@@ -137,22 +153,21 @@ def constrained(fm, gravity, supports, q, v, tau):
 
 
 def law_state(start, rng, cfg):
-    """A moving state with the support grips still (their points' velocity zero) and the law's inputs."""
+    """A moving state (the base turned, every velocity random, the support grips' points moving too) and the
+    law's inputs, the base's desired orientation another."""
     tree, fm, terrain, _, base, phi, anchors = start
     from reactionless.model.terrain import surface_frame
 
     supports, tip = ("a", "c", "d"), "b"
-    q = fm.configuration(base, phi)
+    turned = pin.SE3(pin.utils.rpyToMatrix(0.05, -0.03, 0.2), base.translation)
+    q = fm.configuration(turned, phi)
+    v = rng.normal(size=fm.model.nv) * 0.02
     data = fm.create_data()
-    pin.computeJointJacobians(fm.model, data, q)
-    pin.updateFramePlacements(fm.model, data)
-    Jc = np.vstack([pin.getFrameJacobian(fm.model, data, fm.grip_frames[g], pin.LOCAL_WORLD_ALIGNED)[:3]
-                    for g in supports])
-    _, s, Vt = np.linalg.svd(Jc)
-    v = Vt[len(s):].T @ rng.normal(size=fm.model.nv - len(s)) * 0.02  # in the contacts' null space
+    pin.framesForwardKinematics(fm.model, data, q)
     tip_p = data.oMf[fm.grip_frames[tip]].translation
     tip_des = (tip_p + [0.004, 0.0, 0.003], np.array([0.01, 0.0, 0.02]))
-    base_des = (base.translation + [0.002, 0.001, 0.0], np.eye(3), np.array([0.003, 0.0, 0.0]), np.zeros(3))
+    base_des = (base.translation + [0.002, 0.001, 0.0], pin.utils.rpyToMatrix(0.0, 0.02, 0.15),
+                np.array([0.003, 0.0, 0.0]), np.array([0.0, 0.0, 0.01]))
     surfaces = [surface_frame(terrain.normal(*anchors[g][:2])) for g in supports]
     return fm, supports, tip, q, v, tip_des, base_des, surfaces
 
@@ -163,7 +178,7 @@ def test_no_rns_torques_give_the_expected_accelerations_and_least_norm_grip_forc
     fm, supports, tip, q, v, tip_des, base_des, surfaces = law_state(start, rng, cfg)
     law = CrawlLaw(fm, cfg, gravity, cfg.grip.limits())
     cmd = law(q, v, supports, tip, tip_des, base_des, surfaces)
-    a, forces = constrained(fm, gravity, supports, q, v, cmd.tau)
+    a, forces = constrained(fm, gravity, supports, q, v, cmd.tau, kv=cfg.servo.kv)
     scale = np.linalg.norm(cmd.a)
     np.testing.assert_allclose(a, cmd.a, atol=1e-8 * scale)
     np.testing.assert_allclose(forces, cmd.forces, atol=1e-8 * (1 + np.linalg.norm(cmd.forces)))
@@ -175,6 +190,27 @@ def test_no_rns_torques_give_the_expected_accelerations_and_least_norm_grip_forc
                      for g in supports])
     null = np.linalg.svd(Jcb.T)[2][6:]  # (3, 9): internal forces
     assert np.max(np.abs(null @ cmd.forces.ravel())) <= 1e-9 * (1 + np.linalg.norm(cmd.forces))
+
+
+def test_the_laws_rates_follow_the_base_and_tip_tasks_in_closed_form(start, rng):
+    """The rates the law asks: the support grips' points still, the base's world twist its desired one plus the
+    base gain times its pose error (position, and the rotation vector of R_des R^T), the tip's velocity its desired
+    one plus the gains times its error; the base's twist read in its own axes as Pinocchio's free flyer has it."""
+    cfg = SHORT
+    fm, supports, tip, q, v, tip_des, base_des, surfaces = law_state(start, rng, cfg)
+    cmd = CrawlLaw(fm, cfg, np.zeros(3), cfg.grip.limits())(q, v, supports, tip, tip_des, base_des, surfaces)
+    R = pin.Quaternion(q[3:7]).normalized().matrix()
+    p_des, R_des, vb, wb = base_des
+    np.testing.assert_allclose(R @ cmd.v_d[:3], vb + cfg.base_gain * (p_des - q[:3]), atol=1e-14)
+    np.testing.assert_allclose(R @ cmd.v_d[3:6], wb + cfg.base_gain * pin.log3(R_des @ R.T), atol=1e-14)
+    data = fm.create_data()
+    pin.computeJointJacobians(fm.model, data, q)
+    pin.updateFramePlacements(fm.model, data)
+    J = {g: pin.getFrameJacobian(fm.model, data, fm.grip_frames[g], pin.LOCAL_WORLD_ALIGNED)[:3] for g in fm.grip_frames}
+    for g in supports:
+        np.testing.assert_allclose(J[g] @ cmd.v_d, 0.0, atol=1e-14)
+    tip_p = data.oMf[fm.grip_frames[tip]].translation
+    np.testing.assert_allclose(J[tip] @ cmd.v_d, tip_des[1] + 12.0 * (tip_des[0] - tip_p), atol=1e-13)
 
 
 def test_qp_uses_internal_forces_and_its_torques_realise_them(start, rng):
@@ -191,7 +227,7 @@ def test_qp_uses_internal_forces_and_its_torques_realise_them(start, rng):
     bound = math.cos(math.pi / 8) * 0.5 * peak * law.qp.margin / spring_force_gain(1000.0, 3000.0, 3000.0)
     for S, f in zip(surfaces, cmd.forces):
         assert np.hypot(*(S.T @ f)[:2]) <= bound / math.cos(math.pi / 8) + 1e-9  # within the octagon's circle
-    a, forces = constrained(fm, np.zeros(3), supports, q, v, cmd.tau)
+    a, forces = constrained(fm, np.zeros(3), supports, q, v, cmd.tau, kv=cfg.servo.kv)
     np.testing.assert_allclose(a, cmd.a, atol=1e-7 * np.linalg.norm(cmd.a))
     np.testing.assert_allclose(forces, cmd.forces, atol=1e-8)
     assert np.max(np.abs(cmd.forces - nominal.forces)) > 0.1 * peak
@@ -324,6 +360,35 @@ def test_an_order_that_misses_a_gripper_or_a_two_gripper_robot_is_refused():
         crawl_start(SHORT.replace(order=("a", "b", "c")), seed=0)
     with pytest.raises(ConfigError, match="at least 3"):
         crawl_start(SHORT.replace(robot="spatial-dual-arm"), seed=0)
+
+
+def test_a_limb_of_other_than_three_joints_is_refused_in_one_line(tmp_path):
+    """A wrist joint on one leg: the rates' system is no longer square (a review found the LinAlgError)."""
+    from importlib import resources
+
+    presets = resources.files("reactionless") / "presets"
+    urdf = (presets / "quadruped-hubrobo.urdf").read_text(encoding="utf-8")
+    old = '<joint name="leg1_grip_joint" type="fixed">'
+    assert old in urdf
+    head, tail = urdf.split(old)
+    tail = tail.replace("</joint>", '  <axis xyz="1 0 0"/>\n    <limit lower="-1.5" upper="1.5" effort="3" velocity="5"/>\n'
+                        "  </joint>", 1)
+    tail = tail.replace('<link name="leg1_grip"/>', '<link name="leg1_grip"><inertial><origin xyz="0 0 0.01"/>'
+                        '<mass value="0.01"/><inertia ixx="1e-6" ixy="0" ixz="0" iyy="1e-6" iyz="0" izz="1e-6"/>'
+                        '</inertial></link>', 1)  # a moving link has a mass
+    (tmp_path / "q.urdf").write_text(head + '<joint name="leg1_wrist_joint" type="revolute">' + tail, encoding="utf-8")
+    toml = (presets / "quadruped-hubrobo.toml").read_text(encoding="utf-8")
+    toml = toml.replace('urdf = "quadruped-hubrobo.urdf"', 'urdf = "q.urdf"').replace(
+        "leg1_tibia_joint = -120.0,", "leg1_tibia_joint = -120.0, leg1_wrist_joint = 0.0,")
+    (tmp_path / "q.toml").write_text(toml, encoding="utf-8")
+    with pytest.raises(ConfigError, match="every limb of 3 joints"):
+        crawl_start(SHORT.replace(robot=str(tmp_path / "q.toml")), seed=0)
+
+
+def test_a_spring_of_different_stiffness_per_axis_is_refused(start):
+    tree, fm, *_ = start
+    with pytest.raises(ConfigError, match="one kp and one kc"):
+        CrawlPlant(fm, {}, SpringDamperGrip(kp=(1.0, 2.0, 3.0)), np.zeros(3), tree.grip_mass)
 
 
 def test_the_crawl_runs_on_the_reference_loop_and_says_so(baseline):

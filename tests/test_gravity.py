@@ -19,6 +19,7 @@ The plant under gravity is replayed in MuJoCo (tests/test_mujoco.py,
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import math
 import re
 
@@ -310,10 +311,9 @@ def test_compiled_runs_under_gravity_equal_the_python_loop(case):
 
 
 @pytest.mark.parametrize("engine", ["reference", pytest.param("fast", marks=needs_engine)])
-def test_qp_on_the_spring_under_gravity_bounds_the_weight_too_and_says_so(engine):
-    """A known restriction (docs/gravity.md): with the spring grip, qp bounds a push as a pull (the rebound of a
-    pulse), and under gravity the force it bounds includes the static weight, which does not rebound. A weight
-    above the pull-out limit then leaves no room: the run ends ``infeasible``, named, on both engines alike."""
+def test_qp_on_the_spring_cannot_hold_a_weight_beyond_its_pull_out_limit_and_says_so(engine):
+    """A weight above the pull-out limit leaves the grip no room: the run ends ``infeasible``, named, on both
+    engines alike (the grip cannot hold the robot)."""
     from reactionless.reaction import GripLimits
 
     robot, chain, kw = planar_kw((0.0, -9.81, 0.0))
@@ -324,3 +324,34 @@ def test_qp_on_the_spring_under_gravity_bounds_the_weight_too_and_says_so(engine
     assert used == engine
     assert res.outcome.value == "infeasible" and "QP is infeasible" in res.reason
     assert np.all(np.isfinite(res.series.tau))
+
+
+def test_qp_on_the_spring_under_gravity_bounds_what_the_swing_adds_beyond_the_weight():
+    """A new grip takes the weight at once and its spring overshoots it (the step response's peak S = 1.16), so
+    qp bounds what the swing adds with the spring's gain within the room S times the load leaves (reactionless.qp).
+    A limit 1.4 times the static load (here a push: the grip carries the robot): bounding the whole force with
+    the gain (0.9 / 1.33 of the limit, below the load) was infeasible at once; now the 4 s run completes, the
+    spring's force overshoots the load but stays within the limit at every sample, and the compiled engine agrees."""
+    from reactionless.qp import spring_force_gain, spring_step_peak
+    from reactionless.reaction import GripLimits, wrench_parts
+    from test_spatial_engine import _assert_same_run
+
+    robot, chain, kw = planar_kw((0.0, -9.81, 0.0))
+    kw.update(duration=0.01, grip=SpringDamperGrip(), controller=laws.make("qp", K=[12.0] * 3))
+    load = abs(wrench_parts(simulate_spatial_phase(planar_phase(PlanarModels(robot), chain, **kw))
+                            .series.reaction[0])[1])  # the static load along the normal, at rest
+    assert load > 10.0
+    limit = 1.4 * load
+    gain, step = spring_force_gain(1000.0, 3000.0, 3000.0), spring_step_peak(1000.0, 3000.0, 3000.0)
+    assert 0.9 / gain * limit < load < 0.9 / step * limit  # infeasible with the old bound, room with the new
+    kw.update(duration=4.0, settings=SimSettings(gravity=(0.0, -9.81, 0.0), grip_limits=GripLimits(pull_out=limit)))
+    phase = planar_phase(PlanarModels(robot), chain, **kw)
+    used = "fast" if compiled.supports(phase) and importlib.util.find_spec("reactionless._engine") else "reference"
+    res, _ = sim.simulate(phase, used)
+    assert res.outcome.value == "completed", res.reason
+    F_n = wrench_parts(res.series.reaction_spring)[1]
+    assert np.max(np.abs(F_n)) <= limit  # pushing is bounded as pulling is, with the spring
+    assert np.max(np.abs(F_n)) > 1.05 * load  # the overshoot is there, within the room left for it
+    if used == "fast":  # the first 0.3 s on the reference loop, against the compiled one
+        short = dataclasses.replace(phase, duration=0.3)
+        _assert_same_run(simulate_spatial_phase(short), compiled.simulate_compiled(short), 301, noise=1e-9)

@@ -265,7 +265,7 @@ def test_the_spring_grip_stays_within_its_limits():
     Fs = res.series.reaction_spring
     assert np.abs(Fs[:, 0]).max() <= law.margin * 0.004 and Fs[:, 1].min() >= -law.margin * 0.004
     rm = phase.model
-    _, gain = grip_constants(phase, root_jacobian(rm, rm.create_data(), np.concatenate([phase.x_s, np.zeros(rm.n)])))
+    _, gain, _ = grip_constants(phase, root_jacobian(rm, rm.create_data(), np.concatenate([phase.x_s, np.zeros(rm.n)])))
     assert gain == pytest.approx(spring_force_gain(1004.0, 3000.0, 3000.0), rel=1e-3)  # the robot's ~4 kg on 1000 kg
     D = res.series.reaction[:, 0]
     assert np.abs(D).max() <= law.margin * 0.004 / gain + 1e-10  # the driving force within margin x limit / gain

@@ -9,6 +9,7 @@ with its test extras and ``mutmut``)::
     python tools/mutation.py --survivors --report control   # diffs of what is left
     python tools/mutation.py --equivalent NAME --reason "why it cannot change behaviour"
     python tools/mutation.py --sample 100 gait   # 100 more untested mutants, drawn at random
+    python tools/mutation.py --retest gait trajectory   # only the earlier survivors, again
 
 It runs ``mutmut run "reactionless.MODULE.*"`` for each module, then prints, per
 module, the mutants killed, survived (and not run, timed out, suspicious),
@@ -259,6 +260,9 @@ def main(argv=None) -> int:
                     help="test only N more untested mutants of each module, drawn at random (the score of the "
                          "tested ones estimates the module's)")
     ap.add_argument("--seed", type=int, default=0, help="the --sample draw's seed (default 0)")
+    ap.add_argument("--retest", action="store_true",
+                    help="run only the modules' earlier survivors (not those recorded as equivalent) again: after "
+                         "tests were added to kill them, mutmut's own verdict says so")
     args = ap.parse_args(argv)
     if args.equivalent:
         if not args.reason:
@@ -282,9 +286,15 @@ def main(argv=None) -> int:
         # (not those recorded as equivalent: each costs every test that covers it).
         known = set() if args.recheck_equivalents else set(equivalents())
         earlier = [k for mod in modules for k, v in saved_verdicts(mod).items() if v not in (None, 1) and k not in known]
-        chosen = sample(modules, args.sample, args.seed) if args.sample else [f"reactionless.{mod}.*" for mod in modules]
-        subprocess.run(["mutmut", "run", *chosen], cwd=ROOT, stdout=subprocess.DEVNULL, env=mutmut_env())
-        again = [] if args.sample else [k for k in earlier if results().get(k) not in ("killed", None)]
+        if args.retest:
+            chosen = earlier
+            print(f"mutation: {len(chosen)} earlier survivors again", flush=True)
+        else:
+            chosen = sample(modules, args.sample, args.seed) if args.sample else [f"reactionless.{mod}.*"
+                                                                                 for mod in modules]
+        if chosen:
+            subprocess.run(["mutmut", "run", *chosen], cwd=ROOT, stdout=subprocess.DEVNULL, env=mutmut_env())
+        again = [] if args.sample or args.retest else [k for k in earlier if results().get(k) not in ("killed", None)]
         if again:
             print(f"mutation: {len(again)} earlier survivors again", flush=True)
             subprocess.run(["mutmut", "run", *again], cwd=ROOT, stdout=subprocess.DEVNULL, env=mutmut_env())

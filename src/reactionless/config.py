@@ -224,9 +224,8 @@ class TrajectoryConfig:
 
     ``profile``: the timing along the swing's path, ``"linear"`` (the paper's:
     constant rates, the tip's velocity steps at both ends) or ``"min-jerk"``
-    (starts and ends at rest; :class:`reactionless.trajectory.SwingTrajectory`).
-    A swing with the min-jerk profile runs on the reference loop (the compiled
-    loop has the paper's timing only).
+    (starts and ends at rest; :class:`reactionless.trajectory.SwingTrajectory`);
+    both engines have both.
     """
 
     eps0_deg: float = 2.0

@@ -21,9 +21,12 @@ orientation while the body moves (three grips of 6 constraints would lock the
 15 degrees of freedom they hold), so a grip is a **point contact** that
 transmits a force and no moment, ClimbLab's model of the same robot (its
 grip rule checks the force alone). The virtual mass does not weigh: under
-gravity each carries an opposite force. One RK4 step of ``(q, v)`` on the
-configuration manifold (``pin.integrate``) per control period, ABA with the
-springs' forces as external forces, the torques held over the step.
+gravity each carries an opposite force. One RK4 step of ``(q, v)`` per control
+period, the stages' twists summed in the start's tangent space and applied with
+``pin.integrate`` (fourth order in the joints, second in the base's rotation:
+measured, the state's error falls 4 times per halving of the step; below 1e-7
+over 0.1 s at 1 ms), ABA with the springs' forces as external forces, the
+torques held over the step.
 
 The law
 -------
@@ -100,7 +103,7 @@ from .model.tree import RobotTree, limits_inside
 from .qp import QPProblem, grip_bounds, spring_force_gain
 from .reaction import GripLimits, SpringDamperGrip, grip_peaks
 from .records import Outcome, write_summary
-from .simulation import SimSettings, failure_verdict, nonfinite_verdict, rate_verdict
+from .simulation import SimSettings, failure_verdict, nonfinite_verdict, posture_verdict, rate_verdict
 
 __all__ = ["CrawlConfig", "CrawlResult", "CrawlSeries", "CrawlPlant", "CrawlLaw", "crawl", "crawl_start",
            "load_crawl_config", "LAWS", "BASE_WEIGHT", "CRAWL_MU", "default_order"]
@@ -193,8 +196,10 @@ class CrawlPlant:
                  virtual_mass: float):
         self.fm = fm
         self.grips = {g: np.asarray(p, dtype=float).copy() for g, p in grips.items()}
-        self.kp = float(np.asarray(spring.kp).flat[0])
-        self.kc = float(np.asarray(spring.kc).flat[0])
+        kp, kc = np.asarray(spring.kp, dtype=float), np.asarray(spring.kc, dtype=float)
+        if np.ptp(kp) > 0 or np.ptp(kc) > 0:
+            raise ConfigError("grip: a crawl's grips take one kp and one kc for the three axes")
+        self.kp, self.kc = float(kp.flat[0]), float(kc.flat[0])
         self.gravity = np.asarray(gravity, dtype=float)
         self.virtual_mass = float(virtual_mass)
         model = pin.Model(fm.model)
@@ -294,7 +299,7 @@ class CrawlLaw:
         self.qp = laws.make("qp", K=(1.0,) * 3, **cfg.control.params()) if self.name == "qp" else None
         self.mu = CRAWL_MU if cfg.control.mu is None else float(cfg.control.mu)
         tree = fm.tree
-        self.gain = spring_force_gain(tree.grip_mass, cfg.grip.kp, cfg.grip.kc)
+        self.gain = spring_force_gain(tree.grip_mass, cfg.grip.kp, cfg.grip.kc) if self.qp else 1.0
         self.joint_limits = self.qp.damped_limits(tree.joint_limits()) if self.qp else None
 
     def _kinematics(self, q, v, frames):
@@ -383,7 +388,7 @@ class CrawlLaw:
         nj = nv - 6
         rate = qp.rate_fraction * self.max_rate
         rate_lo, rate_hi = np.full(nj, -rate), np.full(nj, rate)
-        phi = self.fm.joints_from_pinocchio(np.concatenate([np.zeros(6), q[7:]]))
+        phi = self.fm.joint_angles(q)
         phid = self.fm.joints_from_pinocchio(v)
         if self.joint_limits is not None:
             jl = self.joint_limits
@@ -560,6 +565,11 @@ def crawl_start(cfg: CrawlConfig, seed: int = 0, run: int | None = None):
                           "so it needs at least 3 (a two-gripper robot walks with `reactionless walk`)")
     if tree.initial_joints is None:
         raise ConfigError(f"robot {tree.name!r} has no initial posture")
+    odd = [g for g in tree.gripper_names if len(tree.limb_joints(g)) != 3]
+    if odd or tree.n_joints != 3 * len(tree.grippers):
+        raise ConfigError(f"robot {tree.name!r}: a crawl needs every limb of 3 joints and no other joint "
+                          f"(point grips and the tip's position then fix the rates: 3 per limb, 6 for the base); "
+                          f"limb(s) {', '.join(odd) or 'none'} differ, and the robot has {tree.n_joints} joints")
     fm = build_floating(tree)
     order = tuple(cfg.order) if cfg.order is not None else default_order(tree, fm)
     unknown = [g for g in order if g not in tree.gripper_names]
@@ -620,6 +630,7 @@ def crawl(config: CrawlConfig | None = None, *, seed: int = 0, run: int | None =
                                min_w=cfg.simulation.min_w, gravity=cfg.simulation.gravity)
         gravity = np.asarray(settings.gravity, dtype=float)
         law = CrawlLaw(fm, cfg, gravity, limits)
+        joint_limits = tree.joint_limits()  # a joint past its limit ends the crawl, as every loop
         dt = cfg.simulation.dt
         q = fm.configuration(base, phi)
         v = np.zeros(fm.model.nv)
@@ -702,7 +713,8 @@ def crawl(config: CrawlConfig | None = None, *, seed: int = 0, run: int | None =
                 if held is not None:
                     step_outcome, step_reason = Outcome.DETACHED, f"gripper {held[0]}: {held[1]} at t = {t:.3f} s"
                     break
-                verdict = rate_verdict(t, v[6:], cmd.v_d[6:], cmd.sigma, settings)
+                verdict = (rate_verdict(t, v[6:], cmd.v_d[6:], cmd.sigma, settings)
+                           or posture_verdict(t, math.inf, fm.joint_angles(q), joint_limits, settings))
                 if verdict is not None:
                     step_outcome, step_reason = verdict
                     break

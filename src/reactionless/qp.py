@@ -62,7 +62,17 @@ How the grip wrench is predicted (:func:`predicted_grip_wrench`):
   is on each translational coordinate's filter (the largest gain of the
   force rows); the moment rows use the same factor (the paper's rotational
   grip, 1e9 kg m^2 on 3000 N m/rad, is so slow that its spring moment stays
-  below 1e-6 N m in a walk). The one-step prediction of the spring's wrench
+  below 1e-6 N m in a walk). Under gravity the static load ``D_0 = C g_s``
+  (the posture's weight) is not a pulse: a grip that takes it at once (a new
+  grip starts relaxed) follows the filter's step response, which rises to
+  ``S D_0`` and settles at ``D_0`` (``S`` = :func:`spring_step_peak`, 1.16 for
+  the paper's values: its 16 % overshoot). So only what the swing adds is
+  bounded with the gain, on both sides, within the room the load leaves:
+  ``|D - D_0| <= min(margin hi - max(0, S D_0), min(0, S D_0) - margin lo) / gain``.
+  A load whose overshoot passes a limit leaves no room: the QP is infeasible
+  (the grip cannot be relied on to hold the robot). Bounding the whole force
+  with the gain, as in zero gravity, held loads up to 0.68 of the limit; this
+  holds up to 0.78 (``0.9 / 1.16``). The one-step prediction of the spring's wrench
   is still given and tested against the simulated wrench: it is what the
   run will log next.
 
@@ -94,7 +104,7 @@ from .errors import ConfigError
 from .reaction import GripLimits
 
 __all__ = ["GripContext", "GripQP", "QPProblem", "grip_bounds", "predicted_grip_wrench", "proxqp_failure",
-           "spring_force_gain", "SOLVERS"]
+           "spring_force_gain", "spring_step_peak", "SOLVERS"]
 
 #: The QP solvers the law can use.
 SOLVERS = ("proxqp", "daqp")
@@ -127,6 +137,9 @@ class GripContext:
     spring_gain : float
         :func:`spring_force_gain` of the spring grip (1 for a rigid grip): the
         largest ratio of the spring's force to the force that drives it.
+    spring_step : float
+        :func:`spring_step_peak` of the spring grip (1 for a rigid grip): the
+        largest ratio of the spring's force to a constant force applied at once.
     """
 
     to_surface: np.ndarray
@@ -138,6 +151,7 @@ class GripContext:
     dt: float
     spring: tuple | None = None
     spring_gain: float = 1.0
+    spring_step: float = 1.0
 
     def spring_force(self) -> np.ndarray | None:
         """The spring-damper's generalised force on the root now (None for a rigid grip)."""
@@ -147,20 +161,20 @@ class GripContext:
         return -kp * (x_s - anchor) - kc * xd_s
 
 
-@functools.lru_cache(maxsize=64)
-def _impulse_l1(m: float, kp: float, kc: float) -> float:
-    """``int |g|`` of ``g``, the impulse response of ``(kc s + kp) / (m s^2 + kc s + kp)``, from its closed form.
+def _responses(m: float, kp: float, kc: float):
+    """``(t, g, y)``: the impulse response ``g`` and the step response ``y`` of
+    ``(kc s + kp) / (m s^2 + kc s + kp)`` from their closed forms on a grid, or None without damping.
 
-    ``g(t) = Re sum_i r_i exp(p_i t)`` over the two poles (residues ``r_i``), integrated with the
-    trapezoid rule on a grid that resolves the fastest pole near 0 (geometric), the oscillation (if
-    any) and the slowest decay (to e^-40).
+    ``g(t) = Re sum_i r_i exp(p_i t)`` over the two poles (residues ``r_i``) and ``y(t) = 1 + Re sum_i
+    (r_i / p_i) exp(p_i t)`` (the step's residue at 0 is the gain at rest, 1), on a grid that resolves the
+    fastest pole near 0 (geometric), the oscillation (if any) and the slowest decay (to e^-40).
     """
     poles = np.roots([m, kc, kp]).astype(complex)
     if abs(poles[0] - poles[1]) < 1e-9 * abs(poles[0]):  # critical damping: the limit from either side
-        return _impulse_l1(m, kp, kc * (1 + 1e-7))
+        return _responses(m, kp, kc * (1 + 1e-7))
     decay = float(np.min(-poles.real))
     if not decay > 0.0:  # no damping: an undamped spring has no bound
-        return float("inf")
+        return None
     r = (kc * poles + kp) / (m * (poles - poles[::-1]))
     horizon = 40.0 / decay
     fast = float(np.max(np.abs(poles)))
@@ -169,8 +183,31 @@ def _impulse_l1(m: float, kp: float, kc: float) -> float:
         period = 2.0 * np.pi / abs(poles[0].imag)
         grids.append(np.linspace(0.0, horizon, int(min(4_000_000, max(20_000, 400 * horizon / period)))))
     t = np.unique(np.concatenate([[0.0], *grids]))
-    g = np.real(np.exp(np.outer(t, poles)) @ r)
-    return float(np.trapezoid(np.abs(g), t))
+    E = np.exp(np.outer(t, poles))
+    return t, np.real(E @ r), 1.0 + np.real(E @ (r / poles))
+
+
+@functools.lru_cache(maxsize=64)
+def _impulse_l1(m: float, kp: float, kc: float) -> float:
+    """``int |g|`` of the impulse response ``g`` (:func:`_responses`), with the trapezoid rule; inf undamped."""
+    out = _responses(m, kp, kc)
+    return float("inf") if out is None else float(np.trapezoid(np.abs(out[1]), out[0]))
+
+
+@functools.lru_cache(maxsize=64)
+def _step_peak(m: float, kp: float, kc: float) -> float:
+    """The largest value of the step response (:func:`_responses`): 1 plus its overshoot; inf undamped."""
+    out = _responses(m, kp, kc)
+    return float("inf") if out is None else max(1.0, float(np.max(out[2])))
+
+
+def spring_step_peak(mass, kp, kc) -> float:
+    """The largest ratio of a spring-damper grip's force to a constant force suddenly applied to it, from rest:
+    the peak of the step response of ``(k_c s + k_p) / (m s^2 + k_c s + k_p)`` (1.16 for the paper's 1000 kg on
+    3000 N/m and 3000 N s/m: its 16 % overshoot), the largest over the coordinates given; at least 1."""
+    m, p, c = (np.atleast_1d(np.asarray(x, dtype=float)) for x in (mass, kp, kc))
+    m, p, c = np.broadcast_arrays(m, p, c)
+    return max(1.0, max(_step_peak(float(f"{mi:.9g}"), float(pi), float(ci)) for mi, pi, ci in zip(m, p, c)))
 
 
 def spring_force_gain(mass, kp, kc) -> float:
@@ -327,7 +364,13 @@ class QPProblem:
         return worst
 
     def solve(self, solver: str = "proxqp") -> tuple[np.ndarray | None, str]:
-        """``(a, "")``, or ``(None, why)`` when the QP is infeasible or the solver fails."""
+        """``(a, "")``, or ``(None, why)`` when the QP is infeasible or the solver fails.
+
+        A row whose lower bound lies above its upper one (a static load beyond a limit) is infeasible as posed: no
+        solver is called (ProxQP only stops at its iteration limit there); the compiled engine has the same rule.
+        """
+        if self.A.shape[0] and np.any(self.lo > self.hi):
+            return None, _INFEASIBLE
         if solver == "daqp":
             return self._daqp()
         if solver == "proxqp":
@@ -479,7 +522,18 @@ class GripQP(TipLaw):
         C = G @ to_surface
         rows = [C @ terms.H_sm]
         base = C @ terms.c_s
-        lo, hi = [g_lo - base], [g_hi - base]
+        if ctx.spring is not None and inp.weight is not None:
+            # under gravity on the spring: the static load C g_s reaches the spring through the filter's step
+            # response (between 0 and spring_step times the load); what the swing adds beyond it is bounded on both
+            # sides with the gain, within the room the load leaves below each limit (module docstring); the
+            # compiled engine computes the same
+            static = C @ inp.weight
+            k = ctx.spring_gain
+            peak = ctx.spring_step * static  # a new grip's spring overshoots the load it takes at once
+            half = np.minimum(g_hi * k - np.maximum(0.0, peak), np.minimum(0.0, peak) - g_lo * k) / k
+            lo, hi = [static - half - base], [static + half - base]
+        else:
+            lo, hi = [g_lo - base], [g_hi - base]
         dt = ctx.dt
         r = self.rate_fraction * ctx.max_rate
         rate_lo, rate_hi = np.full(n, -r), np.full(n, r)

@@ -435,6 +435,12 @@ class FloatingModel:
         """Pinocchio's ``v`` for the root body's twist (body frame, (6,)) and joint rates (canonical order)."""
         return np.concatenate([np.asarray(twist, dtype=float), np.asarray(phid, dtype=float)[self.order]])
 
+    def joint_angles(self, q: np.ndarray) -> np.ndarray:
+        """The joint angles (canonical order) of Pinocchio's configuration ``q``."""
+        out = np.empty(self.tree.n_joints)
+        out[self.order] = np.asarray(q, dtype=float)[7:]
+        return out
+
     def joints_from_pinocchio(self, y: np.ndarray) -> np.ndarray:
         """The joint part (canonical order) of a Pinocchio velocity-sized vector."""
         out = np.empty(self.tree.n_joints)

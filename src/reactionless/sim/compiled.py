@@ -123,13 +123,14 @@ def engine_for(phase: SpatialPhase, *, generate: bool = True):
             setattr(spec, name, float(getattr(law, name)))
     spec.kv, spec.km, spec.project = float(phase.servo.kv), float(phase.servo.km), bool(phase.servo.project)
     if isinstance(law, GripQP):  # its nominal law (GripQP.nominal) and QP (GripQP.problem), the grip's map and box
-        to_surface, spring_gain = grip_constants(phase, J_root)
+        to_surface, spring_gain, spring_step = grip_constants(phase, J_root)
         spec.qp_hold = bool(law.hold_axis)
         spec.qp_mu, spec.qp_horizon, spec.qp_rate_fraction = float(law.mu), float(law.horizon), float(law.rate_fraction)
         spec.qp_eps_abs, spec.qp_eps_primal_inf = qp.EPS_ABS, qp.EPS_PRIMAL_INF
         G, spec.qp_lo, spec.qp_hi = grip_bounds(phase.settings.grip_limits, model.nx, law.margin / spring_gain,
                                                 spring=spring)
         spec.qp_C = G @ to_surface
+        spec.qp_gain, spec.qp_step = float(spring_gain), float(spring_step)
         robot_limits = model.tree.joint_limits()
         spec.qp_limits = np.zeros((0, 2)) if robot_limits is None else law.damped_limits(robot_limits)
     st = phase.settings

@@ -43,7 +43,7 @@ from ..flexible import FlexibleJoints, joint_torque
 from ..model import rooted as R
 from ..reaction import RigidGrip, SpringDamperGrip
 from ..records import Outcome, SpatialResult, SpatialSeries
-from ..qp import GripContext, GripQP, spring_force_gain
+from ..qp import GripContext, GripQP, spring_force_gain, spring_step_peak
 from ..simulation import SimSettings, check_phase_times, failure_verdict, nonfinite_verdict, posture_verdict, rate_verdict, rk4_step
 
 __all__ = ["selection", "root_jacobian", "welded_model", "initial_state", "motor_state", "flexible_rates", "spring_gains", "grip_constants", "SpatialPhase", "PoseReach", "SpatialSeries", "SpatialResult", "simulate_spatial_phase", "TASKS", "PlanarSwing",
@@ -221,17 +221,18 @@ def spring_gains(grip: SpringDamperGrip, nx: int) -> tuple[np.ndarray, np.ndarra
     return np.full(6, grip.kp[0]), np.full(6, grip.kc[0])
 
 
-def grip_constants(phase: SpatialPhase, J_root: np.ndarray) -> tuple[np.ndarray, float]:
-    """``(to_surface, spring_gain)`` of a phase, for grip-aware laws (:class:`reactionless.qp.GripContext`).
+def grip_constants(phase: SpatialPhase, J_root: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """``(to_surface, spring_gain, spring_step)`` of a phase, for grip-aware laws (:class:`reactionless.qp.GripContext`).
 
     ``to_surface`` (nx, nx) maps the generalised force on the root to the grip wrench's surface components;
-    ``spring_gain`` is :func:`reactionless.qp.spring_force_gain` of a spring grip's translational coordinates
-    (their virtual mass: ``H_s``'s diagonal at the phase's first state) for the qp law with grip limits, else 1.
+    ``spring_gain`` and ``spring_step`` are :func:`reactionless.qp.spring_force_gain` and
+    :func:`~reactionless.qp.spring_step_peak` of a spring grip's translational coordinates (their virtual mass:
+    ``H_s``'s diagonal at the phase's first state) for the qp law with grip limits, else 1.
     Both loops take them from here.
     """
     model = phase.model
     to_surface = selection(model, np.eye(model.nx), np.asarray(phase.surface, dtype=float), J_root)
-    gain = 1.0
+    gain = step = 1.0
     if (isinstance(phase.grip, SpringDamperGrip) and phase.settings.grip_limits.limited
             and isinstance(phase.controller, GripQP)):
         kp, kc = spring_gains(phase.grip, model.nx)
@@ -239,7 +240,8 @@ def grip_constants(phase: SpatialPhase, J_root: np.ndarray) -> tuple[np.ndarray,
         H_s = R.compute_terms(model, model.create_data(), q0, np.zeros(model.nv), phase.tip).H_s
         lin = [0, 1] if model.planar else [0, 1, 2]  # the translational root coordinates
         gain = spring_force_gain(np.diag(H_s)[lin], kp[lin], kc[lin])
-    return to_surface, gain
+        step = spring_step_peak(np.diag(H_s)[lin], kp[lin], kc[lin])
+    return to_surface, gain, step
 
 
 def welded_model(model: R.RootedModel, x_s: np.ndarray) -> R.RootedModel:
@@ -360,7 +362,7 @@ def _simulate(phase: SpatialPhase) -> SpatialResult:
         theta, thetad = phi, phid
     surface = np.asarray(phase.surface, dtype=float)
     S = selection(model, phase.axis, surface, J_root)
-    to_surface, spring_gain = grip_constants(phase, J_root)  # for grip-aware laws (the qp law)
+    to_surface, spring_gain, spring_step = grip_constants(phase, J_root)  # for grip-aware laws (the qp law)
     rows = list(phase.rows)
     robot_limits = model.tree.joint_limits()
     limits = robot_limits if settings.check_joint_limits else None
@@ -436,7 +438,8 @@ def _simulate(phase: SpatialPhase) -> SpatialResult:
 
         grip = GripContext(to_surface=to_surface, limits=glim, servo=phase.servo, phi=q_c[nx:],
                            joint_limits=robot_limits, max_rate=settings.max_joint_rate, dt=dt,
-                           spring=(xs, xsd, anchor, kp, kc) if spring else None, spring_gain=spring_gain)
+                           spring=(xs, xsd, anchor, kp, kc) if spring else None, spring_gain=spring_gain,
+                           spring_step=spring_step)
         inp = ControlInput(terms=law_terms, S=S, x_d=None, xd_d=twist_d[rows], phid=v_c[nx:], t=t, evaluate=evaluate,
                            error=e, grip=grip, weight=None if g_c is None else g_c[:nx])
         out = phase.controller(inp)
