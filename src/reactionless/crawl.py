@@ -23,10 +23,9 @@ transmits a force and no moment, ClimbLab's model of the same robot (its
 grip rule checks the force alone). The virtual mass does not weigh: under
 gravity each carries an opposite force. One RK4 step of ``(q, v)`` per control
 period, the stages' twists summed in the start's tangent space and applied with
-``pin.integrate`` (fourth order in the joints, second in the base's rotation:
-measured, the state's error falls 4 times per halving of the step; below 1e-7
-over 0.1 s at 1 ms), ABA with the springs' forces as external forces, the
-torques held over the step.
+``pin.integrate`` (second order, from the base's rotation: the state's error
+falls 4 times per halving of the step, below 1e-7 over 0.1 s at 1 ms), ABA with
+the springs' forces as external forces, the torques held over the step.
 
 The law
 -------
