@@ -467,3 +467,38 @@ def test_evaluate_words_a_dip_in_millimetres_and_sums_the_violations():
     chord = 0.04
     expected = 0.0012345 / chord + (0.02 - 0.015) / chord  # the ends are met: no endpoint term
     assert ev["violation"] == pytest.approx(expected, rel=1e-4)
+
+
+def test_the_result_counts_every_slsqp_iteration_and_start(monkeypatch):
+    """``nit`` is the total over every SLSQP run (each start and each cutting-plane round), ``n_starts`` the
+    starting guesses tried: counted here by wrapping scipy's minimize (a sampled mutant kept only the last run's)."""
+    from reactionless import trajectory
+
+    runs = []
+    real = trajectory.minimize
+
+    def counting(*args, **kwargs):
+        res = real(*args, **kwargs)
+        runs.append(int(res.nit))
+        return res
+
+    monkeypatch.setattr(trajectory, "minimize", counting)
+    result = solve_ellipse(air_floating_problem(), max_success=2)
+    assert len(runs) >= 2 and min(runs) > 0
+    assert result.nit == sum(runs) and result.n_starts >= 2
+
+
+def test_evaluate_words_a_clearance_shortfall_in_millimetres():
+    """The same 10 mm deep arc over a flat surface 12.3456 mm below its ends, 5 mm of clearance required at mid-arc:
+    the arc stays above the surface, 2.3456 mm at its lowest point, and the failure says so in millimetres (a
+    sampled mutant wrote metres divided by 1000)."""
+    from reactionless.surface import PolylineSurface
+    from reactionless.trajectory import _evaluate
+
+    ell = Ellipse(0.02, 0.01, 0.0, 0.02, 0.0, math.pi, 2 * math.pi)
+    surface = PolylineSurface(np.array([-1.0, 1.0]), np.array([-0.0123456, -0.0123456]))
+    problem = EllipseProblem(start=[0.0, 0.0], target=[0.04, 0.0], depart_angle=-math.pi / 2,
+                             arrive_angle=math.pi / 2, surface=surface, clearance=0.005)
+    shortfalls = [f for f in _evaluate(problem, ell)["failures"] if f.startswith("arc clearance")]
+    assert len(shortfalls) == 1, shortfalls
+    assert re.fullmatch(r"arc clearance 2\.35 mm < required 5 mm at x = 0\.0(199|200) m", shortfalls[0]), shortfalls
