@@ -103,6 +103,7 @@ from .qp import QPProblem, grip_bounds, spring_force_gain
 from .reaction import GripLimits, SpringDamperGrip, grip_peaks
 from .records import Outcome, write_summary
 from .simulation import SimSettings, failure_verdict, nonfinite_verdict, posture_verdict, rate_verdict
+from .spatial_walk import PLACE_CLEARANCE_DEG, plan_step
 
 __all__ = ["CrawlConfig", "CrawlResult", "CrawlSeries", "CrawlPlant", "CrawlLaw", "crawl", "crawl_start",
            "load_crawl_config", "LAWS", "BASE_WEIGHT", "CRAWL_MU", "default_order"]
@@ -521,8 +522,6 @@ def _leg_ik(fm: FloatingModel, data: pin.Data, base: pin.SE3, phi: np.ndarray, g
     scipy, within the limits kept ``PLACE_CLEARANCE_DEG`` inside where possible); and the distance left."""
     from scipy.optimize import least_squares
 
-    from .spatial_walk import PLACE_CLEARANCE_DEG
-
     joints = fm.tree.limb_joints(gripper)
     fid = fm.grip_frames[gripper]
 
@@ -651,8 +650,6 @@ def crawl(config: CrawlConfig | None = None, *, seed: int = 0, run: int | None =
             pin.framesForwardKinematics(fm.model, data, q)
             start = data.oMf[fm.grip_frames[tip]]
             try:
-                from .spatial_walk import plan_step
-
                 swing, p1, _ = plan_step(cfg, terrain, pin.SE3(start.rotation, start.translation.copy()), t)
             except TrajectoryError as exc:
                 outcome, reason = Outcome.TARGET_NOT_REACHED, f"step {i + 1} ({tip}): no swing trajectory: {exc}"
@@ -707,8 +704,8 @@ def crawl(config: CrawlConfig | None = None, *, seed: int = 0, run: int | None =
                     step_outcome, step_reason = Outcome.DIVERGED, (f"the support and swing limbs are singular at "
                                                                    f"t = {t:.3f} s (sigma {cmd.sigma:.3g})")
                     break
-                held = next(((g, why) for g, S in zip(supports, surfaces)
-                             if (why := limits.exceeded(np.concatenate([S.T @ forces[g], np.zeros(3)])))), None)
+                held = next(((g, why) for g, col in zip(supports, cols)  # the surface components logged above
+                             if (why := limits.exceeded(np.concatenate([Fs[col], np.zeros(3)])))), None)
                 if held is not None:
                     step_outcome, step_reason = Outcome.DETACHED, f"gripper {held[0]}: {held[1]} at t = {t:.3f} s"
                     break

@@ -188,26 +188,37 @@ def _responses(m: float, kp: float, kc: float):
 
 
 @functools.lru_cache(maxsize=64)
-def _impulse_l1(m: float, kp: float, kc: float) -> float:
-    """``int |g|`` of the impulse response ``g`` (:func:`_responses`), with the trapezoid rule; inf undamped."""
+def _filter_measures(m: float, kp: float, kc: float) -> tuple[float, float]:
+    """``(L1, peak)`` of the filter (:func:`_responses`): ``int |g|`` of the impulse response (trapezoid rule) and
+    the step response's largest value (1 plus its overshoot, at least 1); ``(inf, inf)`` undamped. One grid serves
+    both (it holds up to 4 million samples)."""
     out = _responses(m, kp, kc)
-    return float("inf") if out is None else float(np.trapezoid(np.abs(out[1]), out[0]))
+    if out is None:
+        return float("inf"), float("inf")
+    t, g, y = out
+    return float(np.trapezoid(np.abs(g), t)), max(1.0, float(np.max(y)))
 
 
-@functools.lru_cache(maxsize=64)
-def _step_peak(m: float, kp: float, kc: float) -> float:
-    """The largest value of the step response (:func:`_responses`): 1 plus its overshoot; inf undamped."""
-    out = _responses(m, kp, kc)
-    return float("inf") if out is None else max(1.0, float(np.max(out[2])))
+def _per_coordinate(mass, kp, kc, which: int) -> float:
+    """The largest of ``_filter_measures(...)[which]`` over the coordinates given (arrays of equal length, or
+    numbers), each checked: a mass > 0, k_p > 0, k_c >= 0; at least 1."""
+    m, p, c = (np.atleast_1d(np.asarray(x, dtype=float)) for x in (mass, kp, kc))
+    m, p, c = np.broadcast_arrays(m, p, c)
+    values = []
+    for mi, pi, ci in zip(m, p, c):
+        if not (mi > 0 and pi > 0 and ci >= 0):
+            raise ConfigError(f"grip: the spring's force gain needs a mass > 0, k_p > 0 and k_c >= 0, "
+                              f"got {mi:g}, {pi:g}, {ci:g}")
+        # rounded so that the states of one walk (whose H_s differ at 1e-12) share the cached value
+        values.append(_filter_measures(float(f"{mi:.9g}"), float(pi), float(ci))[which])
+    return max(1.0, max(values))
 
 
 def spring_step_peak(mass, kp, kc) -> float:
     """The largest ratio of a spring-damper grip's force to a constant force suddenly applied to it, from rest:
     the peak of the step response of ``(k_c s + k_p) / (m s^2 + k_c s + k_p)`` (1.16 for the paper's 1000 kg on
     3000 N/m and 3000 N s/m: its 16 % overshoot), the largest over the coordinates given; at least 1."""
-    m, p, c = (np.atleast_1d(np.asarray(x, dtype=float)) for x in (mass, kp, kc))
-    m, p, c = np.broadcast_arrays(m, p, c)
-    return max(1.0, max(_step_peak(float(f"{mi:.9g}"), float(pi), float(ci)) for mi, pi, ci in zip(m, p, c)))
+    return _per_coordinate(mass, kp, kc, 1)
 
 
 def spring_force_gain(mass, kp, kc) -> float:
@@ -218,16 +229,7 @@ def spring_force_gain(mass, kp, kc) -> float:
     equal length, or numbers): 1.33 for the paper's 1000 kg on 3000 N/m and
     3000 N s/m; at least 1 (the filter passes a constant force unchanged).
     """
-    m, p, c = (np.atleast_1d(np.asarray(x, dtype=float)) for x in (mass, kp, kc))
-    m, p, c = np.broadcast_arrays(m, p, c)
-    gains = []
-    for mi, pi, ci in zip(m, p, c):
-        if not (mi > 0 and pi > 0 and ci >= 0):
-            raise ConfigError(f"grip: the spring's force gain needs a mass > 0, k_p > 0 and k_c >= 0, "
-                              f"got {mi:g}, {pi:g}, {ci:g}")
-        # rounded so that the states of one walk (whose H_s differ at 1e-12) share the cached value
-        gains.append(_impulse_l1(float(f"{mi:.9g}"), float(pi), float(ci)))
-    gain = max(1.0, max(gains))
+    gain = _per_coordinate(mass, kp, kc, 0)
     if not np.isfinite(gain):
         raise ConfigError("grip: an undamped spring (k_c = 0) has no bound on its force; the qp law needs k_c > 0")
     return gain
