@@ -356,3 +356,52 @@ def test_plan_step_checks_the_holds_in_the_order_of_their_rank(monkeypatch):
     assert len(calls) == 9  # all planned before any check
     assert seen == [0.244, 0.246, 0.242]
     assert target[0] == pytest.approx(0.242, abs=1e-12)
+
+
+@needs_engine
+def test_the_walk_ranks_holds_by_its_start_height_and_looks_ahead_except_on_its_last_step(monkeypatch):
+    """What the walk hands its preview: the centre of mass's height above the two grips at the start (here both on
+    the floor at y = 0, so Pinocchio's centre of mass of the moving bodies), a rank that makes the hold differ
+    from the nominal one, and ``last`` on the walk's last step only. The nominal hold of step 0 is on a 5 mm ledge;
+    the holds below it leave the centre of mass at its start height, the ledge 2.5 mm lower, so the ranked walk
+    grips below the ledge. Every preview passes here, so the choice is the rank's alone."""
+    from reactionless.config import initial_joints
+    from reactionless.robot import resolve_robot
+
+    ledge = PolylineSurface(np.array([-1.0, 0.317, 0.3171, 1.0]), np.array([0.0, 0.0, 0.005, 0.005]))
+    cfg = gait.WalkConfig(cycles=1).with_control(axis="normal").replace(trajectory=TrajectoryConfig(preview=True))
+    robot = resolve_robot(cfg.robot)
+    q = gait.place_robot(robot, ledge, start_x=0.0, phi0=initial_joints(robot, None))
+    free = dyn.build_chain(robot, root="a", gripping=False)
+    data = free.create_data()
+    whole, total = pin.centerOfMass(free.model, data, q)[1], pin.computeTotalMass(free.model)
+    root = free.model.inertias[dyn.NX]
+    expected = (whole * total - root.mass * data.oMi[dyn.NX].act(root.lever)[1]) / (total - root.mass)
+
+    seen = {"height": [], "last": []}
+    real_check = gait._preview_check
+
+    def spy(cfg_, rt, terrain, chains, height=None):
+        seen["height"].append(height)
+        inner = real_check(cfg_, rt, terrain, chains, height)
+
+        def check(chain, q_, last):
+            seen["last"].append(last)
+            return inner(chain, q_, last)
+        return check
+
+    def passes(chain, controller, q0, traj, **kw):
+        return SwingPreview(w_min=5e-3, max_rate=0.1, position_error=0.0, posture_error=0.0, duration=5.0,
+                            q_end=np.array(q0, dtype=float), passed=True)
+
+    monkeypatch.setattr(gait, "_preview_check", spy)
+    monkeypatch.setattr(gait, "preview_swing", passes)
+    result = gait.walk(cfg, terrain=ledge)
+
+    assert seen["height"] == [pytest.approx(expected, abs=1e-12)]
+    assert seen["last"] == [False, True][:len(result.steps)] and len(result.steps) == 2
+    start = np.array(result.steps[0].start)
+    nominal = gait.plan_step(cfg, ledge, start, 0.0)[1]
+    assert nominal[0] == pytest.approx(start[0] + cfg.stride, abs=1e-12) and nominal[1] == pytest.approx(0.005, abs=1e-12)
+    target = result.steps[0].target
+    assert target[0] < 0.317 and target[1] == pytest.approx(0.0, abs=1e-12)  # below the ledge
