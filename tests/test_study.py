@@ -474,3 +474,22 @@ def test_one_worker_local_cluster_gives_the_serial_rows(tmp_path):
     serial = [walk(TINY, seed=8, run=i).record() for i in range(2)]
     res = run_study(TINY, runs=2, seed=8, out=tmp_path / "d", workers=1, progress=False)
     assert res.rows == serial and res.computed == 2
+
+
+@pytest.mark.parametrize("config, message", [
+    ("quadruped", "robot 'quadruped-hubrobo' has 4 grippers; the spatial walk steps with two"),
+    ("unknown", "no-such-robot"),
+])
+def test_a_robot_the_walk_cannot_take_is_refused_before_anything_is_written(tmp_path, monkeypatch, config,
+                                                                              message):
+    """A study of a robot its walk refuses (a crawler, an unknown name) fails with that walk's own message before
+    the study starts: no run, no ``study.json``, no folder."""
+    from reactionless.spatial_walk import SpatialWalkConfig
+
+    _no_runs(monkeypatch)
+    cfg = SpatialWalkConfig(robot="quadruped-hubrobo", cycles=1) if config == "quadruped" else \
+        WalkConfig(robot="no-such-robot")
+    out = tmp_path / "s"
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        run_study(cfg, runs=2, out=out, workers=0, progress=False)
+    assert not out.exists()

@@ -327,3 +327,21 @@ def test_a_limit_of_minus_zero_gives_the_same_terrain_as_zero():
     for name in ("centre", "slope_x", "slope_y"):
         np.testing.assert_array_equal(getattr(c, name), getattr(d, name))
     assert np.all(c.centre == 0.0) and np.all(c.slope_x == 0.0)
+
+
+def test_height_above_and_slope_in_worked_numbers_and_against_the_single_queries():
+    """The planner's one lookup of both: on the polyline (0, 0) (1, 1) (2, 1), the point (0.5, 0.2) is 0.3 below
+    the surface on slope 1, (1.5, 1.25) 0.25 above on slope 0, a point at the vertex x = 1 takes the right segment
+    and points beyond the ends the end segments extended; at random points it equals height_above and slope."""
+    s = PolylineSurface(np.array([0.0, 1.0, 2.0]), np.array([0.0, 1.0, 1.0]))
+    pts = np.array([[0.5, 0.2], [1.5, 1.25], [1.0, 1.0], [-1.0, 0.0], [3.0, 2.0]])
+    above, slope = s.height_above_and_slope(pts)
+    np.testing.assert_allclose(above, [-0.3, 0.25, 0.0, 1.0, 1.0], rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(slope, [1.0, 0.0, 0.0, 1.0, 0.0])
+    rng = np.random.default_rng(5)
+    t = terrain_from_seed(2)
+    pts = np.column_stack([rng.uniform(t.xs[0] - 0.1, t.xs[-1] + 0.1, 200), rng.uniform(-0.05, 0.05, 200)])
+    pts[:20, 0] = t.xs[rng.integers(0, t.xs.size, 20)]  # exactly at vertices
+    above, slope = t.height_above_and_slope(pts)
+    np.testing.assert_array_equal(above, t.height_above(pts))
+    np.testing.assert_array_equal(slope, t.slope(pts[:, 0]))

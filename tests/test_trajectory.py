@@ -502,3 +502,84 @@ def test_evaluate_words_a_clearance_shortfall_in_millimetres():
     shortfalls = [f for f in _evaluate(problem, ell)["failures"] if f.startswith("arc clearance")]
     assert len(shortfalls) == 1, shortfalls
     assert re.fullmatch(r"arc clearance 2\.35 mm < required 5 mm at x = 0\.0(199|200) m", shortfalls[0]), shortfalls
+
+
+# ------------------------------------------------- the solver's own model (what SLSQP sees)
+def _model_problems():
+    steps = PolylineSurface(np.array([-0.5, 0.012, 0.0125, 0.5]), np.array([0.0, 0.0, 0.006, 0.006]))
+    return [terrain_problem(3), air_floating_problem(),
+            EllipseProblem(start=np.array([0.0, 0.0]), target=np.array([0.04, 0.006]), depart_angle=math.pi / 2,
+                           arrive_angle=-math.pi / 2, surface=steps)]
+
+
+def _fd_jacobian(fun, z, h=1e-7):
+    """Central differences, and where the forward and backward ones disagree (a kink of the polyline between
+    them) NaN, so that the row is not compared."""
+    f0 = np.atleast_1d(fun(z))
+    cols = []
+    for k in range(z.size):
+        dz = np.zeros_like(z)
+        dz[k] = h
+        fp, fm = np.atleast_1d(fun(z + dz)), np.atleast_1d(fun(z - dz))
+        fwd, bwd = (fp - f0) / h, (f0 - fm) / h
+        col = 0.5 * (fwd + bwd)
+        col[np.abs(fwd - bwd) > 1e-4 * (1.0 + np.abs(col))] = np.nan
+        cols.append(col)
+    return np.column_stack(cols)
+
+
+@pytest.mark.parametrize("index", range(3))
+def test_the_solvers_analytic_gradients_match_finite_differences(index):
+    """SLSQP is given the arc length's gradient and the constraints' Jacobian in closed form (``_Model``): both
+    against central differences of the values, at random points of the search space (the rows of clearance
+    samples that cross a vertex of the polyline within the difference step are not compared)."""
+    from reactionless.trajectory import _Model
+
+    problem = _model_problems()[index]
+    rng = np.random.default_rng(index)
+    compared, guesses = 0, _Model(problem).guesses()
+    for z0 in guesses:  # where the solver searches: about its starting guesses
+        z = z0 + [rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), rng.uniform(-0.2, 0.2)]
+        model = _Model(problem)
+        length, grad = model.objective(z)
+        # the arc length (over the chord) of M (cos phi - cos a, sin phi + sin a), phi in [-a, a], by scipy's quad;
+        # the gradient is that of this exact length (Leibniz's rule), the value its 48-point Gauss-Legendre sum
+        exact = lambda x: quad(lambda phi: float(np.linalg.norm(  # noqa: E731
+            np.column_stack([x[:2], model.D / (2.0 * math.sin(x[2]))]) @ [-math.sin(phi), math.cos(phi)])),
+            -x[2], x[2], epsabs=1e-13, epsrel=1e-13, limit=200)[0]
+        assert length == pytest.approx(exact(z), rel=1e-12)
+        np.testing.assert_allclose(grad, _fd_jacobian(exact, z)[0], rtol=1e-6, atol=1e-7)
+        jac = model.ineq_jac(z)
+        fdj = _fd_jacobian(lambda x: _Model(problem).ineq(x), z)
+        ok = np.isfinite(fdj)
+        np.testing.assert_allclose(jac[ok], fdj[ok], rtol=1e-5, atol=1e-6)
+        compared += int(ok.sum())
+        assert length > 0.0 and jac.shape == (10 + model.s_cl.size, 3)
+    assert compared > 0.9 * len(guesses) * 3 * (10 + _Model(problem).s_cl.size)
+
+
+def test_the_solvers_model_answers_each_point_alike_in_any_order():
+    """The model caches what SLSQP asks at the same point twice (the constraints' values and Jacobian, the
+    ends' velocities shared with the objective). Asked in any order, at points that differ in one coordinate
+    only, every answer is bit for bit that of a fresh model."""
+    from reactionless.trajectory import _Model
+
+    problem = _model_problems()[2]
+    z1 = np.array([0.3, -0.2, 1.1])
+    z2, z3 = z1.copy(), z1.copy()
+    z2[2] += 1e-3
+    z3[0] -= 1e-3
+
+    def fresh(z):
+        m = _Model(problem)
+        return m.objective(z), m.ineq(z), m.ineq_jac(z)
+
+    model = _Model(problem)
+    for z in (z1, z2, z1, z3, z3, z2):
+        for order in (("objective", "ineq", "ineq_jac"), ("ineq_jac", "objective", "ineq")):
+            got = {name: getattr(model, name)(z) for name in order}
+            (length, grad), val, jac = fresh(z)
+            assert got["objective"][0] == length
+            np.testing.assert_array_equal(got["objective"][1], grad)
+            np.testing.assert_array_equal(got["ineq"], val)
+            np.testing.assert_array_equal(got["ineq_jac"], jac)

@@ -293,13 +293,9 @@ def place_second_gripper(tree: RobotTree, support: str, tip: str, origin: pin.SE
     return phi
 
 
-def walk_start(cfg: SpatialWalkConfig, seed: int = 0, run: int | None = None) -> tuple[RobotTree, FacetTerrain, pin.SE3,
-                                                                                      np.ndarray]:
-    """``(tree, terrain, origin, phi)``: where a walk starts (module docstring), checked; ``origin`` is the
-    first supporting gripper's grip pose, ``phi`` the joint angles that put the other on the terrain."""
-    from .gait import terrain_rng
-    from .model.terrain import generate_terrain_3d
-
+def walk_robot(cfg: SpatialWalkConfig) -> RobotTree:
+    """The robot of ``cfg``, checked to be one the spatial walk steps: spatial, two grippers, an initial posture
+    (a study checks it before it starts, so that a robot it cannot walk leaves nothing behind)."""
     tree = load_tree(cfg.robot)
     if tree.planar:
         raise ConfigError(f"robot {tree.name!r} is planar: `reactionless walk` walks the planar robots")
@@ -308,6 +304,17 @@ def walk_start(cfg: SpatialWalkConfig, seed: int = 0, run: int | None = None) ->
                           "two; `reactionless walk` crawls a robot with more (reactionless.crawl), studies of crawls are not built")
     if tree.initial_joints is None:
         raise ConfigError(f"robot {tree.name!r} has no initial posture")
+    return tree
+
+
+def walk_start(cfg: SpatialWalkConfig, seed: int = 0, run: int | None = None) -> tuple[RobotTree, FacetTerrain, pin.SE3,
+                                                                                      np.ndarray]:
+    """``(tree, terrain, origin, phi)``: where a walk starts (module docstring), checked; ``origin`` is the
+    first supporting gripper's grip pose, ``phi`` the joint angles that put the other on the terrain."""
+    from .gait import terrain_rng
+    from .model.terrain import generate_terrain_3d
+
+    tree = walk_robot(cfg)
     terrain = generate_terrain_3d(cfg.terrain, terrain_rng(seed, run))
     support, tip = tree.gripper_names
     xy0 = terrain.grip_point(cfg.start_x, 0.0)

@@ -30,6 +30,7 @@ from .checks import check_number, check_seed
 from .config import to_dict
 from .errors import ConfigError
 from .gait import WalkConfig, walk
+from .robot import resolve_robot
 
 __all__ = ["StudyResult", "run_study", "run_one", "study_key"]
 
@@ -44,6 +45,16 @@ def run_one(config: WalkConfig, seed: int, run: int) -> dict[str, Any]:
     if isinstance(config, SpatialWalkConfig):
         return spatial_walk(config, seed=seed, run=run).record()
     return walk(config, seed=seed, run=run).record()
+
+
+def _check_walkable(config: WalkConfig) -> None:
+    """Refuse, before anything is written, a robot the study's walk cannot take (a ConfigError)."""
+    from .spatial_walk import SpatialWalkConfig, walk_robot
+
+    if isinstance(config, SpatialWalkConfig):
+        walk_robot(config)
+    else:
+        resolve_robot(config.robot)
 
 
 def study_key(config: WalkConfig, seed: int) -> str:
@@ -170,6 +181,7 @@ def run_study(
         raise ConfigError(f"workers: must be a whole number >= 0, got {workers!r}")
     check_seed(seed, "seed")
     check_number(scheduler_timeout, "scheduler_timeout", positive=True)
+    _check_walkable(config)
     key = study_key(config, seed)
     t0 = time.perf_counter()
     out_path = Path(out) if out is not None else None

@@ -94,7 +94,7 @@ class PolylineSurface:
     def _segment(self, x) -> np.ndarray:
         """Index of the segment containing ``x`` (right segment at a vertex)."""
         idx = np.searchsorted(self.xs, x, side="right") - 1
-        return np.clip(idx, 0, self.xs.size - 2)
+        return np.minimum(np.maximum(idx, 0), self.xs.size - 2)  # np.clip, without its wrapper's cost
 
     # ------------------------------------------------------------------ queries
     def height(self, x):
@@ -176,6 +176,14 @@ class PolylineSurface:
             raise ValueError(f"points must have shape (k, 2), got {p.shape}")
         d = p[..., 1] - np.asarray(self.height(p[..., 0]))
         return float(d) if d.ndim == 0 else d
+
+    def height_above_and_slope(self, points) -> tuple[np.ndarray, np.ndarray]:
+        """``(height_above(points), slope(points[:, 0]))`` of points ``(k, 2)``, the segments looked up once."""
+        p = np.asarray(points, dtype=float)
+        x = p[:, 0]
+        i = self._segment(x)
+        slope = self._slopes[i]
+        return p[:, 1] - (self.ys[i] + slope * (x - self.xs[i])), slope
 
     # ------------------------------------------------------------ constructors
     @classmethod

@@ -135,6 +135,7 @@ def _gauss_legendre_01(n: int) -> tuple[np.ndarray, np.ndarray]:
 
 _GL_OBJ = _gauss_legendre_01(48)
 _GL_FINE = _gauss_legendre_01(24)
+_EYE2 = np.eye(2)
 
 
 @dataclass(frozen=True)
@@ -511,6 +512,7 @@ class _Model:
         self.set_samples(problem.sample_parameters())
         self.bounds = [(None, None), (None, None), (1e-3, math.pi - 1e-3)]
         self._cache_z = None
+        self._ends_z = None
 
     def set_samples(self, s: np.ndarray) -> None:
         """Normalised parameters at which the clearance constraint is imposed."""
@@ -525,16 +527,24 @@ class _Model:
         sa, ca = math.sin(al), math.cos(al)
         u = 2.0 * s - 1.0
         phi = al * u
-        f = np.cos(phi) - ca
-        g = (np.sin(phi) + sa) / (2.0 * sa)
-        df = -u * np.sin(phi) + sa
-        dg = ((u * np.cos(phi) + ca) * sa - (np.sin(phi) + sa) * ca) / (2.0 * sa * sa)
+        sp, cp = np.sin(phi), np.cos(phi)
+        f = cp - ca
+        g = (sp + sa) / (2.0 * sa)
+        df = -u * sp + sa
+        dg = ((u * cp + ca) * sa - (sp + sa) * ca) / (2.0 * sa * sa)
         p = f[:, None] * w + g[:, None] * self.D
         jac = np.zeros((s.size, 2, 3))
         jac[:, 0, 0] = f
         jac[:, 1, 1] = f
         jac[:, :, 2] = df[:, None] * w + dg[:, None] * self.D
         return p, jac
+
+    def _end_velocities(self, z: np.ndarray):
+        """``(v, jac)`` of :meth:`_end_velocity` at both ends, for the last ``z`` asked (SLSQP asks the
+        objective and the constraints at the same point: the objective reuses the constraints' velocities)."""
+        if self._ends_z is None or not (z == self._ends_z).all():
+            self._ends_z, self._ends = z.copy(), (self._end_velocity(z, 0), self._end_velocity(z, 1))
+        return self._ends
 
     def _end_velocity(self, z: np.ndarray, end: int):
         """Velocity ``M (-sin phi, cos phi)`` at ``phi = -+alpha`` and its jacobian (2, 3)."""
@@ -554,28 +564,27 @@ class _Model:
         s, wt = _GL_OBJ
         phi = al * (2.0 * s - 1.0)
         e2 = self.D / (2.0 * sa)
-        v = -np.sin(phi)[:, None] * w + np.cos(phi)[:, None] * e2
+        sp, cp = np.sin(phi), np.cos(phi)
+        v = -sp[:, None] * w + cp[:, None] * e2
         nv = np.maximum(np.hypot(v[:, 0], v[:, 1]), 1e-300)
         uv = v / nv[:, None]
         length = 2.0 * al * float(wt @ nv)
         g = np.zeros(3)
-        g[:2] = 2.0 * al * (wt * -np.sin(phi)) @ uv
-        dv_dal = -(np.cos(phi) * ca / (2.0 * sa * sa))[:, None] * self.D  # at fixed phi
-        v0, _ = self._end_velocity(z, 0)
-        v1, _ = self._end_velocity(z, 1)
-        g[2] = np.hypot(*v0) + np.hypot(*v1) + 2.0 * al * float(wt @ np.sum(uv * dv_dal, axis=1))
+        g[:2] = 2.0 * al * (wt * -sp) @ uv
+        dv_dal = -(cp * ca / (2.0 * sa * sa))[:, None] * self.D  # at fixed phi
+        (v0, _), (v1, _) = self._end_velocities(z)
+        g[2] = np.hypot(v0[0], v0[1]) + np.hypot(v1[0], v1[1]) + 2.0 * al * float(wt @ np.sum(uv * dv_dal, axis=1))
         return length, g
 
     # ----------------------------------------------------------- constraints
     def _ineq_all(self, z: np.ndarray):
-        if self._cache_z is not None and np.array_equal(z, self._cache_z):
+        if self._cache_z is not None and (z == self._cache_z).all():
             return self._cache
         vals, jacs = [], []
-        for end, d, se in ((0, self.d0, self.sin_e0), (1, self.d1, self.sin_ed)):
-            v, jv = self._end_velocity(z, end)
-            nv = float(np.hypot(*v))
+        for (v, jv), d, se in zip(self._end_velocities(z), (self.d0, self.d1), (self.sin_e0, self.sin_ed)):
+            nv = float(np.hypot(v[0], v[1]))
             m = v / nv
-            dm = (np.eye(2) - np.outer(m, m)) @ jv / nv
+            dm = (_EYE2 - m[:, None] * m[None, :]) @ jv / nv  # (I - m m^T) jv / |v|
             cross = m[0] * d[1] - m[1] * d[0]
             dcross = dm[0] * d[1] - dm[1] * d[0]
             vals += [m @ d, se - cross, se + cross]
@@ -595,8 +604,8 @@ class _Model:
         if surf is not None:
             p, jp = self.points(z, self.s_cl)
             world = self.problem.start + self.L * p
-            h = np.asarray(surf.height_above(world)) / self.L - self.req
-            slope = np.asarray(surf.slope(world[:, 0]))
+            above, slope = surf.height_above_and_slope(world)
+            h = above / self.L - self.req
             jh = jp[:, 1, :] - slope[:, None] * jp[:, 0, :]
             val, jac = np.concatenate([val, h]), np.vstack([jac, jh])
         self._cache_z, self._cache = z.copy(), (val, jac)
