@@ -915,3 +915,29 @@ def test_a_phase_that_logs_nothing_ends_the_walk_at_its_start(monkeypatch):
     assert step.final_tip_error_m == pytest.approx(float(np.hypot(*(target - start)[:2])), rel=1e-12)
     assert step.final_tip_error_m > 0.01  # the stride: the tip never left
     assert step.base_dx == 0.0 and step.base_backward_m == 0.0
+
+
+def test_the_walk_gif_has_a_frame_per_interval_and_the_robot_leaves_no_trail(tmp_path):
+    """walk.gif: one frame each ``speed / fps`` seconds of the walk (8 / 15 s), shown 1000 / 15 ms each (60 ms in the file: GIF counts in 10 ms), looping.
+    The frames are drawn on one background (blitting): in each the robot's blue covers about the same area (a
+    background not restored would keep every earlier pose), and it moves."""
+    from PIL import Image
+
+    from reactionless import plotting
+
+    res = walk(SHORT)
+    s = res.series
+    path = plotting.walk_animation(res, tmp_path / "walk.gif")
+    blue = np.array([31, 119, 180])  # matplotlib's C0
+    areas, centres = [], []
+    with Image.open(path) as gif:
+        assert gif.n_frames == len(np.arange(s.t[0], s.t[-1], 8.0 / 15)) > 5
+        assert gif.info["duration"] == 60 and gif.info["loop"] == 0  # 67 ms, kept by GIF in whole 10 ms
+        for j in range(gif.n_frames):
+            gif.seek(j)
+            rgb = np.asarray(gif.convert("RGB"), dtype=float)
+            mask = np.linalg.norm(rgb - blue, axis=2) < 40
+            areas.append(int(mask.sum()))
+            centres.append(np.argwhere(mask).mean(axis=0))
+    assert min(areas) > 100 and max(areas) < 1.5 * min(areas)
+    assert np.linalg.norm(centres[-1] - centres[0]) > 5  # pixels: the robot moved

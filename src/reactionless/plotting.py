@@ -256,10 +256,30 @@ def walk_figures(result, out_dir) -> list[Path]:
     return paths
 
 
+def _save_gif(frames, path, fps: float) -> Path:
+    """Write RGB ``frames`` (Pillow images) as a looping GIF at ``fps``, every frame on the first one's palette.
+
+    The palette is the first frame's median cut (256 colours); the others are mapped onto it without dithering.
+    Pillow's default, a median cut of every frame, took about 40 ms a frame, most of a walk's GIF; these
+    plots' colours (the terrain, the robot, text, the grid) are all in the first frame.
+    """
+    from PIL import Image
+
+    palette = frames[0].quantize()
+    frames = [palette] + [f.quantize(palette=palette, dither=Image.Dither.NONE) for f in frames[1:]]
+    frames[0].save(path, save_all=True, append_images=frames[1:], duration=round(1000 / fps), loop=0)
+    return Path(path)
+
+
 def walk_animation(result, path, *, fps: int = 15, speed: float = 8.0) -> Path | None:
-    """An animated GIF of the walk (Pillow writer), ``speed`` times real time."""
+    """An animated GIF of the walk (Pillow), ``speed`` times real time.
+
+    The terrain, the axes and their labels are drawn once; each frame redraws only the robot and the title on
+    that background (blitting) and hands the picture to Pillow, as matplotlib's ``PillowWriter`` would. A full
+    redraw of every frame (matplotlib's animation writers) cost about 0.1 s a frame, 35 s for a 16-step walk.
+    """
     plt = _plt()
-    from matplotlib.animation import FuncAnimation, PillowWriter
+    from PIL import Image
 
     s = result.series
     if len(s) < 2:
@@ -275,22 +295,25 @@ def walk_animation(result, path, *, fps: int = 15, speed: float = 8.0) -> Path |
     ylo = float(np.min(result.terrain.height(np.linspace(x_lo, x_hi, 50)))) - 0.03
     ax.set_ylim(ylo, ylo + 0.28)
     ax.set_aspect("equal")
-    (line,) = ax.plot([], [], "-o", color="C0", lw=2, ms=3)
+    (line,) = ax.plot([], [], "-o", color="C0", lw=2, ms=3, animated=True)
     title = ax.set_title("")
+    title.set_animated(True)
     datas = {r: result.chains[r].create_data() for r in result.chains}
-
-    def draw(j):
-        i = idx[j]
+    canvas = fig.canvas
+    canvas.draw()  # everything but the animated robot and title
+    background = canvas.copy_from_bbox(fig.bbox)
+    frames = []
+    for i in idx:
         chain, q = walk_chain_and_q(result, i)
         pts = dyn.body_positions(chain, datas[chain.root], q)
         line.set_data(pts[:, 0], pts[:, 1])
         title.set_text(f"t = {s.t[i]:5.1f} s, step {s.step[i]}, w = {s.w[i]:.2e}")
-        return line, title
-
-    anim = FuncAnimation(fig, draw, frames=len(idx), blit=False)
-    anim.save(str(path), writer=PillowWriter(fps=fps))
+        canvas.restore_region(background)
+        ax.draw_artist(line)
+        ax.draw_artist(title)
+        frames.append(Image.fromarray(np.asarray(canvas.buffer_rgba())).convert("RGB"))
     plt.close(fig)
-    return Path(path)
+    return _save_gif(frames, path, fps)
 
 
 def experiment_comparison(without, with_rns, path) -> Path:
@@ -675,8 +698,7 @@ def spatial_walk_animation(result, path, *, fps: int = 8, speed: float = 8.0, ma
         fig.canvas.draw()
         frames.append(Image.fromarray(np.asarray(fig.canvas.buffer_rgba())).convert("RGB"))
     plt.close(fig)
-    frames[0].save(path, save_all=True, append_images=frames[1:], duration=round(1000 / fps), loop=0)
-    return Path(path)
+    return _save_gif(frames, path, fps)
 
 
 def study_runs(rows: list[dict], path) -> Path:
