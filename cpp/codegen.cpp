@@ -44,8 +44,8 @@ namespace nb = nanobind;
 namespace reactionless {
 
 using SX = casadi::SX;
-using ModelSX = pin::ModelTpl<SX>;
-using DataSX = pin::DataTpl<SX>;
+using ModelSX = ModelT<SX>;
+using DataSX = DataT<SX>;
 using VecSX = Eigen::Matrix<SX, Eigen::Dynamic, 1>;
 using MatSX = Eigen::Matrix<SX, Eigen::Dynamic, Eigen::Dynamic>;
 
@@ -80,7 +80,7 @@ static ModelSpec spec_of(const nb::dict &d) {
   return s;
 }
 
-static casadi::Function terms_function(const pin::Model &model, pin::FrameIndex tip) {
+static casadi::Function terms_function(const Model &model, pin::FrameIndex tip) {
   const int nv = model.nv;
   ModelSX ms = model.cast<SX>();
   DataSX d(ms);
@@ -98,7 +98,7 @@ static casadi::Function terms_function(const pin::Model &model, pin::FrameIndex 
                           {"q", "v"}, {"M", "nle", "J", "R", "p"});
 }
 
-static casadi::Function aba_function(const pin::Model &model, const std::string &name) {
+static casadi::Function aba_function(const Model &model, const std::string &name) {
   const int nv = model.nv;
   ModelSX ms = model.cast<SX>();
   DataSX d(ms);
@@ -111,11 +111,11 @@ static casadi::Function aba_function(const pin::Model &model, const std::string 
 // returns each function's number of instructions (the cost of one call, in scalar operations).
 static std::map<std::string, long long> generate(const nb::dict &model_d, nb::object fixed_d, const std::string &path) {
   std::vector<pin::FrameIndex> frames, fixed_frames;
-  const pin::Model model = build_model(spec_of(model_d), frames);
+  const Model model = build_model(spec_of(model_d), frames);
   if (frames.size() < 2) throw std::invalid_argument("codegen: the gripping tree needs its grip and tip frames");
   std::vector<casadi::Function> fs = {terms_function(model, frames[1]), aba_function(model, "rl_aba")};
   if (!fixed_d.is_none()) {
-    const pin::Model fixed = build_model(spec_of(nb::cast<nb::dict>(fixed_d)), fixed_frames);
+    const Model fixed = build_model(spec_of(nb::cast<nb::dict>(fixed_d)), fixed_frames);
     fs.push_back(aba_function(fixed, "rl_aba_fixed"));
   }
   const auto slash = path.find_last_of('/');

@@ -16,6 +16,36 @@ namespace reactionless {
 
 namespace pin = pinocchio;
 using Vec = Eigen::VectorXd;
+
+// The joints our models use (build_model's codes), as a Pinocchio joint collection. Pinocchio's
+// default collection holds 25 kinds; every algorithm's joint visitor is compiled for each kind
+// it holds, so this one (the 8 kinds, and the mimic joint that Model and Data refer to) compiles
+// the engine and the code generator in well under half the time, with the same arithmetic.
+template <typename _Scalar, int _Options>
+struct JointCollectionTpl {
+  typedef _Scalar Scalar;
+  static constexpr int Options = _Options;
+  typedef boost::variant<
+      pin::JointModelRevoluteTpl<Scalar, Options, 0>, pin::JointModelRevoluteTpl<Scalar, Options, 1>,
+      pin::JointModelRevoluteTpl<Scalar, Options, 2>, pin::JointModelPrismaticTpl<Scalar, Options, 0>,
+      pin::JointModelPrismaticTpl<Scalar, Options, 1>, pin::JointModelPrismaticTpl<Scalar, Options, 2>,
+      pin::JointModelRevoluteUnalignedTpl<Scalar, Options>, pin::JointModelPrismaticUnalignedTpl<Scalar, Options>,
+      boost::recursive_wrapper<pin::JointModelMimicTpl<Scalar, Options, JointCollectionTpl>>>
+      JointModelVariant;
+  typedef boost::variant<
+      pin::JointDataRevoluteTpl<Scalar, Options, 0>, pin::JointDataRevoluteTpl<Scalar, Options, 1>,
+      pin::JointDataRevoluteTpl<Scalar, Options, 2>, pin::JointDataPrismaticTpl<Scalar, Options, 0>,
+      pin::JointDataPrismaticTpl<Scalar, Options, 1>, pin::JointDataPrismaticTpl<Scalar, Options, 2>,
+      pin::JointDataRevoluteUnalignedTpl<Scalar, Options>, pin::JointDataPrismaticUnalignedTpl<Scalar, Options>,
+      boost::recursive_wrapper<pin::JointDataMimicTpl<Scalar, Options, JointCollectionTpl>>>
+      JointDataVariant;
+};
+template <typename Scalar>
+using ModelT = pin::ModelTpl<Scalar, 0, JointCollectionTpl>;
+template <typename Scalar>
+using DataT = pin::DataTpl<Scalar, 0, JointCollectionTpl>;
+using Model = ModelT<double>;
+using Data = DataT<double>;
 using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 // A Pinocchio model as Python's reactionless.model.rooted made it: joint k (k >= 1)
@@ -37,8 +67,8 @@ inline Eigen::Matrix3d mat3(const RowMat &m, int k) {
   return R;
 }
 
-inline pin::Model build_model(const ModelSpec &s, std::vector<pin::FrameIndex> &frames) {
-  pin::Model model;
+inline Model build_model(const ModelSpec &s, std::vector<pin::FrameIndex> &frames) {
+  Model model;
   model.gravity.setZero();
   const int J = (int)s.parents.size();
   for (int k = 0; k < J; ++k) {

@@ -478,9 +478,9 @@ class SpatialEngine {
       throw std::invalid_argument("spatial spec: reactionless must be false for law 1 (no-rns) and true otherwise");
     model = build_model(sp.model, frames);
     if (model.nv != nv) throw std::invalid_argument("spatial spec: the model's nv is not nx + n");
-    data = pin::Data(model);
-    data_plant = pin::Data(model);
-    data_eval = pin::Data(model);
+    data = Data(model);
+    data_plant = Data(model);
+    data_eval = Data(model);
     if (!sp.spring) {
       fixed = build_model(sp.fixed, fixed_frames);
       if (fixed.nv != n) throw std::invalid_argument("spatial spec: the welded model's nv is not n");
@@ -488,7 +488,7 @@ class SpatialEngine {
       for (const Vec *g : {&sp.kp, &sp.kc, &sp.anchor, &sp.xd_s0})
         if (g->size() != nx) throw std::invalid_argument("spatial spec: kp, kc, anchor, xd_s0 need nx entries");
     }
-    fdata = pin::Data(fixed);
+    fdata = Data(fixed);
     if (sp.gravity.size() != 3) throw std::invalid_argument("spatial spec: gravity needs 3 entries");
     weighs = !sp.gravity.isZero(0.0);
     if (weighs) {
@@ -497,7 +497,7 @@ class SpatialEngine {
       if (weight.nv != nv) throw std::invalid_argument("spatial spec: the weight model's nv is not nx + n");
       weight.gravity.linear(Vec3(sp.gravity));
     }
-    wdata = pin::Data(weight);
+    wdata = Data(weight);
     g_pin = Vec::Zero(nv), g_q = Vec::Zero(nv), weight_s = Vec::Zero(nx);
     if (sp.flexible) {
       for (const Vec *g : {&sp.fk, &sp.fd, &sp.fB, &sp.theta0, &sp.thetad0})
@@ -511,14 +511,14 @@ class SpatialEngine {
     // work arrays, sized once
     qp = Vec::Zero(nv), vp = Vec::Zero(nv), tp = Vec::Zero(nv);
     qf = Vec::Zero(n), vf = Vec::Zero(n), tf = Vec::Zero(n);
-    J6 = pin::Data::Matrix6x::Zero(6, nv);
+    J6 = Data::Matrix6x::Zero(6, nv);
     H_sm = Mat::Zero(nx, n), J_m = Mat::Zero(nr, n), c_s = Vec::Zero(nx), c_m = Vec::Zero(n);
     Hhat = Mat::Zero(ns, n), Hpinv = Mat::Zero(n, ns), JmHp = Mat::Zero(nr, ns), Jt = Mat::Zero(nr, n);
     r = Vec::Zero(nr), e = Vec::Zero(nr), xd_d = Vec::Zero(nr), phid_d = Vec::Zero(n);
     tmp_s = Vec::Zero(ns), tmp_s2 = Vec::Zero(ns);
     phidd_c = Vec::Zero(n), phidd_p = Vec::Zero(n), tau_p = Vec::Zero(n), tau = Vec::Zero(n), F_s = Vec::Zero(nx);
     // w-gradient's work arrays: the dynamics at perturbed joints (Pinocchio's q, the tip Jacobian, the blocks)
-    qe = Vec::Zero(nv), ve = Vec::Zero(nv), J6e = pin::Data::Matrix6x::Zero(6, nv);
+    qe = Vec::Zero(nv), ve = Vec::Zero(nv), J6e = Data::Matrix6x::Zero(6, nv);
     H_sm_e = Mat::Zero(nx, n), J_m_e = Mat::Zero(nr, n), Hhat_e = Mat::Zero(ns, n), Hpinv_e = Mat::Zero(n, ns);
     JmHp_e = Mat::Zero(nr, ns), Jt_e = Mat::Zero(nr, n);
     grad = Vec::Zero(n), extra = Vec::Zero(n), extra_t = Vec::Zero(n), rate_t = Vec::Zero(nr);
@@ -596,7 +596,7 @@ class SpatialEngine {
 
   // The generated rl_terms at Pinocchio's (qpin, vpin): M (both triangles), nle, the tip's Jacobian and pose,
   // moved from the generated root frame (the world's origin) to this phase's origin (gen_R, gen_p).
-  void gen_terms(const Vec &qpin, const Vec &vpin, pin::Data &d, pin::Data::Matrix6x &J, Mat3 &R, Vec3 &p) {
+  void gen_terms(const Vec &qpin, const Vec &vpin, Data &d, Data::Matrix6x &J, Mat3 &R, Vec3 &p) {
     gen->terms.call({qpin.data(), vpin.data()}, {d.M.data(), d.nle.data(), J.data(), R_gen.data(), p_gen.data()});
     if (!origin_identity) {
       R.noalias() = origin_R * R_gen;
@@ -1408,8 +1408,8 @@ class SpatialEngine {
   }
 
   SpatialSpec sp;
-  pin::Model model, fixed, weight;
-  pin::Data data, data_plant, fdata, data_eval, wdata;
+  Model model, fixed, weight;
+  Data data, data_plant, fdata, data_eval, wdata;
   bool weighs = false;  // gravity: the weight model's generalised gravity g (Pinocchio's order), weight_s its root rows
   Vec g_pin, g_q, weight_s;  // data_eval: w-gradient's dynamics at perturbed joints
   std::vector<pin::FrameIndex> frames, fixed_frames;
@@ -1417,7 +1417,7 @@ class SpatialEngine {
   std::vector<int> inv;                       // canonical joint j is Pinocchio's joint coordinate nx + inv[j]
   Vec isign;                                  // ... times isign[j]
   // terms
-  pin::Data::Matrix6x J6;
+  Data::Matrix6x J6;
   Mat H_sm, J_m;
   Vec c_s, c_m;
   Mat3 tip_R = Mat3::Identity();
@@ -1432,7 +1432,7 @@ class SpatialEngine {
   bool svd_always = false;   // the laws on the SVD at every step (tests, timing)
   // w-gradient: the dynamics at perturbed joints, their w, the gradient and the motion it adds
   Vec qe, grad, extra, extra_t, rate_t;
-  pin::Data::Matrix6x J6e;
+  Data::Matrix6x J6e;
   Mat H_sm_e, J_m_e, Hhat_e, Hpinv_e, JmHp_e, Jt_e;
   SmallSVD svd_He, svd_We;
   // servo and plants
