@@ -195,3 +195,58 @@ def test_first_generation_says_what_it_does(monkeypatch, tmp_path, capsys):
     assert err[1].startswith("reactionless: generated the dynamics of spatial-dual-arm in ")
     assert len(list((tmp_path / "generated").glob("rl_*.so"))) == 1
     assert engine_for(phase).generated and capsys.readouterr().err == ""  # cached: silent
+
+
+def test_only_the_eight_joint_kinds_of_the_compiled_collection_reach_it(tmp_path):
+    """The compiled modules are built for revolute and prismatic joints about x, y, z or an axis (cpp/model.hpp's
+    joint collection). Every one of the 8 is coded (and the generated dynamics of a chain of all 8 equals
+    Pinocchio's Python ABA); any other kind, a spherical joint here, is refused in Python with its name, and a code
+    outside 0-7 by the C++ model builder."""
+    import reactionless._codegen as cg
+
+    model = pin.Model()
+    model.gravity = pin.Motion.Zero()  # the compiled models' (generated.py: zero gravity, weight added apart)
+    kinds = [pin.JointModelRX(), pin.JointModelRY(), pin.JointModelRZ(), pin.JointModelPX(), pin.JointModelPY(),
+             pin.JointModelPZ(), pin.JointModelRevoluteUnaligned(0.6, 0.0, 0.8),
+             pin.JointModelPrismaticUnaligned(0.0, 0.6, 0.8)]
+    rng = np.random.default_rng(3)
+    parent = 0
+    for k, joint in enumerate(kinds):
+        parent = model.addJoint(parent, joint, pin.SE3(pin.utils.rpyToMatrix(*rng.uniform(-1, 1, 3)),
+                                                       rng.uniform(-0.1, 0.1, 3)), f"j{k}")
+        model.appendBodyToJoint(parent, pin.Inertia.Random(), pin.SE3.Identity())
+    grip = model.addFrame(pin.Frame("grip", 0, 0, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
+    tip = model.addFrame(pin.Frame("tip", parent, 0, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
+    arrays = generated.model_arrays(model, [grip, tip])
+    assert arrays["codes"] == list(range(8))
+    ops = cg.generate(arrays, None, str(tmp_path / "rl.c"))
+    assert set(ops) == {"rl_terms", "rl_aba"}
+    cc = generated.compiler()
+    if cc is not None:  # the generated ABA, compiled and called as C, against Pinocchio's Python ABA
+        import ctypes
+        import subprocess
+
+        subprocess.run([cc, "-O1", "-fPIC", "-shared", "-o", str(tmp_path / "rl.so"), str(tmp_path / "rl.c"), "-lm"],
+                       check=True)
+        lib = ctypes.CDLL(str(tmp_path / "rl.so"))
+        sizes = [ctypes.c_longlong() for _ in range(4)]
+        assert lib.rl_aba_work(*(ctypes.byref(x) for x in sizes)) == 0
+        P = ctypes.POINTER(ctypes.c_double)
+        for _ in range(3):
+            q, v, tau = (rng.uniform(-1.0, 1.0, 8) for _ in range(3))
+            ddq = np.zeros(8)
+            args = (P * max(3, sizes[0].value))(*(x.ctypes.data_as(P) for x in (q, v, tau)))
+            res = (P * max(1, sizes[1].value))(ddq.ctypes.data_as(P))
+            iw = (ctypes.c_longlong * max(1, sizes[2].value))()
+            w = (ctypes.c_double * max(1, sizes[3].value))()
+            assert lib.rl_aba(args, res, iw, w, 0) == 0
+            expected = pin.aba(model, model.createData(), q, v, tau)
+            np.testing.assert_allclose(ddq, expected, rtol=0, atol=1e-12 * (1.0 + np.abs(expected).max()))
+
+    ball = pin.Model()
+    ball.addJoint(0, pin.JointModelSpherical(), pin.SE3.Identity(), "ball")
+    with pytest.raises(ValueError, match="joint type JointModelSpherical is not supported by the compiled engine"):
+        generated.model_arrays(ball, [])
+    arrays["codes"] = [8] + arrays["codes"][1:]
+    with pytest.raises(ValueError, match="unknown joint code 8"):
+        cg.generate(arrays, None, str(tmp_path / "bad.c"))
