@@ -920,7 +920,7 @@ def test_a_phase_that_logs_nothing_ends_the_walk_at_its_start(monkeypatch):
 def test_the_walk_gif_has_a_frame_per_interval_and_the_robot_leaves_no_trail(tmp_path):
     """walk.gif: one frame each ``speed / fps`` seconds of the walk (8 / 15 s), shown 1000 / 15 ms each (60 ms in the file: GIF counts in 10 ms), looping.
     The frames are drawn on one background (blitting): in each the robot's blue covers about the same area (a
-    background not restored would keep every earlier pose), and it moves."""
+    background not restored would keep every earlier pose), and it moves; the title is redrawn with the time."""
     from PIL import Image
 
     from reactionless import plotting
@@ -929,7 +929,7 @@ def test_the_walk_gif_has_a_frame_per_interval_and_the_robot_leaves_no_trail(tmp
     s = res.series
     path = plotting.walk_animation(res, tmp_path / "walk.gif")
     blue = np.array([31, 119, 180])  # matplotlib's C0
-    areas, centres = [], []
+    areas, centres, titles = [], [], []
     with Image.open(path) as gif:
         assert gif.n_frames == len(np.arange(s.t[0], s.t[-1], 8.0 / 15)) > 5
         assert gif.info["duration"] == 60 and gif.info["loop"] == 0  # 67 ms, kept by GIF in whole 10 ms
@@ -939,5 +939,8 @@ def test_the_walk_gif_has_a_frame_per_interval_and_the_robot_leaves_no_trail(tmp
             mask = np.linalg.norm(rgb - blue, axis=2) < 40
             areas.append(int(mask.sum()))
             centres.append(np.argwhere(mask).mean(axis=0))
+            if j in (0, gif.n_frames - 1):
+                titles.append(rgb[:40])  # the rows above the axes: the title, redrawn with each frame's time
     assert min(areas) > 100 and max(areas) < 1.5 * min(areas)
     assert np.linalg.norm(centres[-1] - centres[0]) > 5  # pixels: the robot moved
+    assert titles[0].min() < 100 and np.abs(titles[0] - titles[1]).max() > 100  # dark text, and it changed

@@ -479,16 +479,18 @@ def test_one_worker_local_cluster_gives_the_serial_rows(tmp_path):
 @pytest.mark.parametrize("config, message", [
     ("quadruped", "robot 'quadruped-hubrobo' has 4 grippers; the spatial walk steps with two"),
     ("unknown", "no-such-robot"),
+    ("posture", "joints_deg: expected 6 angles"),
 ])
 def test_a_robot_the_walk_cannot_take_is_refused_before_anything_is_written(tmp_path, monkeypatch, config,
                                                                               message):
-    """A study of a robot its walk refuses (a crawler, an unknown name) fails with that walk's own message before
+    """A study of a robot its walk refuses (a crawler, an unknown name, a posture of the wrong size) fails with that walk's own message before
     the study starts: no run, no ``study.json``, no folder."""
     from reactionless.spatial_walk import SpatialWalkConfig
 
     _no_runs(monkeypatch)
-    cfg = SpatialWalkConfig(robot="quadruped-hubrobo", cycles=1) if config == "quadruped" else \
-        WalkConfig(robot="no-such-robot")
+    cfg = {"quadruped": lambda: SpatialWalkConfig(robot="quadruped-hubrobo", cycles=1),
+           "unknown": lambda: WalkConfig(robot="no-such-robot"),
+           "posture": lambda: WalkConfig(joints_deg=[1.0, 2.0])}[config]()
     out = tmp_path / "s"
     with pytest.raises(ConfigError, match=re.escape(message)):
         run_study(cfg, runs=2, out=out, workers=0, progress=False)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -345,3 +346,6 @@ def test_height_above_and_slope_in_worked_numbers_and_against_the_single_queries
     above, slope = t.height_above_and_slope(pts)
     np.testing.assert_array_equal(above, t.height_above(pts))
     np.testing.assert_array_equal(slope, t.slope(pts[:, 0]))
+    for bad in (np.zeros(2), np.zeros((3, 3))):
+        with pytest.raises(ValueError, match=rf"points must have shape \(k, 2\), got {re.escape(str(bad.shape))}"):
+            t.height_above_and_slope(bad)

@@ -548,7 +548,8 @@ def test_the_solvers_analytic_gradients_match_finite_differences(index):
             np.column_stack([x[:2], model.D / (2.0 * math.sin(x[2]))]) @ [-math.sin(phi), math.cos(phi)])),
             -x[2], x[2], epsabs=1e-13, epsrel=1e-13, limit=200)[0]
         assert length == pytest.approx(exact(z), rel=1e-12)
-        np.testing.assert_allclose(grad, _fd_jacobian(exact, z)[0], rtol=1e-6, atol=1e-7)
+        # a step of 1e-5: quad's error (1e-13) over the step stays far below the tolerance
+        np.testing.assert_allclose(grad, _fd_jacobian(exact, z, h=1e-5)[0], rtol=1e-6, atol=1e-7)
         jac = model.ineq_jac(z)
         fdj = _fd_jacobian(lambda x: _Model(problem).ineq(x), z)
         ok = np.isfinite(fdj)
@@ -561,7 +562,7 @@ def test_the_solvers_analytic_gradients_match_finite_differences(index):
 def test_the_solvers_model_answers_each_point_alike_in_any_order():
     """The model caches what SLSQP asks at the same point twice (the constraints' values and Jacobian, the
     ends' velocities shared with the objective). Asked in any order, at points that differ in one coordinate
-    only, every answer is bit for bit that of a fresh model."""
+    only, or in one array changed in place (as SLSQP does), every answer is bit for bit that of a fresh model."""
     from reactionless.trajectory import _Model
 
     problem = _model_problems()[2]
@@ -573,6 +574,19 @@ def test_the_solvers_model_answers_each_point_alike_in_any_order():
     def fresh(z):
         m = _Model(problem)
         return m.objective(z), m.ineq(z), m.ineq_jac(z)
+
+    # SLSQP hands the callbacks one array that it changes in place between calls: the caches must copy it
+    model, x = _Model(problem), z1.copy()
+    for z in (z1, z2, z3, z1):
+        x[:] = z
+        for name in ("objective", "ineq", "ineq_jac"):
+            got, (length, grad), val, jac = getattr(model, name)(x), *fresh(z)
+            want = {"objective": None, "ineq": val, "ineq_jac": jac}[name]
+            if name == "objective":
+                assert got[0] == length
+                np.testing.assert_array_equal(got[1], grad)
+            else:
+                np.testing.assert_array_equal(got, want)
 
     model = _Model(problem)
     for z in (z1, z2, z1, z3, z3, z2):

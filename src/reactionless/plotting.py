@@ -309,7 +309,7 @@ def walk_animation(result, path, *, fps: int = 15, speed: float = 8.0) -> Path |
         line.set_data(pts[:, 0], pts[:, 1])
         title.set_text(f"t = {s.t[i]:5.1f} s, step {s.step[i]}, w = {s.w[i]:.2e}")
         canvas.restore_region(background)
-        ax.draw_artist(line)
+        ax.draw_artist(line)  # over everything, the axes' spines too (a full redraw drew them over the robot)
         ax.draw_artist(title)
         frames.append(Image.fromarray(np.asarray(canvas.buffer_rgba())).convert("RGB"))
     plt.close(fig)

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable
 
 from .checks import check_number, check_seed
-from .config import to_dict
+from .config import initial_joints, to_dict
 from .errors import ConfigError
 from .gait import WalkConfig, walk
 from .robot import resolve_robot
@@ -54,7 +54,7 @@ def _check_walkable(config: WalkConfig) -> None:
     if isinstance(config, SpatialWalkConfig):
         walk_robot(config)
     else:
-        resolve_robot(config.robot)
+        initial_joints(resolve_robot(config.robot), config.joints_deg)  # what gait.walk asks first
 
 
 def study_key(config: WalkConfig, seed: int) -> str:

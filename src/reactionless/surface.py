@@ -180,6 +180,8 @@ class PolylineSurface:
     def height_above_and_slope(self, points) -> tuple[np.ndarray, np.ndarray]:
         """``(height_above(points), slope(points[:, 0]))`` of points ``(k, 2)``, the segments looked up once."""
         p = np.asarray(points, dtype=float)
+        if p.ndim != 2 or p.shape[1] != 2:
+            raise ValueError(f"points must have shape (k, 2), got {p.shape}")
         x = p[:, 0]
         i = self._segment(x)
         slope = self._slopes[i]

@@ -136,6 +136,7 @@ def _gauss_legendre_01(n: int) -> tuple[np.ndarray, np.ndarray]:
 _GL_OBJ = _gauss_legendre_01(48)
 _GL_FINE = _gauss_legendre_01(24)
 _EYE2 = np.eye(2)
+_EYE2.setflags(write=False)
 
 
 @dataclass(frozen=True)
