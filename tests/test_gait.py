@@ -918,7 +918,8 @@ def test_a_phase_that_logs_nothing_ends_the_walk_at_its_start(monkeypatch):
 
 
 def test_the_walk_gif_has_a_frame_per_interval_and_the_robot_leaves_no_trail(tmp_path):
-    """walk.gif: one frame each ``speed / fps`` seconds of the walk (8 / 15 s), shown 1000 / 15 ms each (60 ms in the file: GIF counts in 10 ms), looping.
+    """walk.gif: one frame each ``speed / fps`` seconds of the walk (8 / 15 s), shown 1000 / 15 ms each (60 ms in
+    the file: GIF counts in 10 ms), looping.
     The frames are drawn on one background (blitting): in each the robot's blue covers about the same area (a
     background not restored would keep every earlier pose), and it moves; the title is redrawn with the time."""
     from PIL import Image

@@ -402,6 +402,7 @@ def test_the_walk_ranks_holds_by_its_start_height_and_looks_ahead_except_on_its_
     assert seen["last"] == [False, True][:len(result.steps)] and len(result.steps) == 2
     start = np.array(result.steps[0].start)
     nominal = gait.plan_step(cfg, ledge, start, 0.0)[1]
-    assert nominal[0] == pytest.approx(start[0] + cfg.stride, abs=1e-12) and nominal[1] == pytest.approx(0.005, abs=1e-12)
+    assert nominal[0] == pytest.approx(start[0] + cfg.stride, abs=1e-12)
+    assert nominal[1] == pytest.approx(0.005, abs=1e-12)
     target = result.steps[0].target
     assert target[0] < 0.317 and target[1] == pytest.approx(0.0, abs=1e-12)  # below the ledge

@@ -562,7 +562,8 @@ def test_the_solvers_analytic_gradients_match_finite_differences(index):
 def test_the_solvers_model_answers_each_point_alike_in_any_order():
     """The model caches what SLSQP asks at the same point twice (the constraints' values and Jacobian, the
     ends' velocities shared with the objective). Asked in any order, at points that differ in one coordinate
-    only, or in one array changed in place (as SLSQP does), every answer is bit for bit that of a fresh model."""
+    or in every one, or in one array changed in place (as SLSQP does), every answer is bit for bit that of a
+    fresh model."""
     from reactionless.trajectory import _Model
 
     problem = _model_problems()[2]
@@ -570,6 +571,7 @@ def test_the_solvers_model_answers_each_point_alike_in_any_order():
     z2, z3 = z1.copy(), z1.copy()
     z2[2] += 1e-3
     z3[0] -= 1e-3
+    z4 = z1 + [2e-3, -1e-3, 3e-3]  # differs from each of the others in every coordinate
 
     def fresh(z):
         m = _Model(problem)
@@ -577,7 +579,7 @@ def test_the_solvers_model_answers_each_point_alike_in_any_order():
 
     # SLSQP hands the callbacks one array that it changes in place between calls: the caches must copy it
     model, x = _Model(problem), z1.copy()
-    for z in (z1, z2, z3, z1):
+    for z in (z1, z2, z3, z4, z1, z4):
         x[:] = z
         for name in ("objective", "ineq", "ineq_jac"):
             got, (length, grad), val, jac = getattr(model, name)(x), *fresh(z)
@@ -589,7 +591,7 @@ def test_the_solvers_model_answers_each_point_alike_in_any_order():
                 np.testing.assert_array_equal(got, want)
 
     model = _Model(problem)
-    for z in (z1, z2, z1, z3, z3, z2):
+    for z in (z1, z2, z1, z3, z3, z4, z2, z4):
         for order in (("objective", "ineq", "ineq_jac"), ("ineq_jac", "objective", "ineq")):
             got = {name: getattr(model, name)(z) for name in order}
             (length, grad), val, jac = fresh(z)
