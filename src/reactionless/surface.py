@@ -96,6 +96,10 @@ class PolylineSurface:
         idx = np.searchsorted(self.xs, x, side="right") - 1
         return np.minimum(np.maximum(idx, 0), self.xs.size - 2)  # np.clip, without its wrapper's cost
 
+    def _height_on(self, x: np.ndarray, i) -> np.ndarray:
+        """``h(x)`` on segments ``i`` (:meth:`_segment` of ``x``)."""
+        return self.ys[i] + self._slopes[i] * (x - self.xs[i])
+
     # ------------------------------------------------------------------ queries
     def height(self, x):
         """Surface height ``h(x)``.
@@ -109,8 +113,7 @@ class PolylineSurface:
         float or numpy.ndarray, shape (...)
         """
         xa = np.asarray(x, dtype=float)
-        i = self._segment(xa)
-        h = self.ys[i] + self._slopes[i] * (xa - self.xs[i])
+        h = self._height_on(xa, self._segment(xa))
         return float(h) if h.ndim == 0 else h
 
     def slope(self, x):
@@ -184,8 +187,7 @@ class PolylineSurface:
             raise ValueError(f"points must have shape (k, 2), got {p.shape}")
         x = p[:, 0]
         i = self._segment(x)
-        slope = self._slopes[i]
-        return p[:, 1] - (self.ys[i] + slope * (x - self.xs[i])), slope
+        return p[:, 1] - self._height_on(x, i), self._slopes[i]
 
     # ------------------------------------------------------------ constructors
     @classmethod
