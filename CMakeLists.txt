@@ -72,3 +72,8 @@ if(CASADI_RESULT EQUAL 0 AND EXISTS "${CASADI_DIR}/include/casadi/casadi.hpp")
 else()
   message(STATUS "casadi not found: reactionless._codegen is not built (the engine runs the generic algorithms)")
 endif()
+
+# The swing planner's SLSQP callbacks (reactionless._planner): no Pinocchio, compiles in seconds.
+nanobind_add_module(_planner NB_STATIC cpp/planner.cpp)
+target_compile_options(_planner PRIVATE -O2 -ffp-contract=off)  # each product rounded, as numpy does
+install(TARGETS _planner LIBRARY DESTINATION reactionless)

@@ -347,6 +347,7 @@ class _FakeCluster:
     def __init__(self, **kwargs):
         self.kwargs = kwargs
         self.closed = False
+        self.scheduler_address = f"tcp://fake-{len(_FakeCluster.made)}:8786"
         _FakeCluster.made.append(self)
 
     def close(self):
@@ -495,3 +496,33 @@ def test_a_robot_the_walk_cannot_take_is_refused_before_anything_is_written(tmp_
     with pytest.raises(ConfigError, match=re.escape(message)):
         run_study(cfg, runs=2, out=out, workers=0, progress=False)
     assert not out.exists()
+
+
+def test_studies_share_one_local_cluster_that_is_closed_at_the_end(fake_dask):
+    """``shared_cluster`` (what ``reactionless paper`` runs its two studies on) starts one LocalCluster, as
+    ``workers`` asks, hands its address to every study, which then starts none of its own, and closes it at the
+    end, also when a study fails."""
+    clusters, clients = fake_dask
+    with study.shared_cluster(3) as address:
+        assert len(clusters) == 1 and clusters[0].kwargs["n_workers"] == 3 and not clusters[0].closed
+        assert address == clusters[0].scheduler_address
+        for seed in (1, 2):
+            res = run_study(TINY, runs=2, seed=seed, workers=3, scheduler=address, progress=False)
+            assert res.rows == [_fake_row(TINY, seed, i) for i in range(2)]
+    assert len(clusters) == 1 and clusters[0].closed
+    assert [c.address for c in clients] == [address, address] and all(c.closed for c in clients)
+
+    with pytest.raises(Stop):
+        with study.shared_cluster() as address:
+            raise Stop
+    assert len(clusters) == 2 and clusters[1].closed and clusters[1].kwargs["n_workers"] == 5
+
+
+@pytest.mark.parametrize("workers, scheduler", [(0, None), (2, "tcp://10.0.0.1:8786"), (0, "tcp://10.0.0.1:8786")])
+def test_a_shared_cluster_is_not_started_for_serial_studies_or_an_existing_scheduler(fake_dask, workers, scheduler):
+    """Serial studies (``workers=0``) share no cluster (None: each runs in this process); an existing scheduler is
+    shared as it is."""
+    clusters, _ = fake_dask
+    with study.shared_cluster(workers, scheduler) as address:
+        assert address == scheduler
+    assert clusters == []

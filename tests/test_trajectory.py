@@ -599,3 +599,174 @@ def test_the_solvers_model_answers_each_point_alike_in_any_order():
             np.testing.assert_array_equal(got["objective"][1], grad)
             np.testing.assert_array_equal(got["ineq"], val)
             np.testing.assert_array_equal(got["ineq_jac"], jac)
+
+
+# ------------------------------------------------------------- the compiled planner (reactionless._planner)
+try:
+    from reactionless import _planner
+except ImportError:  # a build without it: only the fallback test below runs
+    _planner = None
+needs_planner = pytest.mark.skipif(_planner is None, reason="the compiled planner is not built")
+
+
+@needs_planner
+@pytest.mark.parametrize("index", range(4))
+def test_the_compiled_callbacks_equal_the_python_model_to_round_off(index):
+    """``reactionless._planner`` computes SLSQP's callbacks in C++, formula for formula as ``_Model`` (the
+    reference, itself checked against quadrature and finite differences above). At random points of the
+    search space, over the problem's own clearance samples and over random extra ones (points beyond the
+    polyline's ends too), the arc length, its gradient, the constraint rows and their Jacobian agree to
+    round-off: only the order of numpy's BLAS sums differs."""
+    from reactionless.trajectory import _Model
+
+    short = PolylineSurface(np.array([0.01, 0.02, 0.03]), np.array([0.001, -0.002, 0.004]))  # ends inside the chord
+    problem = [*_model_problems(), dataclasses.replace(_model_problems()[2], surface=short)][index]
+    rng = np.random.default_rng(100 + index)
+    py, cc = _Model(problem, compiled=False), _Model(problem, compiled=True)
+    assert py.fast is None and cc.fast is not None
+    for samples in (None, np.sort(rng.uniform(-0.2, 1.2, 57))):
+        if samples is not None:
+            py.set_samples(samples)
+            cc.set_samples(samples)
+        objective, ineq, ineq_jac = cc.callbacks()
+        for _ in range(40):
+            z = np.array([rng.uniform(-1.5, 1.5), rng.uniform(-1.5, 1.5), rng.uniform(0.3, math.pi - 0.3)])
+            (length, grad), (c_length, c_grad) = py.objective(z), objective(z)
+            assert c_length == pytest.approx(length, rel=1e-14)
+            np.testing.assert_allclose(c_grad, grad, rtol=1e-12, atol=1e-12 * np.abs(grad).max())
+            val, jac = py._ineq_all(z)
+            c_val, c_jac = ineq(z), ineq_jac(z)
+            assert c_val.shape == val.shape == (10 + (py.s_cl.size if problem.surface is not None else 0),)
+            assert c_jac.shape == jac.shape
+            np.testing.assert_allclose(c_val, val, rtol=1e-13, atol=1e-13 * np.abs(val).max())
+            np.testing.assert_allclose(c_jac, jac, rtol=1e-13, atol=1e-13 * np.abs(jac).max())
+
+
+@needs_planner
+def test_the_compiled_callbacks_answer_each_point_alike_in_any_order():
+    """The compiled twin caches the ends' velocities and the constraint rows by point, as ``_Model`` does: asked
+    in any order and through one array changed in place (as SLSQP does), each answer is that of a fresh twin, and
+    new clearance samples are taken at once."""
+    from reactionless.trajectory import _Model
+
+    problem = _model_problems()[2]
+    points = [np.array([0.3, -0.2, 1.1]), np.array([0.3, -0.2, 1.101]), np.array([0.299, -0.2, 1.1]),
+              np.array([0.302, -0.201, 1.103])]
+
+    def fresh(z, samples=None):
+        m = _Model(problem, compiled=True)
+        if samples is not None:
+            m.set_samples(samples)
+        return tuple(f(z) for f in m.callbacks())
+
+    model, x = _Model(problem, compiled=True), points[0].copy()
+    objective, ineq, ineq_jac = model.callbacks()
+    for z in points + points[::-1] + [points[1], points[1], points[3]]:
+        x[:] = z
+        for name, f in (("jac", ineq_jac), ("objective", objective), ("ineq", ineq), ("ineq", ineq)):
+            (length, grad), val, jac = fresh(z)
+            got = f(x)
+            if name == "objective":
+                assert got[0] == length
+                np.testing.assert_array_equal(got[1], grad)
+            else:
+                np.testing.assert_array_equal(got, {"ineq": val, "jac": jac}[name])
+    more = np.union1d(model.s_cl, [0.013, 0.5, 0.987])
+    ineq(points[0])
+    model.set_samples(more)  # the same point, new rows: not the cached ones
+    _, val, jac = fresh(points[0], more)
+    np.testing.assert_array_equal(ineq(points[0]), val)
+    np.testing.assert_array_equal(ineq_jac(points[0]), jac)
+    assert val.size == 10 + more.size
+
+
+@needs_planner
+def test_the_compiled_planner_plans_the_python_ones_ellipses():
+    """Without a surface the optimum is smooth and unique, and the compiled callbacks' plan is the Python ones' to
+    1e-9. Over terrain, the clearance is a semi-infinite constraint met by cutting planes: where the cuts fall
+    follows the solver's path, and that path is chaotic at round-off (moving the start by one ulp changes the
+    Python plan's length by up to 4 %, on the stored problems of a study; docs/benchmarks.md). There both plans
+    must succeed or fail alike, meet every condition when re-checked independently (``_evaluate``) and be
+    about as short."""
+    from reactionless.trajectory import _evaluate
+
+    free = air_floating_problem()
+    a, b = (solve_ellipse(free, compiled=c) for c in (False, True))
+    assert b.arc_length == pytest.approx(a.arc_length, rel=1e-9)
+    np.testing.assert_allclose(b.ellipse.point(np.linspace(b.ellipse.theta1, b.ellipse.theta2, 9)),
+                               a.ellipse.point(np.linspace(a.ellipse.theta1, a.ellipse.theta2, 9)), atol=1e-9)
+    for problem in [_model_problems()[2], *(terrain_problem(k) for k in (0, 1, 2, 3))]:
+        a, b = (solve_ellipse(problem, raise_on_failure=False, compiled=c) for c in (False, True))
+        assert a.success == b.success
+        if a.success:
+            assert _evaluate(problem, b.ellipse)["failures"] == []
+            assert b.arc_length == pytest.approx(a.arc_length, rel=1e-2)
+
+
+def test_without_the_compiled_planner_the_python_callbacks_plan_and_asking_for_it_is_refused(monkeypatch):
+    """A package built without ``reactionless._planner`` plans with ``_Model``'s callbacks (the same plan as
+    ``compiled=False``, bit for bit); requiring the compiled one then names what is missing."""
+    import reactionless.trajectory as T
+
+    problem = _model_problems()[2]
+    want = solve_ellipse(problem, compiled=False)
+    monkeypatch.setattr(T, "_planner_module", lambda: None)
+    assert T._Model(problem).fast is None
+    got = solve_ellipse(problem)
+    np.testing.assert_array_equal(got.x, want.x)
+    assert got.nit == want.nit
+    with pytest.raises(ConfigError, match=r"_planner is not built"):
+        solve_ellipse(problem, compiled=True)
+
+
+@needs_planner
+def test_the_compiled_twin_refuses_malformed_input():
+    """Wrong sizes are refused by the twin itself, not read out of bounds."""
+    D = np.array([1.0, 0.0])
+    gl = np.array([0.5])
+    xs, ys, slopes = np.array([0.0, 1.0]), np.array([0.0, 0.0]), np.array([0.0])
+    args = [D, D, D, 0.1, 0.1, 0.01, 10.0, 1.0, np.zeros(2), gl, gl, xs, ys, slopes]
+    m = _planner.EllipseModel(*args)
+    m.set_samples(np.array([0.5]), np.array([0.0]))
+    with pytest.raises(ValueError, match="z: expected 3"):
+        m.ineq(np.zeros(2))
+    with pytest.raises(ValueError, match="s, req"):
+        m.set_samples(np.array([0.5, 0.6]), np.array([0.0]))
+    with pytest.raises(ValueError, match="D: expected 2"):
+        _planner.EllipseModel(np.zeros(3), *args[1:])
+    with pytest.raises(ValueError, match="slopes"):
+        _planner.EllipseModel(*args[:-1], np.zeros(3))
+
+
+@pytest.mark.parametrize("moves, new_cut, rounds", [(False, False, 1), (True, False, 8), (False, True, 8)])
+def test_a_start_stuck_at_its_point_with_no_new_cut_ends_its_rounds(monkeypatch, moves, new_cut, rounds):
+    """A cutting-plane round whose SLSQP run stays at its point, and whose check finds no violated sample not
+    already imposed, would be repeated exactly by every further round: the start ends there. A run that moved,
+    or a new cut, goes on to the next round (up to ``_MAX_CUT_ROUNDS``). Here SLSQP stands still or takes a
+    small step, and every check fails the clearance at an imposed sample or a new one."""
+    from reactionless import trajectory as T
+
+    calls = []
+
+    def fake_minimize(fun, z, **kwargs):
+        calls.append(z.copy())
+        x = z + (1e-9 if moves else 0.0)
+        return OptimizeResult(x=x, status=8, nit=1, success=False)
+
+    real_evaluate = T._evaluate
+
+    def failing_evaluate(problem, ell):
+        ev = real_evaluate(problem, ell)
+        new = 0.123456789 + 1e-6 * len(calls)
+        ev["bad_s"] = np.array([new if new_cut else problem.sample_parameters()[3]])
+        ev["failures"] = ev["failures"] or ["arc clearance (stand-in)"]
+        ev["violation"] = max(ev["violation"], 1e-3)
+        return ev
+
+    monkeypatch.setattr(T, "minimize", fake_minimize)
+    monkeypatch.setattr(T, "_evaluate", failing_evaluate)
+    problem = _model_problems()[2]
+    result = solve_ellipse(problem, raise_on_failure=False)
+    starts = len(T._Model(problem).guesses())
+    assert T._MAX_CUT_ROUNDS == 8 and not result.success
+    assert len(calls) == starts * rounds and result.n_starts == starts

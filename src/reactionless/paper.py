@@ -27,7 +27,7 @@ from typing import Any
 from .checks import check_seed, check_whole
 from .experiment import ExperimentConfig, run_experiment
 from .gait import WalkConfig, walk
-from .study import run_study
+from .study import run_study, shared_cluster
 
 __all__ = ["run_paper", "paper_sections"]
 
@@ -62,17 +62,18 @@ def run_paper(out: str | Path = "out/paper", *, runs: int = 50, cycles: int = 8,
 
     studies = {}
     walks = {}
-    for axis in ("tangential", "normal"):
-        cfg = WalkConfig(cycles=cycles).with_control(axis=axis)
-        t = time.perf_counter()
-        studies[axis] = run_study(cfg, runs=runs, seed=seed, out=out / f"montecarlo-{axis}", workers=workers,
-                                  scheduler=scheduler, scheduler_timeout=scheduler_timeout, progress=progress)
-        timings[f"montecarlo-{axis}"] = time.perf_counter() - t
-        log(f"montecarlo {axis}: {studies[axis].outcomes()}")
-        t = time.perf_counter()
-        walks[axis] = walk(cfg, seed=seed, run=0)
-        walks[axis].write(out / f"walk-{axis}", log_every=log_every)
-        timings[f"walk-{axis}"] = time.perf_counter() - t
+    with shared_cluster(workers, scheduler) as address:  # both studies on one cluster: it starts once
+        for axis in ("tangential", "normal"):
+            cfg = WalkConfig(cycles=cycles).with_control(axis=axis)
+            t = time.perf_counter()
+            studies[axis] = run_study(cfg, runs=runs, seed=seed, out=out / f"montecarlo-{axis}", workers=workers,
+                                      scheduler=address, scheduler_timeout=scheduler_timeout, progress=progress)
+            timings[f"montecarlo-{axis}"] = time.perf_counter() - t
+            log(f"montecarlo {axis}: {studies[axis].outcomes()}")
+            t = time.perf_counter()
+            walks[axis] = walk(cfg, seed=seed, run=0)
+            walks[axis].write(out / f"walk-{axis}", log_every=log_every)
+            timings[f"walk-{axis}"] = time.perf_counter() - t
     plotting.study_outcomes({a: s.outcomes() for a, s in studies.items()}, PAPER_COUNTS, out / "outcomes.png")
     timings["total"] = time.perf_counter() - t0
     sections = paper_sections(exp, studies, walks, timings, runs)

@@ -22,6 +22,7 @@ import os
 import sys
 import time
 from collections import Counter
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable
@@ -32,7 +33,7 @@ from .errors import ConfigError
 from .gait import WalkConfig, walk
 from .robot import resolve_robot
 
-__all__ = ["StudyResult", "run_study", "run_one", "study_key"]
+__all__ = ["StudyResult", "run_study", "run_one", "shared_cluster", "study_key"]
 
 
 def run_one(config: WalkConfig, seed: int, run: int) -> dict[str, Any]:
@@ -235,16 +236,37 @@ def _connect(Client, address: str, timeout: float):
         raise ConfigError(f"scheduler {address}: no Dask scheduler answered within {timeout:g} s") from None
 
 
+def _local_cluster(workers: int | None):
+    """An in-process ``LocalCluster`` of ``workers`` single-threaded worker processes (default: one per CPU)."""
+    from dask.distributed import LocalCluster
+
+    n = workers or os.cpu_count() or 1
+    return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=40)
+
+
+@contextmanager
+def shared_cluster(workers: int | None = None, scheduler: str | None = None):
+    """The scheduler address that several studies share (``reactionless paper``): ``scheduler`` itself, None
+    for serial runs (``workers == 0``), else that of a ``LocalCluster`` started once for all of them and closed
+    at the end (a cluster takes seconds to start and to stop)."""
+    if scheduler is not None or workers == 0:
+        yield scheduler
+        return
+    cluster = _local_cluster(workers)
+    try:
+        yield cluster.scheduler_address
+    finally:
+        cluster.close()
+
+
 def _run_dask(config, seed, todo, finish, *, workers, scheduler, scheduler_timeout: float = 5.0) -> None:
-    from dask.distributed import Client, LocalCluster, as_completed
+    from dask.distributed import Client, as_completed
 
     if scheduler is not None:
         client = _connect(Client, scheduler, scheduler_timeout)
         cluster = None
     else:
-        n = workers or os.cpu_count() or 1
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                               silence_logs=40)
+        cluster = _local_cluster(workers)
         client = Client(cluster)
     try:
         futures = {client.submit(run_one, config, seed, i, key=f"walk-{study_key(config, seed)}-{i}", pure=False): i

@@ -487,6 +487,10 @@ def _clearance_profile(surface: PolylineSurface, ell: Ellipse, n_dense: int = _N
 class _Model:
     """Objective and constraints in normalised coordinates.
 
+    This class is the reference. ``fast``, when ``reactionless._planner`` is
+    built, is its compiled twin (``cpp/planner.cpp``): the same formulas,
+    equal to round-off (tested), which SLSQP calls through :meth:`callbacks`.
+
     Lengths are divided by the chord length ``L`` and measured from the
     start, so the start is the origin and the target the unit vector ``D``.
     The ellipse is written as the affine image of a unit-circle arc,
@@ -498,7 +502,7 @@ class _Model:
     are the singular values of ``M`` and ``theta2 - theta1 = +-2 alpha``.
     """
 
-    def __init__(self, problem: EllipseProblem) -> None:
+    def __init__(self, problem: EllipseProblem, *, compiled: bool | None = None) -> None:
         self.problem = problem
         chord = problem.target - problem.start
         self.L = float(np.linalg.norm(chord))
@@ -510,16 +514,25 @@ class _Model:
         self.sin_ed = math.sin(max(problem.epsd - min(_MARGIN_ANGLE, 0.5 * problem.epsd), 0.0))
         self.mb = problem.min_b / self.L
         self.mx = problem.max_axis / self.L
+        self.fast = _compiled_model(self, compiled)
         self.set_samples(problem.sample_parameters())
         self.bounds = [(None, None), (None, None), (1e-3, math.pi - 1e-3)]
         self._cache_z = None
         self._ends_z = None
+
+    def callbacks(self):
+        """SLSQP's ``(objective, ineq, ineq_jac)``: the compiled ones when built, else this class's."""
+        if self.fast is not None:
+            return self.fast.objective, self.fast.ineq, self.fast.ineq_jac
+        return self.objective, self.ineq, self.ineq_jac
 
     def set_samples(self, s: np.ndarray) -> None:
         """Normalised parameters at which the clearance constraint is imposed."""
         self.s_cl = np.asarray(s, dtype=float)
         self.req = (self.problem.required_clearance(self.s_cl) + _MARGIN_CLEARANCE) / self.L
         self._cache_z = None
+        if self.fast is not None:
+            self.fast.set_samples(self.s_cl, self.req)
 
     # -------------------------------------------------------------- geometry
     def points(self, z: np.ndarray, s: np.ndarray):
@@ -677,7 +690,34 @@ class _Model:
         return Ellipse(a, b, psi, float(c[0]), float(c[1]), th1, th2)
 
 
-def solve_ellipse(problem: EllipseProblem, *, raise_on_failure: bool = True, max_success: int = 2) -> EllipseResult:
+def _planner_module():
+    """``reactionless._planner`` (cpp/planner.cpp), or None when the package was built without it."""
+    try:
+        from reactionless import _planner
+    except ImportError:
+        return None
+    return _planner
+
+
+def _compiled_model(model: _Model, compiled: bool | None):
+    """The compiled twin of ``model``'s callbacks (``compiled``: None = when built, True = required, False = none)."""
+    if compiled is False:
+        return None
+    mod = _planner_module()
+    if mod is None:
+        if compiled:
+            raise ConfigError("compiled planner: reactionless._planner is not built; reinstall with `pip install .`")
+        return None
+    surf = model.problem.surface
+    empty = np.zeros(0)
+    xs, ys, slopes = (empty, empty, empty) if surf is None else (surf.xs, surf.ys, surf._slopes)
+    s, w = _GL_OBJ
+    return mod.EllipseModel(model.D, model.d0, model.d1, model.sin_e0, model.sin_ed, model.mb, model.mx, model.L,
+                            np.asarray(model.problem.start, dtype=float), s, w, xs, ys, slopes)
+
+
+def solve_ellipse(problem: EllipseProblem, *, raise_on_failure: bool = True, max_success: int = 2,
+                  compiled: bool | None = None) -> EllipseResult:
     """Find the shortest elliptical arc meeting the conditions of ``problem``.
 
     Objective: the arc length from ``theta1`` to ``theta2``. Constraints: see
@@ -706,6 +746,10 @@ def solve_ellipse(problem: EllipseProblem, *, raise_on_failure: bool = True, max
         ``success=False``.
     max_success : int, optional
         Stop after this many feasible candidates.
+    compiled : bool, optional
+        SLSQP's callbacks from the compiled ``reactionless._planner`` (the
+        same formulas as ``_Model``'s, equal to round-off): None (default)
+        when it is built, True to require it, False for the Python ones.
 
     Returns
     -------
@@ -719,8 +763,9 @@ def solve_ellipse(problem: EllipseProblem, *, raise_on_failure: bool = True, max
     """
     if not isinstance(problem, EllipseProblem):
         raise ConfigError(f"problem: expected EllipseProblem, got {type(problem).__name__}")
-    model = _Model(problem)
-    constraints = [{"type": "ineq", "fun": model.ineq, "jac": model.ineq_jac}]
+    model = _Model(problem, compiled=compiled)
+    objective, ineq, ineq_jac = model.callbacks()
+    constraints = [{"type": "ineq", "fun": ineq, "jac": ineq_jac}]
     best_ok, best_bad = None, None
     n_ok, nit, n_starts = 0, 0, 0
     for z0 in model.guesses():
@@ -729,7 +774,7 @@ def solve_ellipse(problem: EllipseProblem, *, raise_on_failure: bool = True, max
         for _ in range(_MAX_CUT_ROUNDS):
             with np.errstate(all="ignore"):
                 res = minimize(
-                    model.objective,
+                    objective,
                     z,
                     jac=True,
                     method="SLSQP",
@@ -749,7 +794,10 @@ def solve_ellipse(problem: EllipseProblem, *, raise_on_failure: bool = True, max
             if not ev["bad_s"].size:
                 break
             # semi-infinite clearance constraint: add the violated parameters as cuts
-            model.set_samples(np.union1d(model.s_cl, ev["bad_s"]))
+            cuts = np.union1d(model.s_cl, ev["bad_s"])
+            if cuts.size == model.s_cl.size and (cuts == model.s_cl).all() and (res.x == z).all():
+                break  # SLSQP stayed at z and no cut is new: every further round would repeat this one
+            model.set_samples(cuts)
             z = res.x
         if cand is None:
             continue
