@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from reactionless import paper, report
+from reactionless import paper, report, study
 from reactionless.cli import main
 from reactionless.experiment import ExperimentConfig
 from reactionless.gait import WalkConfig
@@ -162,8 +162,28 @@ def test_paper_writes_a_report_with_every_figure_beside_its_claim(tmp_path, monk
     each study links to the walk of its terrain."""
     monkeypatch.setattr(paper, "ExperimentConfig", lambda: ExperimentConfig(control_time=2.0, measure_time=2.5))
     monkeypatch.setattr(paper, "WalkConfig", lambda cycles: WalkConfig(cycles=cycles, step_time=1.0, settle_time=0.5))
+    # both studies on one cluster (study.shared_cluster), started as ``workers`` asks and closed at the end: a
+    # stand-in cluster, and the studies themselves run serially here
+    made, asked = [], []
+
+    class Cluster:
+        scheduler_address = "tcp://shared-cluster:8786"
+
+        def close(self):
+            made.append("closed")
+
+    monkeypatch.setattr(study, "_local_cluster", lambda workers: made.append(workers) or Cluster())
+    real_study = paper.run_study
+
+    def serial_study(cfg, *, workers, scheduler, **kwargs):
+        asked.append((cfg.control.axis, workers, scheduler))
+        return real_study(cfg, workers=0, **kwargs)
+
+    monkeypatch.setattr(paper, "run_study", serial_study)
     out = tmp_path / "paper"
-    data = paper.run_paper(out, runs=2, cycles=1, workers=0, progress=False, log=lambda *a: None)
+    data = paper.run_paper(out, runs=2, cycles=1, workers=2, progress=False, log=lambda *a: None)
+    assert made == [2, "closed"]
+    assert asked == [("tangential", 2, Cluster.scheduler_address), ("normal", 2, Cluster.scheduler_address)]
     page, images = check_page(out / "report.html")
     index = (out / "index.md").read_text()
     shown = re.findall(r"!\[[^]]*\]\(([^)]+)\)", index)

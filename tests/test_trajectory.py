@@ -610,7 +610,7 @@ needs_planner = pytest.mark.skipif(_planner is None, reason="the compiled planne
 
 
 @needs_planner
-@pytest.mark.parametrize("index", range(4))
+@pytest.mark.parametrize("index", range(5))
 def test_the_compiled_callbacks_equal_the_python_model_to_round_off(index):
     """``reactionless._planner`` computes SLSQP's callbacks in C++, formula for formula as ``_Model`` (the
     reference, itself checked against quadrature and finite differences above). At random points of the
@@ -620,7 +620,8 @@ def test_the_compiled_callbacks_equal_the_python_model_to_round_off(index):
     from reactionless.trajectory import _Model
 
     short = PolylineSurface(np.array([0.01, 0.02, 0.03]), np.array([0.001, -0.002, 0.004]))  # ends inside the chord
-    problem = [*_model_problems(), dataclasses.replace(_model_problems()[2], surface=short)][index]
+    problem = [*_model_problems(), dataclasses.replace(_model_problems()[2], surface=short),
+               dataclasses.replace(air_floating_problem(), surface=None)][index]  # no surface: no clearance rows
     rng = np.random.default_rng(100 + index)
     py, cc = _Model(problem, compiled=False), _Model(problem, compiled=True)
     assert py.fast is None and cc.fast is not None
@@ -650,8 +651,9 @@ def test_the_compiled_callbacks_answer_each_point_alike_in_any_order():
     from reactionless.trajectory import _Model
 
     problem = _model_problems()[2]
-    points = [np.array([0.3, -0.2, 1.1]), np.array([0.3, -0.2, 1.101]), np.array([0.299, -0.2, 1.1]),
-              np.array([0.302, -0.201, 1.103])]
+    z0 = np.array([0.3, -0.2, 1.1])
+    # each point differs from the one before in one coordinate only (each one in turn), or in all of them
+    points = [z0, z0 + [0.0, 0.0, 1e-3], z0 + [-1e-3, 0.0, 1e-3], z0 + [-1e-3, 2e-3, 1e-3], z0 + [2e-3, -1e-3, 3e-3]]
 
     def fresh(z, samples=None):
         m = _Model(problem, compiled=True)
@@ -685,12 +687,12 @@ def test_the_compiled_planner_plans_the_python_ones_ellipses():
     """Without a surface the optimum is smooth and unique, and the compiled callbacks' plan is the Python ones' to
     1e-9. Over terrain, the clearance is a semi-infinite constraint met by cutting planes: where the cuts fall
     follows the solver's path, and that path is chaotic at round-off (moving the start by one ulp changes the
-    Python plan's length by up to 4 %, on the stored problems of a study; docs/benchmarks.md). There both plans
-    must succeed or fail alike, meet every condition when re-checked independently (``_evaluate``) and be
-    about as short."""
+    Python plan's length by up to 4 %, and flips 8 of 315 hard problems of a study between success and failure;
+    docs/benchmarks.md). On these easier ones both plans must succeed or fail alike (as they do here), meet every
+    condition when re-checked independently (``_evaluate``) and be about as short."""
     from reactionless.trajectory import _evaluate
 
-    free = air_floating_problem()
+    free = dataclasses.replace(air_floating_problem(), surface=None)
     a, b = (solve_ellipse(free, compiled=c) for c in (False, True))
     assert b.arc_length == pytest.approx(a.arc_length, rel=1e-9)
     np.testing.assert_allclose(b.ellipse.point(np.linspace(b.ellipse.theta1, b.ellipse.theta2, 9)),
@@ -741,8 +743,9 @@ def test_the_compiled_twin_refuses_malformed_input():
 @pytest.mark.parametrize("moves, new_cut, rounds", [(False, False, 1), (True, False, 8), (False, True, 8)])
 def test_a_start_stuck_at_its_point_with_no_new_cut_ends_its_rounds(monkeypatch, moves, new_cut, rounds):
     """A cutting-plane round whose SLSQP run stays at its point, and whose check finds no violated sample not
-    already imposed, would be repeated exactly by every further round: the start ends there. A run that moved,
-    or a new cut, goes on to the next round (up to ``_MAX_CUT_ROUNDS``). Here SLSQP stands still or takes a
+    already imposed, would be repeated exactly by every further round: the start ends there (the plans are the
+    same; ``nit`` counts only the iterations run). A run that moved, or a new cut, goes on to the next round (up to
+    ``_MAX_CUT_ROUNDS``). Here SLSQP stands still or takes a
     small step, and every check fails the clearance at an imposed sample or a new one."""
     from reactionless import trajectory as T
 
@@ -750,7 +753,9 @@ def test_a_start_stuck_at_its_point_with_no_new_cut_ends_its_rounds(monkeypatch,
 
     def fake_minimize(fun, z, **kwargs):
         calls.append(z.copy())
-        x = z + (1e-9 if moves else 0.0)
+        x = z.copy()
+        if moves:
+            x[0] += 1e-9  # one coordinate only: the others stay where they were
         return OptimizeResult(x=x, status=8, nit=1, success=False)
 
     real_evaluate = T._evaluate
@@ -770,3 +775,26 @@ def test_a_start_stuck_at_its_point_with_no_new_cut_ends_its_rounds(monkeypatch,
     starts = len(T._Model(problem).guesses())
     assert T._MAX_CUT_ROUNDS == 8 and not result.success
     assert len(calls) == starts * rounds and result.n_starts == starts
+
+
+
+@needs_planner
+def test_at_a_vertex_the_compiled_clearance_row_takes_the_right_segment():
+    """A clearance sample whose point lies exactly on a vertex of the polyline (the check adds such samples, where
+    the arc crosses a vertex's vertical) takes the slope of the segment on its right, as numpy's
+    ``searchsorted(side="right")`` does in ``_Model``. With the chord from (0, 0) to (1, 0) and ``w_x = 0`` the
+    sample s = 1/2 lands exactly on x = 1/2, where the slope changes from 0 to 1/3."""
+    from reactionless.trajectory import _Model
+
+    surface = PolylineSurface(np.array([-1.0, 0.5, 2.0]), np.array([-0.2, -0.2, 0.3]))
+    problem = EllipseProblem(start=np.array([0.0, 0.0]), target=np.array([1.0, 0.0]), depart_angle=math.pi / 2,
+                             arrive_angle=-math.pi / 2, surface=surface)
+    z = np.array([0.0, 0.4, 1.2])
+    py, cc = _Model(problem, compiled=False), _Model(problem, compiled=True)
+    for m in (py, cc):
+        m.set_samples(np.array([0.5]))
+    p, _ = py.points(z, np.array([0.5]))
+    assert p[0, 0] == 0.5
+    f = 1.0 - math.cos(1.2)  # the row's w_x derivative is -slope * f
+    assert cc.fast.ineq_jac(z)[-1, 0] == pytest.approx(-f / 3.0, rel=1e-15)
+    np.testing.assert_array_equal(cc.fast.ineq_jac(z)[-1], py.ineq_jac(z)[-1])

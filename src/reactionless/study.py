@@ -178,8 +178,7 @@ def run_study(
     """
     if not isinstance(runs, int) or runs < 1:
         raise ConfigError(f"runs: must be a whole number >= 1, got {runs!r}")
-    if workers is not None and (not isinstance(workers, int) or workers < 0):
-        raise ConfigError(f"workers: must be a whole number >= 0, got {workers!r}")
+    _check_workers(workers)
     check_seed(seed, "seed")
     check_number(scheduler_timeout, "scheduler_timeout", positive=True)
     _check_walkable(config)
@@ -236,6 +235,11 @@ def _connect(Client, address: str, timeout: float):
         raise ConfigError(f"scheduler {address}: no Dask scheduler answered within {timeout:g} s") from None
 
 
+def _check_workers(workers) -> None:
+    if workers is not None and (not isinstance(workers, int) or workers < 0):
+        raise ConfigError(f"workers: must be a whole number >= 0, got {workers!r}")
+
+
 def _local_cluster(workers: int | None):
     """An in-process ``LocalCluster`` of ``workers`` single-threaded worker processes (default: one per CPU)."""
     from dask.distributed import LocalCluster
@@ -249,6 +253,7 @@ def shared_cluster(workers: int | None = None, scheduler: str | None = None):
     """The scheduler address that several studies share (``reactionless paper``): ``scheduler`` itself, None
     for serial runs (``workers == 0``), else that of a ``LocalCluster`` started once for all of them and closed
     at the end (a cluster takes seconds to start and to stop)."""
+    _check_workers(workers)
     if scheduler is not None or workers == 0:
         yield scheduler
         return
