@@ -717,7 +717,8 @@ def test_without_the_compiled_planner_the_python_callbacks_plan_and_asking_for_i
     got = solve_ellipse(problem)
     np.testing.assert_array_equal(got.x, want.x)
     assert got.nit == want.nit
-    with pytest.raises(ConfigError, match=r"_planner is not built"):
+    with pytest.raises(ConfigError, match=r"^compiled planner: reactionless\._planner is not built; "
+                                          r"reinstall with `pip install \.`$"):
         solve_ellipse(problem, compiled=True)
 
 
