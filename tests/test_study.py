@@ -526,3 +526,13 @@ def test_a_shared_cluster_is_not_started_for_serial_studies_or_an_existing_sched
     with study.shared_cluster(workers, scheduler) as address:
         assert address == scheduler
     assert clusters == []
+
+
+@pytest.mark.parametrize("workers", [-1, 1.5])
+def test_a_shared_cluster_refuses_a_bad_worker_count_before_starting(fake_dask, workers):
+    """A bad ``workers`` is refused with the studies' own message, before any cluster starts."""
+    clusters, _ = fake_dask
+    with pytest.raises(ConfigError, match=r"^workers: must be a whole number >= 0, got "):
+        with study.shared_cluster(workers):
+            pass
+    assert clusters == []
