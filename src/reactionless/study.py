@@ -264,7 +264,7 @@ def shared_cluster(workers: int | None = None, scheduler: str | None = None):
         cluster.close()
 
 
-def _run_dask(config, seed, todo, finish, *, workers, scheduler, scheduler_timeout: float = 5.0) -> None:
+def _run_dask(config, seed, todo, finish, *, workers, scheduler, scheduler_timeout: float) -> None:
     from dask.distributed import Client, as_completed
 
     if scheduler is not None:
