@@ -6,6 +6,7 @@ Tiny walks (1 s swings, one cycle) so a study of a few runs takes seconds.
 from __future__ import annotations
 
 import json
+import os
 
 import pytest
 
@@ -345,7 +346,10 @@ class _FakeCluster:
     made: list = []
 
     def __init__(self, **kwargs):
+        import dask
+
         self.kwargs = kwargs
+        self.environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))  # what its workers get
         self.closed = False
         self.scheduler_address = f"tcp://fake-{len(_FakeCluster.made)}:8786"
         _FakeCluster.made.append(self)
@@ -536,3 +540,34 @@ def test_a_shared_cluster_refuses_a_bad_worker_count_before_starting(fake_dask, 
         with study.shared_cluster(workers):
             pass
     assert clusters == []
+
+
+def test_local_cluster_workers_keep_glibcs_memory_trimming_and_one_blas_thread(fake_dask):
+    """The workers start without Dask's ``MALLOC_TRIM_THRESHOLD_`` (it slows a walk by about a fifth), with the
+    rest of Dask's worker environment (one BLAS thread each); Dask's own setting is left as it was."""
+    import dask
+
+    clusters, _ = fake_dask
+    before = dict(dask.config.get("distributed.nanny.pre-spawn-environ"))
+    assert before.get("MALLOC_TRIM_THRESHOLD_") is not None  # Dask's default, which the cluster leaves out
+    run_study(TINY, runs=1, workers=1, progress=False)
+    assert "MALLOC_TRIM_THRESHOLD_" not in clusters[0].environ
+    assert clusters[0].environ == {k: v for k, v in before.items() if k != "MALLOC_TRIM_THRESHOLD_"}
+    assert clusters[0].environ.get("OPENBLAS_NUM_THREADS") in (1, "1")
+    assert dict(dask.config.get("distributed.nanny.pre-spawn-environ")) == before
+
+
+def test_a_real_local_clusters_worker_runs_without_the_trim_threshold():
+    """In a real worker process (one, started by ``_local_cluster``) the variable is unset, and one BLAS thread."""
+    from dask.distributed import Client
+
+    cluster = study._local_cluster(1)
+    try:
+        with Client(cluster) as client:
+            env = client.submit(lambda: {k: os.environ.get(k) for k in ("MALLOC_TRIM_THRESHOLD_",
+                                                                         "OPENBLAS_NUM_THREADS")},
+                                pure=False).result()
+    finally:
+        cluster.close()
+    assert env == {"MALLOC_TRIM_THRESHOLD_": os.environ.get("MALLOC_TRIM_THRESHOLD_"),  # nothing added to ours
+                   "OPENBLAS_NUM_THREADS": "1"}

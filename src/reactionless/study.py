@@ -241,11 +241,22 @@ def _check_workers(workers) -> None:
 
 
 def _local_cluster(workers: int | None):
-    """An in-process ``LocalCluster`` of ``workers`` single-threaded worker processes (default: one per CPU)."""
+    """An in-process ``LocalCluster`` of ``workers`` single-threaded worker processes (default: one per CPU).
+
+    Dask's nanny starts its workers with ``MALLOC_TRIM_THRESHOLD_=65536``, which makes glibc hand freed memory
+    back to the system at once: it keeps a worker's unmanaged memory low, and costs a walk about 20 % of its time
+    (docs/benchmarks.md). A walk's memory is small, so the workers keep glibc's default; the rest of Dask's
+    ``distributed.nanny.pre-spawn-environ`` (one BLAS thread per worker) stays.
+    """
+    import dask
     from dask.distributed import LocalCluster
 
     n = workers or os.cpu_count() or 1
-    return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=40)
+    environ = {k: v for k, v in dask.config.get("distributed.nanny.pre-spawn-environ", {}).items()
+               if k != "MALLOC_TRIM_THRESHOLD_"}
+    with dask.config.set({"distributed.nanny.pre-spawn-environ": environ}):
+        return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                            silence_logs=40)
 
 
 @contextmanager
