@@ -10,6 +10,7 @@ with its test extras and ``mutmut``)::
     python tools/mutation.py --equivalent NAME --reason "why it cannot change behaviour"
     python tools/mutation.py --sample 100 gait   # 100 more untested mutants, drawn at random
     python tools/mutation.py --retest gait trajectory   # only the earlier survivors, again
+    python tools/mutation.py --fresh-map study   # rebuild the map of which tests call which function first
 
 It runs ``mutmut run "reactionless.MODULE.*"`` for each module, then prints, per
 module, the mutants killed, survived (and not run, timed out, suspicious),
@@ -54,15 +55,18 @@ _LINE = re.compile(r"^\s*(reactionless\.(\w+)\.\S+): (.+)$")
 
 
 def copy_engine() -> None:
-    """Put the installed compiled modules (the engine, the code generator) beside the sources that mutmut
-    copies, and into its mutated copy (mutmut keeps a file it copied once, so a rebuilt engine would not reach it)."""
+    """Put the installed compiled modules (the engine, the code generator, the planner's callbacks) beside the
+    sources that mutmut copies, and into its mutated copy (mutmut keeps a file it copied once, so a rebuilt engine
+    would not reach it)."""
     target_dir = ROOT / "src" / "reactionless"
-    if not (any(target_dir.glob("_engine*.so")) or any(target_dir.glob("_engine*.pyd"))):
+    missing = [name for name in ("_engine", "_codegen", "_planner")
+               if not (any(target_dir.glob(f"{name}*.so")) or any(target_dir.glob(f"{name}*.pyd")))]
+    if missing:
         sys.path = [p for p in sys.path if Path(p or ".").resolve() not in (ROOT, ROOT / "src")]
-        for name in ("reactionless._engine", "reactionless._codegen"):
-            spec = importlib.util.find_spec(name)
+        for name in missing:
+            spec = importlib.util.find_spec(f"reactionless.{name}")
             if spec is None or spec.origin is None:
-                if name.endswith("_engine"):
+                if name == "_engine":
                     sys.exit("mutation: the compiled engine is not installed; run `pip install .` first")
                 continue
             shutil.copy2(spec.origin, target_dir / Path(spec.origin).name)
@@ -263,6 +267,10 @@ def main(argv=None) -> int:
     ap.add_argument("--retest", action="store_true",
                     help="run only the modules' earlier survivors (not those recorded as equivalent) again: after "
                          "tests were added to kill them, mutmut's own verdict says so")
+    ap.add_argument("--fresh-map", action="store_true",
+                    help="forget mutmut's map of which tests call which function (mutants/mutmut-stats.json), so "
+                         "that it is made again from the whole suite: the map keeps its old entries, and a "
+                         "function split out of an old one is then run against too few tests")
     args = ap.parse_args(argv)
     if args.equivalent:
         if not args.reason:
@@ -277,6 +285,8 @@ def main(argv=None) -> int:
         check_not_editable()
         copy_engine()
         restore_results()
+        if args.fresh_map:
+            (ROOT / "mutants" / "mutmut-stats.json").unlink(missing_ok=True)
         # One mutmut run for all the modules asked for: each run starts by running the whole suite once
         # (which tests cover which function), several minutes here.
         print(f"mutation: {', '.join('reactionless.' + m for m in modules)}", flush=True)
