@@ -6,6 +6,7 @@ Tiny runs only (a few steps, one repeat): nothing here is a timing, and nothing 
 from __future__ import annotations
 
 import math
+import re
 import sys
 
 import numpy as np
@@ -56,6 +57,10 @@ def test_bench_without_mujoco_says_so_and_omits_the_key(monkeypatch):
     res = bench.run_bench(log=lines.append, **TINY)
     assert set(res["us_per_step"]) == {"reference", "fast", "generated", "floor"}
     assert "fast_over_mujoco_rk4" not in res["ratios"] and "generated_over_mujoco_rk4" not in res["ratios"]
+    # building each engine for the phase is timed apart from its steps, and reported
+    assert set(res["engine_build_ms"]) == {"fast", "generated"} and min(res["engine_build_ms"].values()) > 0.0
+    assert sum(re.search(r" generated: [0-9.]+ us/step .*building the engine [0-9.]+ ms, apart", line) is not None
+               for line in lines) == 1
     notices = [line for line in lines if "MuJoCo is not installed" in line]
     assert len(notices) == 1
 
@@ -66,4 +71,5 @@ def test_bench_without_generated_dynamics_says_so_and_omits_the_column(monkeypat
     lines: list[str] = []
     res = bench.run_bench(log=lines.append, **TINY)
     assert "generated" not in res["us_per_step"] and "fast_over_generated" not in res["ratios"]
+    assert set(res["engine_build_ms"]) == {"fast"}
     assert sum("generated: not available" in line for line in lines) == 1

@@ -161,20 +161,31 @@ def _time_phase(name: str, phase, *, repeats: int, log, extra: dict | None = Non
         log(f"{name} reference: {statistics.median(ref):.1f} us/step (median of {repeats} x {len(res.series)} steps)")
         more: dict[str, list[float]] = {key: [] for key in extra}
         gen: list[float] = []
+        setup: dict[str, list[float]] = {"fast": [], "generated": []}  # building the engine for the phase [ms]
         has_generated = engine_for(phase).generated  # made (and cached) here, outside the timings
-        for _ in range(repeats):
+
+        def timed_run(key: str, generate: bool) -> tuple[float, int]:
+            """us per step of one run; the engine's build for the phase timed apart (a phase's set-up, not a
+            step: MuJoCo's step beside it does not build its model either)."""
             t0 = time.perf_counter()
-            out = engine_for(phase, generate=False).run()
-            fst.append((time.perf_counter() - t0) / out.samples * 1e6)
+            engine = engine_for(phase, generate=generate)
+            t1 = time.perf_counter()
+            out = engine.run()
+            setup[key].append((t1 - t0) * 1e3)
+            return (time.perf_counter() - t1) / out.samples * 1e6, out.samples
+
+        for _ in range(repeats):
+            us, samples = timed_run("fast", False)
+            fst.append(us)
             if has_generated:
-                t0 = time.perf_counter()
-                out = engine_for(phase).run()
-                gen.append((time.perf_counter() - t0) / out.samples * 1e6)
+                gen.append(timed_run("generated", True)[0])
             for key, timer in extra.items():
                 more[key].append(timer())
-        log(f"{name} fast:      {statistics.median(fst):.2f} us/step (median of {repeats} x {out.samples} steps)")
+        log(f"{name} fast:      {statistics.median(fst):.2f} us/step (median of {repeats} x {samples} steps; "
+            f"building the engine for the phase {statistics.median(setup['fast']):.2f} ms, apart)")
         if has_generated:
-            log(f"{name} generated: {statistics.median(gen):.2f} us/step (median of {repeats}, beside fast)")
+            log(f"{name} generated: {statistics.median(gen):.2f} us/step (median of {repeats}, beside fast; "
+                f"building the engine {statistics.median(setup['generated']):.2f} ms, apart)")
         else:
             log(f"{name} generated: not available (see the notice above)")
         for key, samples in more.items():
@@ -187,11 +198,13 @@ def _time_phase(name: str, phase, *, repeats: int, log, extra: dict | None = Non
         "us_per_step": {"reference": statistics.median(ref), "fast": statistics.median(fst),
                         "floor": statistics.median(floor)},
         "samples_us_per_step": {"reference": ref, "fast": fst, "floor": floor},
+        "engine_build_ms": {"fast": statistics.median(setup["fast"])},
         "ratios": {"reference_over_fast": statistics.median(ref) / statistics.median(fst),
                    "fast_over_floor": statistics.median(fst) / statistics.median(floor)},
         "machine": machine(),
     }
     if has_generated:
+        result["engine_build_ms"]["generated"] = statistics.median(setup["generated"])
         result["us_per_step"]["generated"] = statistics.median(gen)
         result["samples_us_per_step"]["generated"] = gen
         result["ratios"]["fast_over_generated"] = statistics.median(fst) / statistics.median(gen)
