@@ -175,13 +175,13 @@ def _time_phase(name: str, phase, *, repeats: int, log, extra: dict | None = Non
             return (time.perf_counter() - t1) / out.samples * 1e6, out.samples
 
         for _ in range(repeats):
-            us, samples = timed_run("fast", False)
+            us, n_steps = timed_run("fast", False)
             fst.append(us)
             if has_generated:
                 gen.append(timed_run("generated", True)[0])
             for key, timer in extra.items():
                 more[key].append(timer())
-        log(f"{name} fast:      {statistics.median(fst):.2f} us/step (median of {repeats} x {samples} steps; "
+        log(f"{name} fast:      {statistics.median(fst):.2f} us/step (median of {repeats} x {n_steps} steps; "
             f"building the engine for the phase {statistics.median(setup['fast']):.2f} ms, apart)")
         if has_generated:
             log(f"{name} generated: {statistics.median(gen):.2f} us/step (median of {repeats}, beside fast; "

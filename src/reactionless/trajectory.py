@@ -34,6 +34,7 @@ constant rate, as does ``theta`` (:class:`SwingTrajectory`).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -690,6 +691,7 @@ class _Model:
         return Ellipse(a, b, psi, float(c[0]), float(c[1]), th1, th2)
 
 
+@functools.cache  # a missing module is looked for once, not at every plan
 def _planner_module():
     """``reactionless._planner`` (cpp/planner.cpp), or None when the package was built without it."""
     try:
