@@ -471,18 +471,18 @@ def test_evaluate_words_a_dip_in_millimetres_and_sums_the_violations():
 
 def test_the_result_counts_every_slsqp_iteration_and_start(monkeypatch):
     """``nit`` is the total over every SLSQP run (each start and each cutting-plane round), ``n_starts`` the
-    starting guesses tried: counted here by wrapping scipy's minimize (a sampled mutant kept only the last run's)."""
+    starting guesses tried: counted here by wrapping the SLSQP driver (a sampled mutant kept only the last run's)."""
     from reactionless import trajectory
 
     runs = []
-    real = trajectory.minimize
+    real = trajectory._slsqp
 
     def counting(*args, **kwargs):
         res = real(*args, **kwargs)
-        runs.append(int(res.nit))
+        runs.append(res[1])
         return res
 
-    monkeypatch.setattr(trajectory, "minimize", counting)
+    monkeypatch.setattr(trajectory, "_slsqp", counting)
     result = solve_ellipse(air_floating_problem(), max_success=2)
     assert len(runs) >= 2 and min(runs) > 0
     assert result.nit == sum(runs) and result.n_starts >= 2
@@ -688,8 +688,9 @@ def test_the_compiled_planner_plans_the_python_ones_ellipses():
     1e-9. Over terrain, the clearance is a semi-infinite constraint met by cutting planes: where the cuts fall
     follows the solver's path, and that path is chaotic at round-off (moving the start by one ulp changes the
     Python plan's length by up to 4 %, and flips 8 of 315 hard problems of a study between success and failure;
-    docs/benchmarks.md). On these easier ones both plans must succeed or fail alike (as they do here), meet every
-    condition when re-checked independently (``_evaluate``) and be about as short."""
+    docs/benchmarks.md; the compiled check moves 206 study plans' lengths by up to 8 %). On these easier ones both
+    plans must succeed or fail alike (as they do here), meet every condition when re-checked independently
+    (``_evaluate``) and be about as short."""
     from reactionless.trajectory import _evaluate
 
     free = dataclasses.replace(air_floating_problem(), surface=None)
@@ -702,7 +703,7 @@ def test_the_compiled_planner_plans_the_python_ones_ellipses():
         assert a.success == b.success
         if a.success:
             assert _evaluate(problem, b.ellipse)["failures"] == []
-            assert b.arc_length == pytest.approx(a.arc_length, rel=1e-2)
+            assert b.arc_length == pytest.approx(a.arc_length, rel=0.1)
 
 
 def test_without_the_compiled_planner_the_python_callbacks_plan_and_asking_for_it_is_refused(monkeypatch):
@@ -728,17 +729,34 @@ def test_the_compiled_twin_refuses_malformed_input():
     D = np.array([1.0, 0.0])
     gl = np.array([0.5])
     xs, ys, slopes = np.array([0.0, 1.0]), np.array([0.0, 0.0]), np.array([0.0])
-    args = [D, D, D, 0.1, 0.1, 0.01, 10.0, 1.0, np.zeros(2), gl, gl, xs, ys, slopes]
-    m = _planner.EllipseModel(*args)
+    head = [D, D, D, 0.1, 0.1, 0.01, 10.0, 1.0, np.zeros(2), gl, gl]
+    tail = [D, 0.002, 0.0, 0.0, 1e-6, 400, gl, gl]  # target, clearance, sinks, tolerance, n_dense, the arc's rule
+    m = _planner.EllipseModel(*head, xs, ys, slopes, *tail)
     m.set_samples(np.array([0.5]), np.array([0.0]))
     with pytest.raises(ValueError, match="z: expected 3"):
         m.ineq(np.zeros(2))
+    with pytest.raises(ValueError, match="z: expected 3"):
+        m.check(np.zeros(4))
     with pytest.raises(ValueError, match="s, req"):
         m.set_samples(np.array([0.5, 0.6]), np.array([0.0]))
+    with pytest.raises(ValueError, match="d: expected one value per constraint row"):
+        m.fc(np.ones(3), np.zeros(10))  # 11 rows: 10 and one clearance sample
+    with pytest.raises(ValueError, match="C: expected one row per constraint"):
+        m.gc(np.ones(3), np.zeros(3), np.zeros((10, 3), order="F"))
+    with pytest.raises(ValueError, match="g: expected 3"):
+        m.gc(np.ones(3), np.zeros(2), np.zeros((11, 3), order="F"))
+    with pytest.raises(TypeError):  # C in C order: nanobind refuses it rather than write it transposed
+        m.gc(np.ones(3), np.zeros(3), np.zeros((11, 3)))
     with pytest.raises(ValueError, match="D: expected 2"):
-        _planner.EllipseModel(np.zeros(3), *args[1:])
+        _planner.EllipseModel(np.zeros(3), *head[1:], xs, ys, slopes, *tail)
     with pytest.raises(ValueError, match="slopes"):
-        _planner.EllipseModel(*args[:-1], np.zeros(3))
+        _planner.EllipseModel(*head, xs, ys, np.zeros(3), *tail)
+    with pytest.raises(ValueError, match="target: expected 2"):
+        _planner.EllipseModel(*head, xs, ys, slopes, np.zeros(3), *tail[1:])
+    with pytest.raises(ValueError, match="arc_s, arc_w"):
+        _planner.EllipseModel(*head, xs, ys, slopes, *tail[:-1], np.zeros(2))
+    with pytest.raises(ValueError, match="n_dense"):
+        _planner.EllipseModel(*head, xs, ys, slopes, *tail[:5], 0, gl, gl)
 
 
 @pytest.mark.parametrize("moves, new_cut, rounds", [(False, False, 1), (True, False, 8), (False, True, 8)])
@@ -752,25 +770,25 @@ def test_a_start_stuck_at_its_point_with_no_new_cut_ends_its_rounds(monkeypatch,
 
     calls = []
 
-    def fake_minimize(fun, z, **kwargs):
+    def fake_slsqp(fun, ineq, ineq_jac, z, lb, ub, **kwargs):
         calls.append(z.copy())
         x = z.copy()
         if moves:
             x[0] += 1e-9  # one coordinate only: the others stay where they were
-        return OptimizeResult(x=x, status=8, nit=1, success=False)
+        return x, 1, 8
 
-    real_evaluate = T._evaluate
+    real_verdict = T._verdict
 
-    def failing_evaluate(problem, ell):
-        ev = real_evaluate(problem, ell)
+    def failing_verdict(problem, ell, m):  # the compiled check and the Python one both end here
+        ev = real_verdict(problem, ell, m)
         new = 0.123456789 + 1e-6 * len(calls)
         ev["bad_s"] = np.array([new if new_cut else problem.sample_parameters()[3]])
         ev["failures"] = ev["failures"] or ["arc clearance (stand-in)"]
         ev["violation"] = max(ev["violation"], 1e-3)
         return ev
 
-    monkeypatch.setattr(T, "minimize", fake_minimize)
-    monkeypatch.setattr(T, "_evaluate", failing_evaluate)
+    monkeypatch.setattr(T, "_slsqp", fake_slsqp)
+    monkeypatch.setattr(T, "_verdict", failing_verdict)
     problem = _model_problems()[2]
     result = solve_ellipse(problem, raise_on_failure=False)
     starts = len(T._Model(problem).guesses())
@@ -799,3 +817,222 @@ def test_at_a_vertex_the_compiled_clearance_row_takes_the_right_segment():
     f = 1.0 - math.cos(1.2)  # the row's w_x derivative is -slope * f
     assert cc.fast.ineq_jac(z)[-1, 0] == pytest.approx(-f / 3.0, rel=1e-15)
     np.testing.assert_array_equal(cc.fast.ineq_jac(z)[-1], py.ineq_jac(z)[-1])
+
+
+# ------------------------------------------------------------- the SLSQP loop and the compiled check
+def _slsqp_cases():
+    """``(problem, compiled)`` pairs: the model problems, terrain, no surface; the Python and compiled callbacks."""
+    problems = [*_model_problems(), terrain_problem(0), terrain_problem(2),
+                dataclasses.replace(air_floating_problem(), surface=None)]
+    return [(p, c) for p in problems for c in ((False, True) if _planner is not None else (False,))]
+
+
+needs_core = pytest.mark.skipif(
+    __import__("reactionless.trajectory", fromlist=["_slsqp_core"])._slsqp_core() is None,
+    reason="this scipy has no scipy.optimize._slsqplib.slsqp")
+
+
+@needs_core
+@pytest.mark.parametrize("case", range(len(_slsqp_cases())))
+def test_the_direct_slsqp_loop_iterates_as_scipys_minimize_bit_for_bit(case):
+    """``_slsqp`` drives scipy's own SLSQP iteration with the loop of ``minimize``, less its wrappers: from each
+    starting guess (one of them outside the bounds on alpha, which both clip), to convergence, to the iteration
+    limit and to a failed line search, the iterate, the iteration count and the exit status are those of
+    ``scipy.optimize.minimize(method="SLSQP")``, bit for bit, and so are the compiled twin's fused requests."""
+    from reactionless.trajectory import _Model, _slsqp
+
+    problem, compiled = _slsqp_cases()[case]
+    model = _Model(problem, compiled=compiled)
+    f, g, gj = model.callbacks()
+    starts = model.guesses() + [np.array([0.2, 0.1, math.pi + 0.3])]
+    statuses = set()
+    for z0 in starts:
+        for maxiter in (150, 3):
+            ref = _slsqp(f, g, gj, z0, model.lb, model.ub, maxiter=maxiter, ftol=1e-12, direct=False)
+            drivers = [dict(direct=True)] + ([dict(direct=True, fused=model.fast)] if compiled else [])
+            for kw in drivers:
+                got = _slsqp(f, g, gj, z0, model.lb, model.ub, maxiter=maxiter, ftol=1e-12, **kw)
+                np.testing.assert_array_equal(got[0], ref[0])
+                assert got[1:] == ref[1:], kw
+            statuses.add(ref[2])
+    assert 9 in statuses and statuses & {0, 8}  # the limit, and convergence or a failed line search, were met
+
+
+@needs_core
+def test_the_direct_slsqp_loop_without_constraints_is_scipys():
+    """With no constraint row (SLSQP's work space then grows by 2 n (n + 1)), the direct loop still iterates as
+    ``minimize``, here on a bounded quadratic whose minimum lies on a bound."""
+    from reactionless.trajectory import _slsqp
+
+    def fun(x):
+        return float((x[0] - 1.0) ** 2 + 10.0 * (x[1] + 2.0) ** 2 + (x[2] - 3.0) ** 4), \
+            np.array([2.0 * (x[0] - 1.0), 20.0 * (x[1] + 2.0), 4.0 * (x[2] - 3.0) ** 3])
+
+    none, none_jac = (lambda x: np.zeros(0)), (lambda x: np.zeros((0, 3)))
+    lb, ub = np.array([-np.inf, -1.0, -np.inf]), np.array([np.inf, np.inf, 2.5])
+    ref = _slsqp(fun, none, none_jac, np.zeros(3), lb, ub, maxiter=100, ftol=1e-12, direct=False)
+    got = _slsqp(fun, none, none_jac, np.zeros(3), lb, ub, maxiter=100, ftol=1e-12, direct=True)
+    np.testing.assert_array_equal(got[0], ref[0])
+    assert got[1:] == ref[1:] and ref[2] == 0
+    np.testing.assert_allclose(ref[0], [1.0, -1.0, 2.5], atol=1e-5)  # on the bounds of y and z
+
+
+def test_without_scipys_slsqp_core_minimize_plans_the_same_and_asking_for_it_is_refused(monkeypatch):
+    """Where ``scipy.optimize._slsqplib.slsqp`` is missing (scipy before 1.16, or a private name gone), the planner
+    calls ``minimize``: the same plan, bit for bit. Requiring the direct loop then says what is missing."""
+    import reactionless.trajectory as T
+
+    problem = _model_problems()[2]
+    want = solve_ellipse(problem)
+    monkeypatch.setattr(T, "_slsqp_core", lambda: None)
+    calls = []
+    real = T.minimize
+    monkeypatch.setattr(T, "minimize", lambda *a, **k: calls.append(1) or real(*a, **k))
+    got = solve_ellipse(problem)
+    assert calls  # minimize ran
+    np.testing.assert_array_equal(got.x, want.x)
+    assert (got.nit, got.n_starts, got.message) == (want.nit, want.n_starts, want.message)
+    model = T._Model(problem)
+    with pytest.raises(ConfigError, match=r"^direct SLSQP: scipy\.optimize\._slsqplib\.slsqp is not available"):
+        T._slsqp(*model.callbacks(), model.guesses()[0], model.lb, model.ub, maxiter=10, ftol=1e-12, direct=True)
+
+
+@needs_planner
+@pytest.mark.parametrize("index", range(5))
+def test_the_compiled_check_equals_the_python_one_to_round_off(index):
+    """``fast.check`` is the twin of ``_Model.to_ellipse``, ``Ellipse.arc_length`` and ``_metrics``. At random points
+    of the search space its ellipse is the same curve (its tilt from a closed-form 2x2 SVD may differ from numpy's by
+    pi: compared by the points along the arc), its arc length, end errors, directions and clearance profile agree
+    to round-off, and the violated parameters it picks as new cuts are the same; the verdicts are the same."""
+    from reactionless.trajectory import _metrics, _Model, _verdict
+
+    short = PolylineSurface(np.array([0.01, 0.02, 0.03]), np.array([0.001, -0.002, 0.004]))
+    problem = [*_model_problems(), dataclasses.replace(_model_problems()[2], surface=short),
+               dataclasses.replace(air_floating_problem(), surface=None)][index]
+    rng = np.random.default_rng(200 + index)
+    py, cc = _Model(problem, compiled=False), _Model(problem, compiled=True)
+    keys = ("e0", "e1", "dep", "arr", "min_clearance", "margin", "height_k", "required_k", "x_k")
+    with_cuts = 0
+    for _ in range(60):
+        z = np.array([rng.normal(0.0, 0.7), rng.normal(0.0, 0.7), rng.uniform(0.05, 3.0)])
+        ell = py.to_ellipse(z)
+        out = cc.fast.check(z)
+        twin = Ellipse(*out[:7])
+        s = np.linspace(0.0, 1.0, 9)
+        np.testing.assert_allclose(twin.point(twin.theta1 + s * (twin.theta2 - twin.theta1)),
+                                   ell.point(ell.theta1 + s * (ell.theta2 - ell.theta1)), rtol=0, atol=1e-12 * py.L)
+        assert (twin.a, twin.b) == (pytest.approx(ell.a, rel=1e-13), pytest.approx(ell.b, rel=1e-13))
+        assert out[7] == pytest.approx(ell.arc_length(), rel=1e-11)
+        m = _metrics(problem, ell)
+        for k, got in zip(keys, out[8:17]):
+            want = m[k]
+            if not math.isfinite(want):
+                assert (got == want) or (math.isnan(got) and math.isnan(want)), k
+            else:
+                assert got == pytest.approx(want, rel=1e-11, abs=1e-12 * py.L), k
+        np.testing.assert_allclose(out[17], m["bad_s"], rtol=0, atol=1e-12)
+        with_cuts += out[17].size > 0
+        got_v, want_v = _verdict(problem, twin, dict(zip(keys + ("bad_s",), out[8:]))), _verdict(problem, ell, m)
+        assert len(got_v["failures"]) == len(want_v["failures"])
+        assert got_v["violation"] == pytest.approx(want_v["violation"], rel=1e-9, abs=1e-12)
+    if problem.surface is not None:
+        assert with_cuts >= 10  # the cuts were compared, not only empty lists
+    # a degenerate ellipse (w = 0: det M = 0), or a non-finite one, is None for the twin, ConfigError for the reference
+    for z in (np.array([0.0, 0.0, 1.0]), np.array([np.nan, 0.2, 1.0])):  # (the loop checks isfinite first)
+        with np.errstate(invalid="ignore"):  # numpy's det of a NaN matrix
+            assert cc.fast.check(z) is None and cc.check(z) is None and py.check(z) is None
+            with pytest.raises(ConfigError):
+                py.to_ellipse(z)
+
+
+def test_the_cuts_are_the_worst_violations_one_per_fortieth_of_the_arc():
+    """The check hands back, as new cuts, the parameters of the worst clearance violations: the worst first, no
+    two within 1/40 of the arc, at most 8; every violating sample left out lies within 1/40 of a cut at least as
+    bad (or 8 were taken). Here an arc dips under a flat surface over its middle third."""
+    from reactionless.trajectory import _clearance_profile, _metrics
+
+    ell = Ellipse(0.02, 0.01, 0.0, 0.02, 0.0, math.pi, 2 * math.pi)  # the lower half, from (0, 0) to (0.04, 0)
+    for depth, n_cuts in ((-0.0095, None), (-0.003, 8)):
+        surface = PolylineSurface(np.array([-1.0, 1.0]), np.array([depth, depth]))
+        problem = EllipseProblem(start=[0.0, 0.0], target=[0.04, 0.0], depart_angle=-math.pi / 2,
+                                 arrive_angle=math.pi / 2, surface=surface, clearance=0.0)
+        cuts = _metrics(problem, ell)["bad_s"]
+        sv, _, hgt = _clearance_profile(surface, ell)
+        gap = hgt - problem.required_clearance(sv)
+        gap_at = dict(zip(sv.tolist(), gap.tolist()))
+        assert cuts[0] == sv[np.argmin(gap)]
+        assert 1 <= cuts.size <= 8 and (n_cuts is None or cuts.size == n_cuts)
+        assert all(abs(a - b) > 0.025 for i, a in enumerate(cuts) for b in cuts[i + 1:])
+        assert [gap_at[c] for c in cuts] == sorted(gap_at[c] for c in cuts)
+        if cuts.size < 8:
+            for s_k, g_k in zip(sv, gap):
+                if g_k < -1e-6 and s_k not in cuts:
+                    assert any(abs(s_k - c) <= 0.025 and gap_at[c] <= g_k for c in cuts), s_k
+
+
+@needs_planner
+def test_the_compiled_clearance_profile_crosses_every_vertex_the_python_one_does():
+    """``fast.profile`` is the twin of ``_clearance_profile``: the uniform samples, then the arc's crossings of the
+    verticals through the polyline's vertices, in that order. The vertices are placed where a search window
+    narrower by one vertex would miss them: between the arc's true x extreme and its outermost uniform sample (arcs
+    that bulge beyond their ends), and two each between the start and the first uniform sample and between the
+    last one and the target. Python's profile crosses each of them, and the compiled one gives the same samples,
+    points and heights."""
+    from reactionless.trajectory import _clearance_profile, _Model
+
+    base = EllipseProblem(start=np.array([0.0, 0.0]), target=np.array([0.04, 0.006]), depart_angle=math.pi / 2,
+                          arrive_angle=-math.pi / 2)
+    rng = np.random.default_rng(7)
+    beyond = {"min": 0, "max": 0}
+    for z in (np.array([0.3, -0.6, 2.6]), np.array([-0.2, 0.5, 2.2]), np.array([0.4, 0.3, 1.0]),
+              np.array([-0.5, -0.4, 2.9]), np.array([0.1, 0.9, 2.4]), np.array([0.0, 0.15, 0.6])):
+        ell = _Model(base, compiled=False).to_ellipse(z)  # the last arc is flat: its ends are its x extremes
+        span = ell.theta2 - ell.theta1
+        x_u = ell.point(ell.theta1 + np.arange(1, 401) / 401.0 * span)[:, 0]
+        x_all = ell.point(ell.theta1 + np.linspace(0.0, 1.0, 400001) * span)[:, 0]
+        lo, hi = min(x_u.min(), ell.start[0], ell.end[0]), max(x_u.max(), ell.start[0], ell.end[0])
+        placed = []
+        if x_all.min() < lo - 1e-9:
+            placed.append(0.5 * (x_all.min() + lo))
+            beyond["min"] += 1
+        if x_all.max() > hi + 1e-9:
+            placed.append(0.5 * (x_all.max() + hi))
+            beyond["max"] += 1
+        for x_end, x_near in ((ell.start[0], x_u[0]), (ell.end[0], x_u[-1])):
+            placed += [x_near + f * (x_end - x_near) for f in (0.3, 0.6)]
+        xs = np.sort([x_all.min() - 0.01, x_all.max() + 0.01, *placed])
+        surface = PolylineSurface(xs, rng.uniform(-0.01, 0.0, xs.size))
+        sv, pts, hgt = _clearance_profile(surface, ell)
+        for xv in placed:
+            assert np.abs(pts[400:, 0] - xv).min() < 1e-12, xv  # Python crosses each placed vertex
+        s_c, x_c, h_c = _Model(dataclasses.replace(base, surface=surface), compiled=True).fast.profile(z)
+        assert s_c.shape == sv.shape
+        np.testing.assert_allclose(s_c, sv, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(x_c, pts[:, 0], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(h_c, hgt, rtol=0, atol=1e-12)
+    assert beyond["min"] and beyond["max"] and ell.end[0] > x_u.max() and ell.start[0] < x_u.min()
+    assert _Model(base, compiled=True).fast.profile(z) is None  # no surface: no profile
+
+
+@needs_planner
+def test_a_dip_within_the_clearance_tolerance_is_no_cut_for_either_check():
+    """An arc whose lowest point lies 0.5 um under a flat surface passes (the tolerance is 1 um): no cut, in the
+    Python check and the compiled one; 2 um under, the lowest point is the one cut of both."""
+    from reactionless.trajectory import _metrics, _Model
+
+    base = EllipseProblem(start=np.array([0.0, 0.0]), target=np.array([0.04, 0.0]), depart_angle=-math.pi / 2,
+                          arrive_angle=math.pi / 2, clearance=0.0)
+    z = np.array([0.0, -0.3, math.pi / 2])
+    ell = _Model(base, compiled=False).to_ellipse(z)
+    y_low = ell.point(np.linspace(ell.theta1, ell.theta2, 100001))[:, 1].min()
+    assert y_low == pytest.approx(-0.012, rel=1e-9)  # semi-axes 20 and 12 mm: the lower half over the chord
+    for under, cuts in ((5e-7, 0), (2e-6, 1)):
+        surface = PolylineSurface(np.array([-1.0, 1.0]), np.full(2, y_low + under))
+        problem = dataclasses.replace(base, surface=surface)
+        out = _Model(problem, compiled=True).fast.check(z)
+        m = _metrics(problem, ell)
+        assert out[17].size == m["bad_s"].size == cuts
+        # the uniform samples straddle the lowest point (s = 1/2 is none of them): 0.1 um higher
+        assert out[13] == pytest.approx(-under, abs=1.5e-7) and m["margin"] == pytest.approx(-under, abs=1.5e-7)
+        if cuts:
+            assert out[17][0] == pytest.approx(0.5, abs=1.5 / 401) and m["bad_s"][0] == pytest.approx(0.5, abs=1.5 / 401)

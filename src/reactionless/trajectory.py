@@ -378,15 +378,47 @@ def _direction_error(m: np.ndarray, d: np.ndarray) -> float:
 
 def _evaluate(problem: EllipseProblem, ell: Ellipse) -> dict:
     """Check every condition of ``problem`` on ``ell``; return metrics and failures."""
-    fails: list[str] = []
+    return _verdict(problem, ell, _metrics(problem, ell))
+
+
+def _metrics(problem: EllipseProblem, ell: Ellipse) -> dict:
+    """The numbers :func:`_verdict` judges ``ell`` by (the reference of ``_planner``'s ``check``).
+
+    The end errors and directions; over a surface, the clearance profile's smallest height, its
+    smallest margin over the required profile (with the height, the requirement and ``x`` there),
+    and the parameters of the worst violations (at most one per 1/40 of the arc, 8 in all).
+    """
     e0 = float(np.linalg.norm(ell.start - problem.start))
     e1 = float(np.linalg.norm(ell.end - problem.target))
+    dep = _direction_error(ell.velocity_direction(ell.theta1), problem.depart_direction)
+    arr = _direction_error(ell.velocity_direction(ell.theta2), problem.arrive_direction)
+    out = {"e0": e0, "e1": e1, "dep": dep, "arr": arr, "min_clearance": math.inf, "margin": math.inf,
+           "height_k": math.nan, "required_k": math.nan, "x_k": math.nan, "bad_s": np.empty(0)}
+    if problem.surface is not None:
+        sv, pts, hgt = _clearance_profile(problem.surface, ell)
+        req = problem.required_clearance(sv)
+        gap = hgt - req
+        k = int(np.argmin(gap))
+        bad = gap < -_TOL_CLEARANCE
+        picked: list[float] = []
+        for sk in sv[bad][np.argsort(gap[bad], kind="stable")]:
+            if all(abs(sk - q) > 0.025 for q in picked):
+                picked.append(float(sk))
+            if len(picked) == 8:
+                break
+        out.update(min_clearance=float(hgt.min()), margin=float(gap[k]), height_k=float(hgt[k]),
+                   required_k=float(req[k]), x_k=float(pts[k, 0]), bad_s=np.array(picked))
+    return out
+
+
+def _verdict(problem: EllipseProblem, ell: Ellipse, m: dict) -> dict:
+    """The failures and the violation of ``ell`` from its :func:`_metrics` ``m`` (Python's or compiled)."""
+    fails: list[str] = []
+    e0, e1, dep, arr, margin = m["e0"], m["e1"], m["dep"], m["arr"], m["margin"]
     if e0 > _TOL_ENDPOINT:
         fails.append(f"arc misses the start by {e0:.3g} m")
     if e1 > _TOL_ENDPOINT:
         fails.append(f"arc misses the target by {e1:.3g} m")
-    dep = _direction_error(ell.velocity_direction(ell.theta1), problem.depart_direction)
-    arr = _direction_error(ell.velocity_direction(ell.theta2), problem.arrive_direction)
     if dep > problem.eps0 + _TOL_ANGLE:
         fails.append(
             f"departure direction off by {math.degrees(dep):.3g} deg > eps0 = {math.degrees(problem.eps0):.3g} deg"
@@ -402,32 +434,12 @@ def _evaluate(problem: EllipseProblem, ell: Ellipse) -> dict:
     span = abs(ell.theta2 - ell.theta1)
     if span >= _TWO_PI:
         fails.append(f"|theta2 - theta1| = {span:.4f} rad >= 2 pi")
-    min_cl, margin, bad_s = math.inf, math.inf, np.empty(0)
-    if problem.surface is not None:
-        sv, pts, hgt = _clearance_profile(problem.surface, ell)
-        req = problem.required_clearance(sv)
-        gap = hgt - req
-        k = int(np.argmin(gap))
-        min_cl = float(hgt.min())
-        margin = float(gap[k])
-        bad_s = sv[gap < -_TOL_CLEARANCE]
-        if margin < -_TOL_CLEARANCE:
-            if hgt[k] < 0.0:
-                fails.append(f"arc dips {-hgt[k] * 1e3:.3g} mm below the surface at x = {pts[k, 0]:.4f} m")
-            else:
-                fails.append(
-                    f"arc clearance {hgt[k] * 1e3:.3g} mm < required {req[k] * 1e3:.3g} mm at x = {pts[k, 0]:.4f} m"
-                )
-        # the worst violations, at most one per 1/40 of the arc, become new cuts
-        if bad_s.size:
-            order = np.argsort(gap[gap < -_TOL_CLEARANCE])
-            picked: list[float] = []
-            for sk in bad_s[order]:
-                if all(abs(sk - q) > 0.025 for q in picked):
-                    picked.append(float(sk))
-                if len(picked) == 8:
-                    break
-            bad_s = np.array(picked)
+    if margin < -_TOL_CLEARANCE:
+        hk, rk, xk = m["height_k"], m["required_k"], m["x_k"]
+        if hk < 0.0:
+            fails.append(f"arc dips {-hk * 1e3:.3g} mm below the surface at x = {xk:.4f} m")
+        else:
+            fails.append(f"arc clearance {hk * 1e3:.3g} mm < required {rk * 1e3:.3g} mm at x = {xk:.4f} m")
     chord = float(np.linalg.norm(problem.target - problem.start))
     violation = (
         max(e0, e1) / chord
@@ -441,11 +453,11 @@ def _evaluate(problem: EllipseProblem, ell: Ellipse) -> dict:
         "endpoint_error": max(e0, e1),
         "depart_error": dep,
         "arrive_error": arr,
-        "min_clearance": min_cl,
+        "min_clearance": m["min_clearance"],
         "clearance_margin": margin,
         "failures": fails,
         "violation": violation,
-        "bad_s": bad_s,
+        "bad_s": m["bad_s"],
     }
 
 
@@ -517,7 +529,8 @@ class _Model:
         self.mx = problem.max_axis / self.L
         self.fast = _compiled_model(self, compiled)
         self.set_samples(problem.sample_parameters())
-        self.bounds = [(None, None), (None, None), (1e-3, math.pi - 1e-3)]
+        self.lb = np.array([-np.inf, -np.inf, 1e-3])  # SLSQP's bounds on z
+        self.ub = np.array([np.inf, np.inf, math.pi - 1e-3])
         self._cache_z = None
         self._ends_z = None
 
@@ -671,6 +684,28 @@ class _Model:
             out.append(np.array([sgn * h * n[0], sgn * h * n[1], 0.5 * math.pi]))
         return out
 
+    def check(self, z: np.ndarray):
+        """``(arc length, Ellipse, _evaluate's verdict)`` of ``z``, or None for a degenerate ellipse.
+
+        Through ``fast.check`` when compiled (the twin of :meth:`to_ellipse`, :meth:`Ellipse.arc_length`
+        and :func:`_metrics`), else those; both are judged by :func:`_verdict`.
+        """
+        if self.fast is None:
+            try:
+                ell = self.to_ellipse(z)
+            except ConfigError:
+                return None
+            return ell.arc_length(), ell, _evaluate(self.problem, ell)
+        out = self.fast.check(np.asarray(z, dtype=float))
+        if out is None:
+            return None
+        try:
+            ell = Ellipse(*out[:7])
+        except ConfigError:
+            return None
+        keys = ("e0", "e1", "dep", "arr", "min_clearance", "margin", "height_k", "required_k", "x_k", "bad_s")
+        return out[7], ell, _verdict(self.problem, ell, dict(zip(keys, out[8:])))
+
     def to_ellipse(self, z: np.ndarray) -> Ellipse:
         """World :class:`Ellipse` of ``z``."""
         w, al = np.asarray(z[:2], dtype=float), float(z[2])
@@ -714,8 +749,100 @@ def _compiled_model(model: _Model, compiled: bool | None):
     empty = np.zeros(0)
     xs, ys, slopes = (empty, empty, empty) if surf is None else (surf.xs, surf.ys, surf._slopes)
     s, w = _GL_OBJ
+    p = model.problem
     return mod.EllipseModel(model.D, model.d0, model.d1, model.sin_e0, model.sin_ed, model.mb, model.mx, model.L,
-                            np.asarray(model.problem.start, dtype=float), s, w, xs, ys, slopes)
+                            np.asarray(p.start, dtype=float), s, w, xs, ys, slopes,
+                            np.asarray(p.target[:2], dtype=float), p.clearance, p._sink[0], p._sink[1],
+                            _TOL_CLEARANCE, _N_DENSE, *_GL_FINE)
+
+
+@functools.cache
+def _slsqp_core():
+    """scipy's SLSQP iteration, the C function under ``minimize(method="SLSQP")``, or None.
+
+    ``scipy.optimize._slsqplib.slsqp`` (scipy 1.16 and later) is private: where it is missing,
+    :func:`_slsqp` calls ``minimize``, which gives the same iterates (tested), only slower.
+    """
+    try:
+        from scipy.optimize._slsqplib import slsqp
+    except ImportError:
+        return None
+    return slsqp
+
+
+def _slsqp(fun, ineq, ineq_jac, z0, lb, ub, *, maxiter: int, ftol: float, direct: bool | None = None,
+           fused=None):
+    """SLSQP from ``z0``: returns ``(x, nit, status)``, the iterates of ``scipy.optimize.minimize``.
+
+    ``fun`` returns the objective and its gradient; the constraints are ``ineq(z) >= 0`` with
+    jacobian ``ineq_jac``; ``lb``/``ub`` bound each variable (``-inf``/``inf`` for none).
+    ``direct`` (None = when available) drives scipy's own SLSQP iteration (:func:`_slsqp_core`)
+    with the loop that ``minimize`` runs, less its wrappers, which cost more than our
+    compiled callbacks and than the iteration itself; False calls ``minimize``. The two are
+    the same to the bit (tests/test_trajectory.py). A plan is judged by :func:`_evaluate`,
+    whichever driver found it. ``fused`` (the compiled model, with ``fun``, ``ineq`` and
+    ``ineq_jac`` its own) answers each of the direct loop's requests with one call that writes
+    into SLSQP's arrays.
+    """
+    core = _slsqp_core() if direct is not False else None
+    if core is None:
+        if direct:
+            raise ConfigError("direct SLSQP: scipy.optimize._slsqplib.slsqp is not available (scipy >= 1.16 has it)")
+        res = minimize(fun, z0, jac=True, method="SLSQP", bounds=list(zip(_none_if_inf(lb), _none_if_inf(ub))),
+                       constraints=[{"type": "ineq", "fun": ineq, "jac": ineq_jac}],
+                       options={"maxiter": maxiter, "ftol": ftol})
+        return res.x, int(res.nit), int(res.status)
+    # scipy.optimize._slsqp_py._minimize_slsqp with one group of inequalities, a jacobian, no callback
+    x = np.clip(np.array(z0, dtype=float).ravel(), lb, ub)
+    n = x.size
+    xl = np.where(np.isfinite(lb), lb, np.nan).astype(float)
+    xu = np.where(np.isfinite(ub), ub, np.nan).astype(float)
+    d0 = np.atleast_1d(ineq(x)).ravel()
+    m = d0.size
+    state = {"acc": ftol, "alpha": 0.0, "f0": 0.0, "gs": 0.0, "h1": 0.0, "h2": 0.0, "h3": 0.0, "h4": 0.0,
+             "t": 0.0, "t0": 0.0, "tol": 10.0 * ftol, "exact": 0, "inconsistent": 0, "reset": 0, "iter": 0,
+             "itermax": int(maxiter), "line": 0, "m": m, "meq": 0, "mode": 0, "n": n}
+    indices = np.zeros(max(m + 2 * n + 2, 1), dtype=np.int32)
+    size = n * (n + 1) // 2 + 3 * m * n - (m + 5 * n + 7) * 0 + 9 * m + 8 * n * n + 35 * n + 28
+    if m == 0:
+        size += 2 * n * (n + 1)
+    buffer = np.zeros(max(size, 1), dtype=np.float64)
+    fx, g = fun(x)
+    g = np.array(g, dtype=float).ravel()  # a copy: the fused loop writes into it
+    mult = np.zeros(max(1, m + 2 * n + 2), dtype=np.float64)
+    C = np.zeros((max(1, m), n), dtype=np.float64, order="F")
+    d = np.zeros(max(1, m), dtype=np.float64)
+    if m:
+        C[:m] = np.atleast_2d(ineq_jac(x))
+        d[:m] = d0
+    if fused is not None and m:
+        fc, gc, Cm = fused.fc, fused.gc, C[:m]  # C[:m] of an m-row C is C itself, in Fortran order
+        while True:
+            core(state, fx, g, C, d, x, mult, xl, xu, buffer, indices)
+            mode = state["mode"]
+            if mode == 1:
+                fx = fc(x, d)
+            elif mode == -1:
+                gc(x, g, Cm)
+            else:
+                return x, int(state["iter"]), int(mode)
+    while True:
+        core(state, float(fx), g, C, d, x, mult, xl, xu, buffer, indices)
+        mode = state["mode"]
+        if mode == 1:  # the objective and the constraints at x
+            fx = fun(x)[0]
+            if m:
+                d[:m] = np.atleast_1d(ineq(x)).ravel()
+        elif mode == -1:  # their gradients at x
+            g = np.atleast_1d(np.asarray(fun(x)[1], dtype=float))
+            if m:
+                C[:m] = np.atleast_2d(ineq_jac(x))
+        else:
+            return x, int(state["iter"]), int(mode)
+
+
+def _none_if_inf(v):
+    return [None if not math.isfinite(float(b)) else float(b) for b in v]
 
 
 def solve_ellipse(problem: EllipseProblem, *, raise_on_failure: bool = True, max_success: int = 2,
@@ -767,7 +894,6 @@ def solve_ellipse(problem: EllipseProblem, *, raise_on_failure: bool = True, max
         raise ConfigError(f"problem: expected EllipseProblem, got {type(problem).__name__}")
     model = _Model(problem, compiled=compiled)
     objective, ineq, ineq_jac = model.callbacks()
-    constraints = [{"type": "ineq", "fun": ineq, "jac": ineq_jac}]
     best_ok, best_bad = None, None
     n_ok, nit, n_starts = 0, 0, 0
     for z0 in model.guesses():
@@ -775,32 +901,24 @@ def solve_ellipse(problem: EllipseProblem, *, raise_on_failure: bool = True, max
         z, cand = z0, None
         for _ in range(_MAX_CUT_ROUNDS):
             with np.errstate(all="ignore"):
-                res = minimize(
-                    objective,
-                    z,
-                    jac=True,
-                    method="SLSQP",
-                    bounds=model.bounds,
-                    constraints=constraints,
-                    options={"maxiter": 150, "ftol": 1e-12},
-                )
-            nit += int(getattr(res, "nit", 0))
-            if not np.all(np.isfinite(res.x)):
+                x, it, _ = _slsqp(objective, ineq, ineq_jac, z, model.lb, model.ub, maxiter=150, ftol=1e-12,
+                                  fused=model.fast)
+            nit += it
+            if not np.all(np.isfinite(x)):
                 break
-            try:
-                ell = model.to_ellipse(res.x)
-            except ConfigError:
+            checked = model.check(x)
+            if checked is None:
                 break
-            ev = _evaluate(problem, ell)
-            cand = (ell.arc_length(), ell, ev)
+            cand = checked
+            ev = cand[2]
             if not ev["bad_s"].size:
                 break
             # semi-infinite clearance constraint: add the violated parameters as cuts
             cuts = np.union1d(model.s_cl, ev["bad_s"])
-            if cuts.size == model.s_cl.size and (cuts == model.s_cl).all() and (res.x == z).all():
+            if cuts.size == model.s_cl.size and (cuts == model.s_cl).all() and (x == z).all():
                 break  # SLSQP stayed at z and no cut is new: every further round would repeat this one
             model.set_samples(cuts)
-            z = res.x
+            z = x
         if cand is None:
             continue
         if not cand[2]["failures"]:
