@@ -159,10 +159,10 @@ class EllipseModel {
           nb::ndarray<double, nb::ndim<2>, nb::f_contig, nb::device::cpu> C) {
     const auto z = read_z(zin);
     if (g.shape(0) != 3) throw std::invalid_argument("g: expected 3 values");
-    objective_into(z, g.data());
     rows(z);
     const std::size_t m = val_.size();
     if (C.shape(0) != m || C.shape(1) != 3) throw std::invalid_argument("C: expected one row per constraint, 3 columns");
+    objective_into(z, g.data());  // after the checks: a refused call writes nothing
     double* c = C.data();
     for (std::size_t i = 0; i < m; ++i)
       for (std::size_t j = 0; j < 3; ++j) c[j * m + i] = jac_[3 * i + j];
@@ -295,7 +295,7 @@ class EllipseModel {
     // M M^T = [[p, q], [q, r]]: its principal axis is the tilt, its eigenvalues the squared semi-axes
     const double p = m00 * m00 + m01 * m01, q = m00 * m10 + m01 * m11, r = m10 * m10 + m11 * m11;
     const double a = std::sqrt(0.5 * (p + r) + std::hypot(0.5 * (p - r), q));
-    const double b = std::fabs(det) / a;
+    const double b = std::min(std::fabs(det) / a, a);  // a circle's |det| / a may round 1 ulp above a
     w.psi = 0.5 * std::atan2(2.0 * q, p - r);
     const double cp = std::cos(w.psi), sp = std::sin(w.psi);
     const double lx = cp * (start_[0] - cx) + sp * (start_[1] - cy);  // rot(-psi) (start - c)

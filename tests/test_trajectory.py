@@ -688,7 +688,8 @@ def test_the_compiled_planner_plans_the_python_ones_ellipses():
     1e-9. Over terrain, the clearance is a semi-infinite constraint met by cutting planes: where the cuts fall
     follows the solver's path, and that path is chaotic at round-off (moving the start by one ulp changes the
     Python plan's length by up to 4 %, and flips 8 of 315 hard problems of a study between success and failure;
-    docs/benchmarks.md; the compiled check moves 206 study plans' lengths by up to 8 %). On these easier ones both
+    docs/benchmarks.md; the compiled check moves 206 study plans' lengths by up to 8 %, these by 1.3 % at most). On
+    these easier ones both
     plans must succeed or fail alike (as they do here), meet every condition when re-checked independently
     (``_evaluate``) and be about as short."""
     from reactionless.trajectory import _evaluate
@@ -703,7 +704,7 @@ def test_the_compiled_planner_plans_the_python_ones_ellipses():
         assert a.success == b.success
         if a.success:
             assert _evaluate(problem, b.ellipse)["failures"] == []
-            assert b.arc_length == pytest.approx(a.arc_length, rel=0.1)
+            assert b.arc_length == pytest.approx(a.arc_length, rel=0.02)
 
 
 def test_without_the_compiled_planner_the_python_callbacks_plan_and_asking_for_it_is_refused(monkeypatch):
@@ -893,7 +894,8 @@ def test_without_scipys_slsqp_core_minimize_plans_the_same_and_asking_for_it_is_
     np.testing.assert_array_equal(got.x, want.x)
     assert (got.nit, got.n_starts, got.message) == (want.nit, want.n_starts, want.message)
     model = T._Model(problem)
-    with pytest.raises(ConfigError, match=r"^direct SLSQP: scipy\.optimize\._slsqplib\.slsqp is not available"):
+    with pytest.raises(ConfigError, match=r"^direct SLSQP: scipy\.optimize\._slsqplib\.slsqp is not available or not "
+                                          r"the interface of scipy 1\.16 or 1\.17$"):
         T._slsqp(*model.callbacks(), model.guesses()[0], model.lb, model.ub, maxiter=10, ftol=1e-12, direct=True)
 
 
@@ -904,7 +906,7 @@ def test_the_compiled_check_equals_the_python_one_to_round_off(index):
     of the search space its ellipse is the same curve (its tilt from a closed-form 2x2 SVD may differ from numpy's by
     pi: compared by the points along the arc), its arc length, end errors, directions and clearance profile agree
     to round-off, and the violated parameters it picks as new cuts are the same; the verdicts are the same."""
-    from reactionless.trajectory import _metrics, _Model, _verdict
+    from reactionless.trajectory import _metrics, _Model, _pick_cuts, _verdict
 
     short = PolylineSurface(np.array([0.01, 0.02, 0.03]), np.array([0.001, -0.002, 0.004]))
     problem = [*_model_problems(), dataclasses.replace(_model_problems()[2], surface=short),
@@ -932,6 +934,12 @@ def test_the_compiled_check_equals_the_python_one_to_round_off(index):
                 assert got == pytest.approx(want, rel=1e-11, abs=1e-12 * py.L), k
         np.testing.assert_allclose(out[17], m["bad_s"], rtol=0, atol=1e-12)
         with_cuts += out[17].size > 0
+        if problem.surface is not None:  # on the twin's own profile, its choices are exactly Python's rules
+            s_c, x_c, h_c = cc.fast.profile(z)
+            gap_c = h_c - problem.required_clearance(s_c)
+            k = int(np.argmin(gap_c))  # the first of equal gaps, as numpy's argmin
+            assert (out[12], out[13], out[14], out[16]) == (h_c.min(), gap_c[k], h_c[k], x_c[k])
+            np.testing.assert_array_equal(out[17], _pick_cuts(s_c, gap_c))
         got_v, want_v = _verdict(problem, twin, dict(zip(keys + ("bad_s",), out[8:]))), _verdict(problem, ell, m)
         assert len(got_v["failures"]) == len(want_v["failures"])
         assert got_v["violation"] == pytest.approx(want_v["violation"], rel=1e-9, abs=1e-12)
@@ -943,6 +951,94 @@ def test_the_compiled_check_equals_the_python_one_to_round_off(index):
             assert cc.fast.check(z) is None and cc.check(z) is None and py.check(z) is None
             with pytest.raises(ConfigError):
                 py.to_ellipse(z)
+
+
+@needs_planner
+def test_the_compiled_check_takes_circles_and_picks_among_equal_gaps_as_python():
+    """A circle's minor semi-axis, |det M| / a, can round one ulp above a; the twin keeps b <= a, so the half-circle
+    starting guesses (w = n / 2 across the chord, alpha = pi / 2) are checked, not thrown away as degenerate. On the
+    symmetric arc of the dip test, gaps tie exactly at s and 1 - s: the twin takes the first, as numpy does."""
+    from reactionless.trajectory import _Model, _pick_cuts
+
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        target = rng.uniform(-0.1, 0.1, 2)
+        problem = EllipseProblem(start=np.zeros(2), target=target, depart_angle=1.0, arrive_angle=-1.0)
+        model = _Model(problem, compiled=True)
+        n = np.array([-model.D[1], model.D[0]])
+        z = np.array([0.5 * n[0], 0.5 * n[1], math.pi / 2])
+        out = model.fast.check(z)
+        assert out is not None and out[1] <= out[0] and out[1] == pytest.approx(out[0], rel=1e-14)
+        assert model.check(z) is not None
+    base = EllipseProblem(start=np.array([0.0, 0.0]), target=np.array([0.04, 0.0]), depart_angle=-math.pi / 2,
+                          arrive_angle=math.pi / 2, clearance=0.0)
+    surface = PolylineSurface(np.array([-1.0, 1.0]), np.full(2, -0.012 + 2e-6))
+    problem = dataclasses.replace(base, surface=surface)
+    fast = _Model(problem, compiled=True).fast
+    z = np.array([0.0, -0.3, math.pi / 2])
+    s_c, x_c, h_c = fast.profile(z)
+    gap = h_c - problem.required_clearance(s_c)
+    out = fast.check(z)
+    k = int(np.argmin(gap))
+    assert out[16] == x_c[k]
+    np.testing.assert_array_equal(out[17], _pick_cuts(s_c, gap))
+
+
+def test_the_direct_loop_is_used_only_on_the_scipy_it_was_checked_against(monkeypatch):
+    """The private SLSQP function is taken only on scipy 1.16 and 1.17, and only if the direct loop with it gives
+    ``minimize``'s iterate on a small problem: another release, a function of another interface (scipy's main
+    branch adds fields to its state) or one that iterates otherwise leaves the planner on ``minimize``."""
+    import scipy
+    from scipy.optimize import _slsqplib
+
+    import reactionless.trajectory as T
+
+    find = T._slsqp_core.__wrapped__  # uncached
+    real = _slsqplib.slsqp
+    monkeypatch.setattr(scipy, "__version__", "1.17.1")
+    assert find() is real
+    for version in ("1.18.0", "2.0.0", "1.15.3"):
+        monkeypatch.setattr(scipy, "__version__", version)
+        assert find() is None, version
+    monkeypatch.setattr(scipy, "__version__", "1.16.2")
+
+    def other_interface(state, *args):
+        if "optimality" not in state:
+            raise _slsqplib.error("optimality not found in the dictionary.")
+
+    def other_iterates(state, fx, g, C, d, x, *args):
+        real(state, fx, g, C, d, x, *args)
+        x[0] += 1e-12
+
+    for core in (other_interface, other_iterates):
+        monkeypatch.setattr(_slsqplib, "slsqp", core)
+        assert find() is None, core.__name__
+    monkeypatch.setattr(_slsqplib, "slsqp", real)
+    assert find() is real
+
+
+@needs_core
+def test_the_direct_loop_refuses_bounds_and_gradients_it_cannot_pass_on():
+    """Bounds of the wrong length, NaN or crossed, and a gradient of the wrong size, are refused before scipy's C
+    function could read past an array."""
+    from reactionless.trajectory import _slsqp
+
+    def fun(x):
+        return float(x @ x), 2.0 * x
+
+    def none(x):
+        return np.zeros(0)
+
+    def none_jac(x):
+        return np.zeros((0, 3))
+
+    z, inf = np.zeros(3), np.inf
+    for lb, ub in (([-inf] * 2, [inf] * 2), ([-inf, np.nan, 0.0], [inf] * 3), ([-inf, 1.0, 0.0], [inf, 0.5, inf])):
+        with pytest.raises(ValueError, match="SLSQP bounds"):
+            _slsqp(fun, none, none_jac, z, np.array(lb), np.array(ub), maxiter=5, ftol=1e-12, direct=True)
+    with pytest.raises(ValueError, match="SLSQP gradient: expected 3 values, got 2"):
+        _slsqp(lambda x: (0.0, np.zeros(2)), none, none_jac, z, np.full(3, -inf), np.full(3, inf), maxiter=5,
+               ftol=1e-12, direct=True)
 
 
 def test_the_cuts_are_the_worst_violations_one_per_fortieth_of_the_arc():

@@ -399,16 +399,22 @@ def _metrics(problem: EllipseProblem, ell: Ellipse) -> dict:
         req = problem.required_clearance(sv)
         gap = hgt - req
         k = int(np.argmin(gap))
-        bad = gap < -_TOL_CLEARANCE
-        picked: list[float] = []
-        for sk in sv[bad][np.argsort(gap[bad], kind="stable")]:
-            if all(abs(sk - q) > 0.025 for q in picked):
-                picked.append(float(sk))
-            if len(picked) == 8:
-                break
         out.update(min_clearance=float(hgt.min()), margin=float(gap[k]), height_k=float(hgt[k]),
-                   required_k=float(req[k]), x_k=float(pts[k, 0]), bad_s=np.array(picked))
+                   required_k=float(req[k]), x_k=float(pts[k, 0]), bad_s=_pick_cuts(sv, gap))
     return out
+
+
+def _pick_cuts(sv: np.ndarray, gap: np.ndarray) -> np.ndarray:
+    """The parameters of the worst clearance violations (``gap < -1 um``), the worst first (ties in ``sv``'s
+    order), none within 1/40 of the arc of one picked before, 8 at most: the new cuts."""
+    bad = gap < -_TOL_CLEARANCE
+    picked: list[float] = []
+    for sk in sv[bad][np.argsort(gap[bad], kind="stable")]:
+        if all(abs(sk - q) > 0.025 for q in picked):
+            picked.append(float(sk))
+        if len(picked) == 8:
+            break
+    return np.array(picked)
 
 
 def _verdict(problem: EllipseProblem, ell: Ellipse, m: dict) -> dict:
@@ -756,18 +762,51 @@ def _compiled_model(model: _Model, compiled: bool | None):
                             _TOL_CLEARANCE, _N_DENSE, *_GL_FINE)
 
 
+#: The scipy releases whose SLSQP iteration :func:`_slsqp` drives (the C interface of 1.16 and 1.17).
+_SLSQP_DIRECT_SCIPY = ((1, 16), (1, 17))
+
+
 @functools.cache
 def _slsqp_core():
     """scipy's SLSQP iteration, the C function under ``minimize(method="SLSQP")``, or None.
 
-    ``scipy.optimize._slsqplib.slsqp`` (scipy 1.16 and later) is private: where it is missing,
-    :func:`_slsqp` calls ``minimize``, which gives the same iterates (tested), only slower.
+    ``scipy.optimize._slsqplib.slsqp`` is private, and its state and work space change between
+    releases (scipy's main branch adds two fields to the state): it is used only on the releases
+    of ``_SLSQP_DIRECT_SCIPY``, and only if, on a small problem with a bound and a constraint, the
+    direct loop gives ``minimize``'s iterate, bit for bit. Otherwise :func:`_slsqp` calls
+    ``minimize``: the same plans, only slower.
     """
+    import scipy
+
+    if tuple(int(v) for v in scipy.__version__.split(".")[:2]) not in _SLSQP_DIRECT_SCIPY:
+        return None
     try:
         from scipy.optimize._slsqplib import slsqp
     except ImportError:
         return None
-    return slsqp
+    return slsqp if _direct_agrees(slsqp) else None
+
+
+def _direct_agrees(core) -> bool:
+    """Whether the direct loop with ``core`` iterates as ``minimize`` on a small bounded, constrained problem."""
+    def fun(x):
+        return float((x[0] - 2.0) ** 2 + (x[1] + 1.0) ** 2 + x[0] * x[1]), \
+            np.array([2.0 * (x[0] - 2.0) + x[1], 2.0 * (x[1] + 1.0) + x[0]])
+
+    def ineq(x):
+        return np.array([1.0 - x[0] ** 2 - x[1] ** 2])
+
+    def ineq_jac(x):
+        return np.array([[-2.0 * x[0], -2.0 * x[1]]])
+
+    lb, ub = np.array([-np.inf, -0.5]), np.array([0.9, np.inf])
+    try:
+        with np.errstate(all="ignore"):
+            got = _slsqp_loop(core, fun, ineq, ineq_jac, np.array([0.1, 0.2]), lb, ub, maxiter=50, ftol=1e-12)
+    except Exception:  # noqa: BLE001 - another interface: use minimize
+        return False
+    want = _slsqp(fun, ineq, ineq_jac, np.array([0.1, 0.2]), lb, ub, maxiter=50, ftol=1e-12, direct=False)
+    return bool(np.array_equal(got[0], want[0]) and got[1:] == want[1:])
 
 
 def _slsqp(fun, ineq, ineq_jac, z0, lb, ub, *, maxiter: int, ftol: float, direct: bool | None = None,
@@ -779,22 +818,31 @@ def _slsqp(fun, ineq, ineq_jac, z0, lb, ub, *, maxiter: int, ftol: float, direct
     ``direct`` (None = when available) drives scipy's own SLSQP iteration (:func:`_slsqp_core`)
     with the loop that ``minimize`` runs, less its wrappers, which cost more than our
     compiled callbacks and than the iteration itself; False calls ``minimize``. The two are
-    the same to the bit (tests/test_trajectory.py). A plan is judged by :func:`_evaluate`,
-    whichever driver found it. ``fused`` (the compiled model, with ``fun``, ``ineq`` and
-    ``ineq_jac`` its own) answers each of the direct loop's requests with one call that writes
-    into SLSQP's arrays.
+    the same to the bit (tests/test_trajectory.py). Whichever driver found a plan, the planner's
+    check judges it (:meth:`_Model.check`, :func:`_verdict`). ``fused`` (the compiled model, with
+    ``fun``, ``ineq`` and ``ineq_jac`` its own) answers each of the direct loop's requests with
+    one call that writes into SLSQP's arrays.
     """
     core = _slsqp_core() if direct is not False else None
     if core is None:
         if direct:
-            raise ConfigError("direct SLSQP: scipy.optimize._slsqplib.slsqp is not available (scipy >= 1.16 has it)")
+            raise ConfigError("direct SLSQP: scipy.optimize._slsqplib.slsqp is not available or not the interface "
+                              f"of scipy {' or '.join('.'.join(map(str, v)) for v in _SLSQP_DIRECT_SCIPY)}")
         res = minimize(fun, z0, jac=True, method="SLSQP", bounds=list(zip(_none_if_inf(lb), _none_if_inf(ub))),
                        constraints=[{"type": "ineq", "fun": ineq, "jac": ineq_jac}],
                        options={"maxiter": maxiter, "ftol": ftol})
         return res.x, int(res.nit), int(res.status)
-    # scipy.optimize._slsqp_py._minimize_slsqp with one group of inequalities, a jacobian, no callback
-    x = np.clip(np.array(z0, dtype=float).ravel(), lb, ub)
+    return _slsqp_loop(core, fun, ineq, ineq_jac, z0, lb, ub, maxiter=maxiter, ftol=ftol, fused=fused)
+
+
+def _slsqp_loop(core, fun, ineq, ineq_jac, z0, lb, ub, *, maxiter: int, ftol: float, fused=None):
+    """scipy.optimize._slsqp_py._minimize_slsqp with one group of inequalities, a jacobian, no callback."""
+    x = np.array(z0, dtype=float).ravel()
     n = x.size
+    lb, ub = np.asarray(lb, dtype=float), np.asarray(ub, dtype=float)
+    if lb.shape != (n,) or ub.shape != (n,) or np.isnan(lb).any() or np.isnan(ub).any() or (lb > ub).any():
+        raise ValueError(f"SLSQP bounds: expected {n} lower and upper bounds, none NaN, lower <= upper")
+    x = np.clip(x, lb, ub)
     xl = np.where(np.isfinite(lb), lb, np.nan).astype(float)
     xu = np.where(np.isfinite(ub), ub, np.nan).astype(float)
     d0 = np.atleast_1d(ineq(x)).ravel()
@@ -809,6 +857,8 @@ def _slsqp(fun, ineq, ineq_jac, z0, lb, ub, *, maxiter: int, ftol: float, direct
     buffer = np.zeros(max(size, 1), dtype=np.float64)
     fx, g = fun(x)
     g = np.array(g, dtype=float).ravel()  # a copy: the fused loop writes into it
+    if g.shape != (n,):
+        raise ValueError(f"SLSQP gradient: expected {n} values, got {g.size}")
     mult = np.zeros(max(1, m + 2 * n + 2), dtype=np.float64)
     C = np.zeros((max(1, m), n), dtype=np.float64, order="F")
     d = np.zeros(max(1, m), dtype=np.float64)
@@ -834,7 +884,7 @@ def _slsqp(fun, ineq, ineq_jac, z0, lb, ub, *, maxiter: int, ftol: float, direct
             if m:
                 d[:m] = np.atleast_1d(ineq(x)).ravel()
         elif mode == -1:  # their gradients at x
-            g = np.atleast_1d(np.asarray(fun(x)[1], dtype=float))
+            g = np.array(fun(x)[1], dtype=float).ravel()
             if m:
                 C[:m] = np.atleast_2d(ineq_jac(x))
         else:
