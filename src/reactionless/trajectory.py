@@ -805,7 +805,7 @@ def _direct_agrees(core) -> bool:
             got = _slsqp_loop(core, fun, ineq, ineq_jac, np.array([0.1, 0.2]), lb, ub, maxiter=50, ftol=1e-12)
     except Exception:  # noqa: BLE001 - another interface: use minimize
         return False
-    want = _slsqp(fun, ineq, ineq_jac, np.array([0.1, 0.2]), lb, ub, maxiter=50, ftol=1e-12, direct=False)
+    want = _slsqp_minimize(fun, ineq, ineq_jac, np.array([0.1, 0.2]), lb, ub, maxiter=50, ftol=1e-12)
     return bool(np.array_equal(got[0], want[0]) and got[1:] == want[1:])
 
 
@@ -828,11 +828,16 @@ def _slsqp(fun, ineq, ineq_jac, z0, lb, ub, *, maxiter: int, ftol: float, direct
         if direct:
             raise ConfigError("direct SLSQP: scipy.optimize._slsqplib.slsqp is not available or not the interface "
                               f"of scipy {' or '.join('.'.join(map(str, v)) for v in _SLSQP_DIRECT_SCIPY)}")
-        res = minimize(fun, z0, jac=True, method="SLSQP", bounds=list(zip(_none_if_inf(lb), _none_if_inf(ub))),
-                       constraints=[{"type": "ineq", "fun": ineq, "jac": ineq_jac}],
-                       options={"maxiter": maxiter, "ftol": ftol})
-        return res.x, int(res.nit), int(res.status)
+        return _slsqp_minimize(fun, ineq, ineq_jac, z0, lb, ub, maxiter=maxiter, ftol=ftol)
     return _slsqp_loop(core, fun, ineq, ineq_jac, z0, lb, ub, maxiter=maxiter, ftol=ftol, fused=fused)
+
+
+def _slsqp_minimize(fun, ineq, ineq_jac, z0, lb, ub, *, maxiter: int, ftol: float):
+    """:func:`_slsqp` through ``scipy.optimize.minimize``."""
+    res = minimize(fun, z0, jac=True, method="SLSQP", bounds=list(zip(_none_if_inf(lb), _none_if_inf(ub))),
+                   constraints=[{"type": "ineq", "fun": ineq, "jac": ineq_jac}],
+                   options={"maxiter": maxiter, "ftol": ftol})
+    return res.x, int(res.nit), int(res.status)
 
 
 def _slsqp_loop(core, fun, ineq, ineq_jac, z0, lb, ub, *, maxiter: int, ftol: float, fused=None):
