@@ -1010,7 +1010,12 @@ def test_the_direct_loop_is_used_only_on_the_scipy_it_was_checked_against(monkey
         real(state, fx, g, C, d, x, *args)
         x[0] += 1e-12
 
-    for core in (other_interface, other_iterates):
+    def other_end(state, fx, g, C, d, x, *args):  # the same iterations and status, another final point
+        real(state, fx, g, C, d, x, *args)
+        if abs(state["mode"]) != 1:
+            x[0] += 1e-12
+
+    for core in (other_interface, other_iterates, other_end):
         monkeypatch.setattr(_slsqplib, "slsqp", core)
         assert find() is None, core.__name__
     monkeypatch.setattr(_slsqplib, "slsqp", real)
