@@ -855,11 +855,13 @@ def _slsqp_loop(core, fun, ineq, ineq_jac, z0, lb, ub, *, maxiter: int, ftol: fl
     state = {"acc": ftol, "alpha": 0.0, "f0": 0.0, "gs": 0.0, "h1": 0.0, "h2": 0.0, "h3": 0.0, "h4": 0.0,
              "t": 0.0, "t0": 0.0, "tol": 10.0 * ftol, "exact": 0, "inconsistent": 0, "reset": 0, "iter": 0,
              "itermax": int(maxiter), "line": 0, "m": m, "meq": 0, "mode": 0, "n": n}
-    indices = np.zeros(max(m + 2 * n + 2, 1), dtype=np.int32)
+    # the work space scipy sizes for the C function, which does not check what it is given: with slack, so that
+    # a size one release got wrong could not turn into a silent overwrite (unused space changes nothing)
+    indices = np.zeros(max(m + 2 * n + 2, 1) + 8, dtype=np.int32)
     size = n * (n + 1) // 2 + 3 * m * n - (m + 5 * n + 7) * 0 + 9 * m + 8 * n * n + 35 * n + 28
     if m == 0:
         size += 2 * n * (n + 1)
-    buffer = np.zeros(max(size, 1), dtype=np.float64)
+    buffer = np.zeros(max(size, 1) + 2 * n * (n + 1) + 64, dtype=np.float64)
     fx, g = fun(x)
     g = np.array(g, dtype=float).ravel()  # a copy: the fused loop writes into it
     if g.shape != (n,):
