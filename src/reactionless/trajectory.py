@@ -39,7 +39,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import OptimizeResult, minimize
+from scipy.optimize import Bounds, OptimizeResult, minimize
 
 from reactionless.checks import check_number
 from reactionless.errors import ConfigError, TrajectoryError
@@ -404,6 +404,10 @@ def _metrics(problem: EllipseProblem, ell: Ellipse) -> dict:
     return out
 
 
+#: The :func:`_metrics` that ``_planner``'s ``check`` returns after the ellipse and its arc length, in its order.
+_CHECK_METRICS = ("e0", "e1", "dep", "arr", "min_clearance", "margin", "height_k", "required_k", "x_k", "bad_s")
+
+
 def _pick_cuts(sv: np.ndarray, gap: np.ndarray) -> np.ndarray:
     """The parameters of the worst clearance violations (``gap < -1 um``), the worst first (ties in ``sv``'s
     order), none within 1/40 of the arc of one picked before, 8 at most: the new cuts."""
@@ -521,6 +525,11 @@ class _Model:
     are the singular values of ``M`` and ``theta2 - theta1 = +-2 alpha``.
     """
 
+    lb = np.array([-np.inf, -np.inf, 1e-3])  # SLSQP's bounds on z, the same for every problem
+    ub = np.array([np.inf, np.inf, math.pi - 1e-3])
+    lb.setflags(write=False)
+    ub.setflags(write=False)
+
     def __init__(self, problem: EllipseProblem, *, compiled: bool | None = None) -> None:
         self.problem = problem
         chord = problem.target - problem.start
@@ -535,8 +544,6 @@ class _Model:
         self.mx = problem.max_axis / self.L
         self.fast = _compiled_model(self, compiled)
         self.set_samples(problem.sample_parameters())
-        self.lb = np.array([-np.inf, -np.inf, 1e-3])  # SLSQP's bounds on z
-        self.ub = np.array([np.inf, np.inf, math.pi - 1e-3])
         self._cache_z = None
         self._ends_z = None
 
@@ -709,8 +716,7 @@ class _Model:
             ell = Ellipse(*out[:7])
         except ConfigError:
             return None
-        keys = ("e0", "e1", "dep", "arr", "min_clearance", "margin", "height_k", "required_k", "x_k", "bad_s")
-        return out[7], ell, _verdict(self.problem, ell, dict(zip(keys, out[8:])))
+        return out[7], ell, _verdict(self.problem, ell, dict(zip(_CHECK_METRICS, out[8:])))
 
     def to_ellipse(self, z: np.ndarray) -> Ellipse:
         """World :class:`Ellipse` of ``z``."""
@@ -834,7 +840,7 @@ def _slsqp(fun, ineq, ineq_jac, z0, lb, ub, *, maxiter: int, ftol: float, direct
 
 def _slsqp_minimize(fun, ineq, ineq_jac, z0, lb, ub, *, maxiter: int, ftol: float):
     """:func:`_slsqp` through ``scipy.optimize.minimize``."""
-    res = minimize(fun, z0, jac=True, method="SLSQP", bounds=list(zip(_none_if_inf(lb), _none_if_inf(ub))),
+    res = minimize(fun, z0, jac=True, method="SLSQP", bounds=Bounds(lb, ub),
                    constraints=[{"type": "ineq", "fun": ineq, "jac": ineq_jac}],
                    options={"maxiter": maxiter, "ftol": ftol})
     return res.x, int(res.nit), int(res.status)
@@ -855,15 +861,16 @@ def _slsqp_loop(core, fun, ineq, ineq_jac, z0, lb, ub, *, maxiter: int, ftol: fl
     state = {"acc": ftol, "alpha": 0.0, "f0": 0.0, "gs": 0.0, "h1": 0.0, "h2": 0.0, "h3": 0.0, "h4": 0.0,
              "t": 0.0, "t0": 0.0, "tol": 10.0 * ftol, "exact": 0, "inconsistent": 0, "reset": 0, "iter": 0,
              "itermax": int(maxiter), "line": 0, "m": m, "meq": 0, "mode": 0, "n": n}
-    # the work space scipy sizes for the C function, which does not check what it is given: with slack, so that
-    # a size one release got wrong could not turn into a silent overwrite (unused space changes nothing)
+    # the work space scipy sizes for the C function (its formula with no equality constraint), which does not check
+    # what it is given: with slack, so that a size one release got wrong could not turn into a silent overwrite
+    # (unused space changes nothing)
     indices = np.zeros(max(m + 2 * n + 2, 1) + 8, dtype=np.int32)
-    size = n * (n + 1) // 2 + 3 * m * n - (m + 5 * n + 7) * 0 + 9 * m + 8 * n * n + 35 * n + 28
+    size = n * (n + 1) // 2 + 3 * m * n + 9 * m + 8 * n * n + 35 * n + 28
     if m == 0:
         size += 2 * n * (n + 1)
     buffer = np.zeros(max(size, 1) + 2 * n * (n + 1) + 64, dtype=np.float64)
     fx, g = fun(x)
-    g = np.array(g, dtype=float).ravel()  # a copy: the fused loop writes into it
+    g = np.array(g, dtype=float).ravel()  # a copy: the requests below write into it
     if g.shape != (n,):
         raise ValueError(f"SLSQP gradient: expected {n} values, got {g.size}")
     mult = np.zeros(max(1, m + 2 * n + 2), dtype=np.float64)
@@ -873,33 +880,27 @@ def _slsqp_loop(core, fun, ineq, ineq_jac, z0, lb, ub, *, maxiter: int, ftol: fl
         C[:m] = np.atleast_2d(ineq_jac(x))
         d[:m] = d0
     if fused is not None and m:
-        fc, gc, Cm = fused.fc, fused.gc, C[:m]  # C[:m] of an m-row C is C itself, in Fortran order
-        while True:
-            core(state, fx, g, C, d, x, mult, xl, xu, buffer, indices)
-            mode = state["mode"]
-            if mode == 1:
-                fx = fc(x, d)
-            elif mode == -1:
-                gc(x, g, Cm)
-            else:
-                return x, int(state["iter"]), int(mode)
-    while True:
-        core(state, float(fx), g, C, d, x, mult, xl, xu, buffer, indices)
-        mode = state["mode"]
-        if mode == 1:  # the objective and the constraints at x
-            fx = fun(x)[0]
+        fc, gc = fused.fc, fused.gc  # C is m x n: the very array SLSQP reads
+    else:
+        def fc(x, d):  # the objective, and the constraints into d
             if m:
                 d[:m] = np.atleast_1d(ineq(x)).ravel()
-        elif mode == -1:  # their gradients at x
-            g = np.array(fun(x)[1], dtype=float).ravel()
+            return fun(x)[0]
+
+        def gc(x, g, C):  # the gradients, into g and C
+            g[:] = np.asarray(fun(x)[1], dtype=float).ravel()
             if m:
                 C[:m] = np.atleast_2d(ineq_jac(x))
+    fx = float(fx)
+    while True:
+        core(state, fx, g, C, d, x, mult, xl, xu, buffer, indices)
+        mode = state["mode"]
+        if mode == 1:
+            fx = float(fc(x, d))
+        elif mode == -1:
+            gc(x, g, C)
         else:
             return x, int(state["iter"]), int(mode)
-
-
-def _none_if_inf(v):
-    return [None if not math.isfinite(float(b)) else float(b) for b in v]
 
 
 def solve_ellipse(problem: EllipseProblem, *, raise_on_failure: bool = True, max_success: int = 2,
