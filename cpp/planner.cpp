@@ -102,7 +102,19 @@ class EllipseModel {
     return {f, grad};
   }
 
+  // The arc length at z into g's gradient, cached by z: SLSQP asks for the value and then the gradient at one point.
   double objective_into(const std::array<double, 3>& z, double* g) {
+    if (!have_obj_ || !(z == obj_z_)) {
+      obj_f_ = arc_length_and_gradient(z, obj_g_.data());
+      obj_z_ = z;
+      have_obj_ = true;
+    }
+    std::copy(obj_g_.begin(), obj_g_.end(), g);
+    return obj_f_;
+  }
+
+ private:
+  double arc_length_and_gradient(const std::array<double, 3>& z, double* g) {
     const double w0 = z[0], w1 = z[1], al = z[2];
     const double sa = std::sin(al), ca = std::cos(al);
     const double e20 = D_[0] / (2.0 * sa), e21 = D_[1] / (2.0 * sa);
@@ -127,6 +139,7 @@ class EllipseModel {
     return 2.0 * al * len;
   }
 
+ public:
   Out1 ineq(Vec zin) {
     rows(read_z(zin));
     double* out;
@@ -188,9 +201,7 @@ class EllipseModel {
     }
     const double length = std::fabs(span) / 16.0 * sum;
     // the ends
-    double ps[2], pe[2];
-    e.point(w.th1, ps);
-    e.point(w.th2, pe);
+    const double *ps = w.start, *pe = w.end;
     const double err0 = std::hypot(ps[0] - start_[0], ps[1] - start_[1]);
     const double err1 = std::hypot(pe[0] - target_[0], pe[1] - target_[1]);
     const double dir = w.th2 > w.th1 ? 1.0 : -1.0;
@@ -276,9 +287,10 @@ class EllipseModel {
     return r;
   }
 
-  struct World {  // the world ellipse of z (_Model.to_ellipse)
+  struct World {  // the world ellipse of z (_Model.to_ellipse) and its end points
     Arc arc;
     double psi, th1, th2;
+    double start[2], end[2];
   };
 
   bool world(const std::array<double, 3>& z, World& w) const {
@@ -303,6 +315,8 @@ class EllipseModel {
     w.th1 = std::atan2(ly / b, lx / a);
     w.th2 = w.th1 + std::copysign(2.0 * al, det);
     w.arc = Arc{a, b, cp, sp, cx, cy};
+    w.arc.point(w.th1, w.start);
+    w.arc.point(w.th2, w.end);
     return true;
   }
 
@@ -314,9 +328,7 @@ class EllipseModel {
   void fill_profile(const World& w, Profile& pr) const {
     const Arc& e = w.arc;
     const double span = w.th2 - w.th1;
-    double ps[2], pe[2];
-    e.point(w.th1, ps);
-    e.point(w.th2, pe);
+    const double *ps = w.start, *pe = w.end;
     const int n = n_dense_;
     std::vector<double> py;
     pr.s.reserve(n + 16);
@@ -480,7 +492,9 @@ class EllipseModel {
   std::vector<double> arc_s_, arc_w_, s_, req_;
   std::array<double, 3> ends_z_{}, rows_z_{};
   std::array<EndVelocity, 2> ends_{};
-  bool have_ends_ = false, have_rows_ = false;
+  bool have_ends_ = false, have_rows_ = false, have_obj_ = false;
+  std::array<double, 3> obj_z_{}, obj_g_{};
+  double obj_f_ = 0.0;
   std::vector<double> val_, jac_;
 };
 
