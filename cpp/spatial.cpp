@@ -395,8 +395,12 @@ struct GeneratedFn {
     iw.assign(ni, 0);
     w.assign(nw, 0.0);
   }
-  // Evaluate on the inputs `in` into the outputs `out` (each a dense, column-major array of its size).
+  // Evaluate on the inputs `in` into the outputs `out` (each a dense, column-major array of its size). Every
+  // input must be given: the library is compiled on that contract (reactionless.generated.inputs_given: CasADi's
+  // "a null input reads as zeros" is taken out, so that each joint's sin and cos pair into one sincos).
   void call(std::initializer_list<const double *> in, std::initializer_list<double *> out) {
+    for (const double *p : in)
+      if (!p) throw std::invalid_argument("generated dynamics: an input not given (the library reads every one)");
     std::copy(in.begin(), in.end(), arg.begin());
     std::copy(out.begin(), out.end(), res.begin());
     if (eval(arg.data(), res.data(), iw.data(), w.data(), 0) != 0)
@@ -1407,6 +1411,32 @@ class SpatialEngine {
     return us / steps;
   }
 
+  // The same calls as floor_us, on the generated library (the engine's own, loaded: `generated` true): terms
+  // once (M, the bias, the tip's Jacobian and pose) and four ABA, at the same state. floor_us over this is the
+  // most the generated dynamics can speed a step up, whatever the rest of the step costs (the law, the servo,
+  // the log and the checks cost the same on either engine).
+  double generated_floor_us(int steps) {
+    if (!gen) throw std::invalid_argument("generated_floor_us: the engine runs without generated dynamics");
+    Vec q(nv), v(nv);
+    q << sp.x_s, sp.phi0;
+    v << Vec::Zero(nx), sp.phid0;
+    Vec qpin(nv), vpin(nv), tpin = Vec::Constant(nv, 1e-3);
+    to_pin(q, qpin);
+    to_pin(v, vpin);
+    Vec qj = qpin.tail(n), vj = vpin.tail(n), tj = tpin.tail(n);
+    const auto t0 = std::chrono::steady_clock::now();
+    for (int i = 0; i < steps; ++i) {
+      gen->terms.call({qpin.data(), vpin.data()}, {data.M.data(), data.nle.data(), J6.data(), R_gen.data(),
+                                                   p_gen.data()});
+      for (int s = 0; s < 4; ++s) {
+        if (sp.spring) gen->aba.call({qpin.data(), vpin.data(), tpin.data()}, {data_plant.ddq.data()});
+        else gen->aba_fixed.call({qj.data(), vj.data(), tj.data()}, {fdata.ddq.data()});
+      }
+    }
+    const double us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
+    return us / steps;
+  }
+
   SpatialSpec sp;
   Model model, fixed, weight;
   Data data, data_plant, fdata, data_eval, wdata;
@@ -1707,6 +1737,8 @@ void bind_spatial(nb::module_ &m) {
                    "True if the engine calls the robot's generated dynamics (reactionless.generated).")
       .def("floor_us", &SpatialEngine::floor_us, nb::arg("steps"),
            "Microseconds per step of Pinocchio's own calls for one step (the floor).")
+      .def("generated_floor_us", &SpatialEngine::generated_floor_us, nb::arg("steps"),
+           "Microseconds per step of the same calls on the generated library (the engine must be generated).")
       .def_rw("svd_always", &SpatialEngine::svd_always,
               "Every pseudo-inverse by the SVD at every step (False: Hhat's, and the paper law's J~^+, by Cholesky "
               "of A A^T where safe).");

@@ -25,7 +25,7 @@ def test_bench_times_mujoco_rk4_beside_fast():
     lines: list[str] = []
     res = bench.run_bench(log=lines.append, **TINY)
     us = res["us_per_step"]
-    assert set(us) == {"reference", "fast", "generated", "floor", "mujoco_rk4"}
+    assert set(us) == {"reference", "fast", "generated", "floor", "floor_generated", "mujoco_rk4"}
     assert math.isfinite(us["mujoco_rk4"]) and us["mujoco_rk4"] > 0
     assert res["ratios"]["generated_over_mujoco_rk4"] == pytest.approx(us["generated"] / us["mujoco_rk4"])
     assert res["ratios"]["fast_over_generated"] == pytest.approx(us["fast"] / us["generated"])
@@ -55,7 +55,13 @@ def test_bench_without_mujoco_says_so_and_omits_the_key(monkeypatch):
     monkeypatch.setitem(sys.modules, "mujoco", None)  # `import mujoco` raises ImportError
     lines: list[str] = []
     res = bench.run_bench(log=lines.append, **TINY)
-    assert set(res["us_per_step"]) == {"reference", "fast", "generated", "floor"}
+    assert set(res["us_per_step"]) == {"reference", "fast", "generated", "floor", "floor_generated"}
+    # the generated floor: the same calls as the floor, on the generated library, with its ratio and one line
+    assert res["us_per_step"]["floor_generated"] > 0.0
+    assert res["ratios"]["floor_over_floor_generated"] == pytest.approx(
+        res["us_per_step"]["floor"] / res["us_per_step"]["floor_generated"])
+    assert sum(re.search(r" generated floor: [0-9.]+ us/step .*at most [0-9.]+x from the dynamics alone", line)
+               is not None for line in lines) == 1
     assert "fast_over_mujoco_rk4" not in res["ratios"] and "generated_over_mujoco_rk4" not in res["ratios"]
     # building each engine for the phase is timed apart from its steps, and reported
     assert set(res["engine_build_ms"]) == {"fast", "generated"} and min(res["engine_build_ms"].values()) > 0.0
@@ -71,5 +77,21 @@ def test_bench_without_generated_dynamics_says_so_and_omits_the_column(monkeypat
     lines: list[str] = []
     res = bench.run_bench(log=lines.append, **TINY)
     assert "generated" not in res["us_per_step"] and "fast_over_generated" not in res["ratios"]
+    assert "floor_generated" not in res["us_per_step"] and "floor_over_floor_generated" not in res["ratios"]
+    assert not any("generated floor" in line for line in lines)
     assert set(res["engine_build_ms"]) == {"fast"}
     assert sum("generated: not available" in line for line in lines) == 1
+
+
+@needs_engine
+def test_generated_floor_needs_the_generated_engine(monkeypatch):
+    """The generated floor times the engine's own generated library: an engine on the generic algorithms has none,
+    and says so instead of timing something else."""
+    from reactionless.sim.compiled import engine_for
+    from reactionless.sim.planar import PlanarModels, planar_phase
+
+    chain, kwargs = bench.walk_swing_case()
+    phase = planar_phase(PlanarModels(chain.robot), chain, duration=0.01, **kwargs)
+    assert engine_for(phase).generated_floor_us(2) > 0.0
+    with pytest.raises(ValueError, match="runs without generated dynamics"):
+        engine_for(phase, generate=False).generated_floor_us(2)

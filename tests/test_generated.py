@@ -116,7 +116,9 @@ def test_whole_generated_run_equals_the_python_loop_and_the_generic_engine(law, 
 
 def test_one_library_per_robot_and_root_whatever_the_origin(tmp_path, monkeypatch):
     """The library's key is the model at the world's origin: two origins (a walk's phases), one library;
-    another root or another robot, another library."""
+    another robot, another library. The dual arm is symmetric: rooted at b (tip a) it is the same model as rooted
+    at a (tip b) but for rounding residue, and with the residue gone (generated.without_residue) one library
+    serves both roots."""
     monkeypatch.setenv("REACTIONLESS_CACHE", str(tmp_path))
     monkeypatch.setattr(generated, "_libraries", {})
     tree = load_tree("spatial-dual-arm")
@@ -125,8 +127,10 @@ def test_one_library_per_robot_and_root_whatever_the_origin(tmp_path, monkeypatc
     b = R.build_rooted(tree, "b")
     lib1 = generated.library_for(generated.canonical_arrays(a1, "b"), generated.welded_arrays(a1))
     lib2 = generated.library_for(generated.canonical_arrays(a2, "b"), generated.welded_arrays(a2))
-    lib3 = generated.library_for(generated.canonical_arrays(b, "a"), generated.welded_arrays(b))
-    assert lib1 == lib2 != lib3
+    lib_b = generated.library_for(generated.canonical_arrays(b, "a"), generated.welded_arrays(b))
+    quad = R.build_rooted(load_tree("quadruped-hubrobo"), "a")
+    lib3 = generated.library_for(generated.canonical_arrays(quad, quad.tips[0]), generated.welded_arrays(quad))
+    assert lib1 == lib2 == lib_b != lib3
     assert sorted(p.name for p in (tmp_path / "generated").iterdir()) == sorted({lib1.split("/")[-1],
                                                                                lib3.split("/")[-1]})
     # a second process finds it on disk
@@ -250,3 +254,83 @@ def test_only_the_eight_joint_kinds_of_the_compiled_collection_reach_it(tmp_path
     arrays["codes"] = [8] + arrays["codes"][1:]
     with pytest.raises(ValueError, match="unknown joint code 8"):
         cg.generate(arrays, None, str(tmp_path / "bad.c"))
+
+
+def test_inputs_given_makes_each_input_read_plain_and_nothing_else():
+    """CasADi's read of an input element, ``arg[i]? arg[i][k] : 0`` (a null input reads as zeros), becomes
+    ``arg[i][k]``, multi-digit indices included; anything that is not exactly that read (another pointer
+    tested than read, an output, a work array) is left as it is."""
+    src = ("  a00=arg[2]? arg[2][0] : 0;\n  a01=arg[0]? arg[0][17] : 0;\n  a02=arg[11]? arg[11][3] : 0;\n"
+           "  a03=arg[1]? arg[2][0] : 0;\n  if (res[0]) res[0][4]=a02;\n  w[3]=a01;\n")
+    out, n = generated.inputs_given(src)
+    assert n == 3
+    assert out == ("  a00=arg[2][0];\n  a01=arg[0][17];\n  a02=arg[11][3];\n"
+                   "  a03=arg[1]? arg[2][0] : 0;\n  if (res[0]) res[0][4]=a02;\n  w[3]=a01;\n")
+
+
+def test_the_compiled_source_reads_every_input_plainly(tmp_path):
+    """On the generator's own C for planar-6dof's walk (its rl_terms and rl_aba), every CasADi read of an input
+    element is rewritten: none of the conditional form is left for the compiler (the pairing of sin and cos
+    needs all of them gone), and the function bodies are otherwise unchanged (the same lines, but those)."""
+    import re
+
+    import reactionless._codegen as cg
+    from reactionless.bench import walk_swing_case
+    from reactionless.sim.planar import PlanarModels, planar_phase
+
+    chain, kwargs = walk_swing_case()
+    phase = planar_phase(PlanarModels(chain.robot), chain, duration=0.1, **kwargs)
+    path = tmp_path / "rl.c"
+    cg.generate(generated.canonical_arrays(phase.model, phase.tip), None, str(path))
+    src = path.read_text()
+    out, n = generated.inputs_given(src)
+    conditional = re.compile(r"arg\[\d+\]\s*\?")
+    assert n == len(conditional.findall(src)) > 0
+    assert conditional.findall(out) == []
+    before, after = src.splitlines(), out.splitlines()
+    assert len(before) == len(after)
+    assert sum(a != b for a, b in zip(before, after)) == n  # one read a line, as CasADi writes them
+
+
+
+def test_rounding_residue_in_the_placements_is_made_zero_and_nothing_else():
+    """generated.without_residue: the rotations' entries within 8 ulps of 0 become 0 (cos(pi/2), 2.2e-16 from
+    composing placements), the translations' and centres of mass' within 8 ulps of their array's largest entry;
+    an entry just above either bound, the masses and the inertias (small products of inertia are data) are kept;
+    the input is not changed."""
+    eps = np.finfo(float).eps
+    rot = np.eye(3).reshape(1, 9).repeat(2, axis=0)
+    rot[0, 1], rot[0, 3], rot[1, 2] = np.cos(np.pi / 2), -2.2e-16, 9 * eps  # residue, residue, kept
+    frot = np.eye(3).reshape(1, 9).copy()
+    frot[0, 5] = 1.2246467991473532e-16  # sin(pi)
+    arrays = {"rotations": rot, "frame_rotations": frot,
+              "translations": np.array([[0.1, 1e-18, 0.0], [0.0, 0.0, 9 * eps * 0.1]]),
+              "frame_translations": np.array([[0.05, 1e-17, 0.0]]), "coms": np.array([[0.02, 1e-19, 0.0]]),
+              "masses": np.array([1e-17, 1.0]), "inertias": np.array([[1e-5, 1e-17, 0, 1e-17, 1e-5, 0, 0, 0, 1e-5]] * 2)}
+    before = {k: np.array(v, copy=True) for k, v in arrays.items()}
+    out = generated.without_residue(arrays)
+    for k, v in before.items():
+        np.testing.assert_array_equal(arrays[k], v)  # the input untouched
+    expected_rot = np.eye(3).reshape(1, 9).repeat(2, axis=0)
+    expected_rot[1, 2] = 9 * eps
+    np.testing.assert_array_equal(out["rotations"], expected_rot)
+    np.testing.assert_array_equal(out["frame_rotations"], np.eye(3).reshape(1, 9))
+    np.testing.assert_array_equal(out["translations"], [[0.1, 0.0, 0.0], [0.0, 0.0, 9 * eps * 0.1]])
+    np.testing.assert_array_equal(out["frame_translations"], [[0.05, 0.0, 0.0]])
+    np.testing.assert_array_equal(out["coms"], [[0.02, 0.0, 0.0]])
+    np.testing.assert_array_equal(out["masses"], before["masses"])
+    np.testing.assert_array_equal(out["inertias"], before["inertias"])
+
+
+def test_the_generated_dynamics_without_residue_are_smaller(tmp_path):
+    """On quadruped-hubrobo (18 residual entries in its joints' rotations) each generated function is smaller
+    without the residue. (That the engine's library, made without it, agrees with Pinocchio's generic algorithms on
+    the exact model to 1e-13 is test_generated_terms_and_aba_equal_pinocchio_generic_algorithms.)"""
+    import reactionless._codegen as cg
+
+    rm = R.build_rooted(load_tree("quadruped-hubrobo"), "a")
+    a, f = generated.canonical_arrays(rm, rm.tips[0]), generated.welded_arrays(rm)
+    exact = cg.generate(a, f, str(tmp_path / "exact.c"))
+    clean = cg.generate(generated.without_residue(a), generated.without_residue(f), str(tmp_path / "clean.c"))
+    assert set(exact) == set(clean) == {"rl_terms", "rl_aba", "rl_aba_fixed"}
+    assert all(clean[k] < 0.9 * exact[k] for k in exact), (exact, clean)

@@ -10,7 +10,10 @@ Measures, on this machine and in this process:
   :mod:`reactionless.generated`; what runs by default where it can), and the
   ``floor``: Pinocchio's own C++ calls that one step needs (CRBA, the bias
   forces and the frame Jacobians once, ABA with the grip wrench four times) and
-  nothing else; ``--robot NAME`` the same for any preset (:func:`run_general_bench`);
+  nothing else; ``floor_generated``: the same calls on the generated library, so that
+  ``ratios["floor_over_floor_generated"]`` is the most the generated dynamics can
+  speed a step up (the rest of a step costs the same on either engine);
+  ``--robot NAME`` the same for any preset (:func:`run_general_bench`);
 * ``us_per_step["mujoco_rk4"]`` (``planar-6dof`` only, when MuJoCo is installed:
   the ``bench`` extra): MuJoCo's own ``mj_step`` of the same chain
   (:func:`reactionless.mjcf.mjcf`, rooted at ``a``, RK4 at 1 ms, the same
@@ -191,8 +194,16 @@ def _time_phase(name: str, phase, *, repeats: int, log, extra: dict | None = Non
         for key, samples in more.items():
             log(f"{name} {key}: {statistics.median(samples):.2f} us/step (median of {repeats}, beside fast)")
         engine = engine_for(phase, generate=False)
-        floor = [engine.floor_us(5000) for _ in range(repeats)]
+        gen_engine = engine_for(phase) if has_generated else None
+        floor, gen_floor = [], []
+        for _ in range(repeats):  # side by side: the same calls, generic then generated
+            floor.append(engine.floor_us(5000))
+            if gen_engine is not None:
+                gen_floor.append(gen_engine.generated_floor_us(5000))
         log(f"{name} floor:     {statistics.median(floor):.2f} us/step (Pinocchio calls only)")
+        if gen_floor:
+            log(f"{name} generated floor: {statistics.median(gen_floor):.2f} us/step (the same calls, generated: "
+                f"at most {statistics.median(floor) / statistics.median(gen_floor):.1f}x from the dynamics alone)")
     result = {
         "robot": name, "engine": "general core (reactionless.sim)",
         "us_per_step": {"reference": statistics.median(ref), "fast": statistics.median(fst),
@@ -208,6 +219,9 @@ def _time_phase(name: str, phase, *, repeats: int, log, extra: dict | None = Non
         result["us_per_step"]["generated"] = statistics.median(gen)
         result["samples_us_per_step"]["generated"] = gen
         result["ratios"]["fast_over_generated"] = statistics.median(fst) / statistics.median(gen)
+        result["us_per_step"]["floor_generated"] = statistics.median(gen_floor)
+        result["samples_us_per_step"]["floor_generated"] = gen_floor
+        result["ratios"]["floor_over_floor_generated"] = statistics.median(floor) / statistics.median(gen_floor)
     for key, samples in more.items():
         result["us_per_step"][key] = statistics.median(samples)
         result["samples_us_per_step"][key] = samples

@@ -39,6 +39,7 @@ import hashlib
 import importlib
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -51,10 +52,26 @@ import numpy as np
 import pinocchio as pin
 
 __all__ = ["VERSION", "enabled", "cache_dir", "compiler", "model_arrays", "canonical_arrays", "welded_arrays", "library_for",
-           "notice"]
+           "inputs_given", "without_residue", "notice"]
 
-#: The generated functions' layout (names, inputs, outputs): part of every cache key.
-VERSION = 1
+#: The generated functions' layout (names, inputs, outputs) and calling contract: part of every cache key.
+#: 2: compiled on the contract that every input is given (:func:`inputs_given`).
+VERSION = 2
+
+#: CasADi's read of one input element, which stands for 0 when the input's pointer is null: ``arg[i]? arg[i][k] : 0``.
+_INPUT_READ = re.compile(r"\barg\[(\d+)\]\? arg\[\1\]\[(\d+)\] : 0")
+
+
+def inputs_given(source: str) -> tuple[str, int]:
+    """CasADi's C ``source`` with every read of an input element made unconditional; (the source, the reads changed).
+
+    CasADi's generated functions accept a null pointer for an input and read it as zeros, so every element is
+    read as ``arg[i]? arg[i][k] : 0``. The engine gives every input (``GeneratedFn::call`` refuses a null one).
+    Each such read is a branch, and a branch between a joint's ``cos(q)`` and ``sin(q)`` keeps the compiler from
+    computing both in one ``sincos`` call: in ``planar-6dof``'s ABA, 4 of its 14 pairs were paired, all 14 are once
+    the reads are plain ``arg[i][k]``. The arithmetic is the same, and so are the results, bit for bit.
+    """
+    return _INPUT_READ.subn(r"arg[\1][\2]", source)
 
 _CODES = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2, "JointModelPX": 3, "JointModelPY": 4,
           "JointModelPZ": 5, "JointModelRevoluteUnaligned": 6, "JointModelPrismaticUnaligned": 7}
@@ -121,6 +138,33 @@ def model_arrays(model: pin.Model, frames: list[int]) -> dict:
     }
 
 
+#: Rounding residue (generated.without_residue): entries within this many ulps of zero, relative to their array's
+#: scale (1 for the rotations, the largest entry for the translations and centres of mass).
+RESIDUE_ULPS = 8
+
+
+def without_residue(arrays: dict) -> dict:
+    """A copy of ``arrays`` (:func:`model_arrays`) with the rounding residue in its placements made exact zeros.
+
+    A URDF's angles and the re-rooting of a tree leave entries like ``cos(pi / 2) = 6e-17`` or ``2.2e-16`` where the
+    placement has a zero: ``quadruped-hubrobo``'s joints have 18 of them. Each costs the generated code products
+    that a zero would fold away (its welded ABA: 4525 operations, 3918 without them). Entries of the rotations
+    within ``RESIDUE_ULPS`` ulps of 0, and of the translations and centres of mass within as many ulps of their
+    array's largest entry, are set to 0. That moves the model by rounding only (a rotation by at most 2e-15), so the
+    generated dynamics still agree with the exact model's to rounding; the engine checks them against Pinocchio's
+    generic algorithms on the exact model before use. Masses and inertias are left as they are: their small entries
+    (HubRobo's products of inertia, 1e-9 of its moments) are data, not residue.
+    """
+    out = dict(arrays)
+    eps = RESIDUE_ULPS * np.finfo(float).eps
+    for key in ("rotations", "frame_rotations", "translations", "frame_translations", "coms"):
+        a = np.array(arrays[key], dtype=float)
+        scale = 1.0 if key.endswith("rotations") else (float(np.abs(a).max()) if a.size else 0.0)
+        a[np.abs(a) <= eps * scale] = 0.0
+        out[key] = a
+    return out
+
+
 def canonical_arrays(rooted, tip: str) -> dict:
     """The gripping tree of ``rooted`` (a :class:`~reactionless.model.rooted.RootedModel` with a root joint)
     with its root at the world's origin: the first root joint's placement (``rooted.origin``) made the identity;
@@ -177,6 +221,8 @@ def library_for(model: dict, fixed: dict | None, *, name: str = "robot") -> str 
     if gen is None:
         notice(f"no generated dynamics: {why}; the engine runs Pinocchio's generic algorithms (same results, slower)")
         return None
+    model = without_residue(model)
+    fixed = None if fixed is None else without_residue(fixed)
     key = _key(model, fixed)
     if key in _libraries:
         return _libraries[key]
@@ -197,6 +243,10 @@ def library_for(model: dict, fixed: dict | None, *, name: str = "robot") -> str 
         with tempfile.TemporaryDirectory(prefix="rl_gen_", dir=target.parent) as tmp:
             src = os.path.join(tmp, "rl_gen.c")
             gen.generate(model, fixed, src)
+            with open(src, encoding="utf-8") as f:
+                text, _ = inputs_given(f.read())
+            with open(src, "w", encoding="utf-8") as f:
+                f.write(text)
             lib = os.path.join(tmp, "rl_gen.so")
             run = subprocess.run([cc, "-O2", "-fPIC", "-shared", "-o", lib, src, "-lm"], capture_output=True,
                                  text=True)
