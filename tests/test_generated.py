@@ -131,8 +131,11 @@ def test_one_library_per_robot_and_root_whatever_the_origin(tmp_path, monkeypatc
     quad = R.build_rooted(load_tree("quadruped-hubrobo"), "a")
     lib3 = generated.library_for(generated.canonical_arrays(quad, quad.tips[0]), generated.welded_arrays(quad))
     assert lib1 == lib2 == lib_b != lib3
-    assert sorted(p.name for p in (tmp_path / "generated").iterdir()) == sorted({lib1.split("/")[-1],
-                                                                               lib3.split("/")[-1]})
+    # the same robot and root with another tip (the quadruped's adjacent and diagonal legs): another library
+    lib4 = generated.library_for(generated.canonical_arrays(quad, quad.tips[1]), generated.welded_arrays(quad))
+    assert lib4 not in (lib1, lib3)
+    assert sorted(p.name for p in (tmp_path / "generated").iterdir()) == sorted(
+        {lib.split("/")[-1] for lib in (lib1, lib3, lib4)})
     # a second process finds it on disk
     monkeypatch.setattr(generated, "_libraries", {})
     assert generated.library_for(generated.canonical_arrays(a2, "b"), generated.welded_arrays(a2)) == lib1
@@ -266,6 +269,29 @@ def test_inputs_given_makes_each_input_read_plain_and_nothing_else():
     assert n == 3
     assert out == ("  a00=arg[2][0];\n  a01=arg[0][17];\n  a02=arg[11][3];\n"
                    "  a03=arg[1]? arg[2][0] : 0;\n  if (res[0]) res[0][4]=a02;\n  w[3]=a01;\n")
+    # CasADi calling one of its own functions (MX code) may pass null inputs through arg1: left as it is
+    mx = src + "  arg1[0]=0;\n  if (casadi_f1(arg1, res1, iw, w, 0)) return 1;\n"
+    assert generated.inputs_given(mx) == (mx, 0)
+
+
+def test_the_library_is_compiled_from_the_rewritten_source(tmp_path, monkeypatch):
+    """library_for compiles what inputs_given returns (not the source as CasADi wrote it)."""
+    monkeypatch.setenv("REACTIONLESS_CACHE", str(tmp_path))
+    monkeypatch.setattr(generated, "_libraries", {})
+    seen = []
+    real = generated.inputs_given
+
+    def spy(source):
+        out, n = real(source)
+        seen.append(n)
+        return out + "\nint rl_rewritten_marker = 1;\n", n
+
+    monkeypatch.setattr(generated, "inputs_given", spy)
+    rm = R.build_rooted(load_tree("spatial-dual-arm"), "a")
+    lib = generated.library_for(generated.canonical_arrays(rm, "b"), None)
+    assert len(seen) == 1 and seen[0] > 0
+    import ctypes
+    assert ctypes.c_int.in_dll(ctypes.CDLL(lib), "rl_rewritten_marker").value == 1
 
 
 def test_the_compiled_source_reads_every_input_plainly(tmp_path):
@@ -323,7 +349,7 @@ def test_rounding_residue_in_the_placements_is_made_zero_and_nothing_else():
 
 
 def test_the_generated_dynamics_without_residue_are_smaller(tmp_path):
-    """On quadruped-hubrobo (18 residual entries in its joints' rotations) each generated function is smaller
+    """On quadruped-hubrobo (18 residual entries in its placements, 16 in rotations) each generated function is smaller
     without the residue. (That the engine's library, made without it, agrees with Pinocchio's generic algorithms on
     the exact model to 1e-13 is test_generated_terms_and_aba_equal_pinocchio_generic_algorithms.)"""
     import reactionless._codegen as cg

@@ -69,8 +69,15 @@ def inputs_given(source: str) -> tuple[str, int]:
     read as ``arg[i]? arg[i][k] : 0``. The engine gives every input (``GeneratedFn::call`` refuses a null one).
     Each such read is a branch, and a branch between a joint's ``cos(q)`` and ``sin(q)`` keeps the compiler from
     computing both in one ``sincos`` call: in ``planar-6dof``'s ABA, 4 of its 14 pairs were paired, all 14 are once
-    the reads are plain ``arg[i][k]``. The arithmetic is the same, and so are the results, bit for bit.
+    the reads are plain ``arg[i][k]``. The arithmetic is the same, and so are the results, bit for bit (with glibc,
+    whose ``sincos`` gives ``sin``'s and ``cos``'s values).
+
+    Only for the code this package generates: SX functions, whose ``arg`` is always the caller's. A source with
+    CasADi's call of one of its own functions (``arg1``, which it may fill with null pointers for absent inputs) is
+    returned unchanged.
     """
+    if re.search(r"\barg1\[", source):
+        return source, 0
     return _INPUT_READ.subn(r"arg[\1][\2]", source)
 
 _CODES = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2, "JointModelPX": 3, "JointModelPY": 4,
@@ -147,12 +154,13 @@ def without_residue(arrays: dict) -> dict:
     """A copy of ``arrays`` (:func:`model_arrays`) with the rounding residue in its placements made exact zeros.
 
     A URDF's angles and the re-rooting of a tree leave entries like ``cos(pi / 2) = 6e-17`` or ``2.2e-16`` where the
-    placement has a zero: ``quadruped-hubrobo``'s joints have 18 of them. Each costs the generated code products
-    that a zero would fold away (its welded ABA: 4525 operations, 3918 without them). Entries of the rotations
+    placement has a zero: ``quadruped-hubrobo``'s joints have 18 of them (16 in rotations). Each costs the generated
+    code products that a zero would fold away (its welded ABA: 4525 operations, 3867 without them). Entries of the rotations
     within ``RESIDUE_ULPS`` ulps of 0, and of the translations and centres of mass within as many ulps of their
     array's largest entry, are set to 0. That moves the model by rounding only (a rotation by at most 2e-15), so the
-    generated dynamics still agree with the exact model's to rounding; the engine checks them against Pinocchio's
-    generic algorithms on the exact model before use. Masses and inertias are left as they are: their small entries
+    generated dynamics still agree with the exact model's to rounding: the engine checks the generated terms (M, the
+    bias, the tip's Jacobian and position) against Pinocchio's generic algorithms on the exact model before use, and
+    the tests check the ABAs too. Masses and inertias are left as they are: their small entries
     (HubRobo's products of inertia, 1e-9 of its moments) are data, not residue.
     """
     out = dict(arrays)
