@@ -796,13 +796,25 @@ class SpatialEngine {
       Jt.noalias() -= JmHp * Hhat;
     }
     lam = 0.0;
+    t_path = T_SVD;
     if (chol) {
       chol_T.compute(Jt);
       if (normal_ok(chol_T, sp.sigma0)) {  // w and phid_d = R_rns J~^+ r without the SVD
+        t_path = T_NORMAL;
         w = chol_T.prod;
         chol_T.solve(Jt, r, phid_d);
         if (sp.reactionless && ns) project(phid_d);
         return;
+      }
+      if (qr_ok(chol_T)) {  // below sigma0 but far from rank loss: a QR factor of J~^T, as exact as the SVD
+        qr_T.compute(Jt);
+        if (qr_T.ok) {
+          t_path = T_QR;
+          w = qr_T.prod;
+          qr_T.solve(r, phid_d);
+          if (sp.reactionless && ns) project(phid_d);
+          return;
+        }
       }
     }
     svd_T.compute(Jt, !on_J);
@@ -910,6 +922,71 @@ class SpatialEngine {
       for (int i = 0; i < m; ++i) x.noalias() += y[i] * A.row(i).transpose();
     }
   };
+
+  // The Householder QR factor of A^T for a wide A (m x n, m <= n): A^T = Q R, Q = H_0 ... H_{m-1}, R m x m upper
+  // triangular. Then A A^T = R^T R, so prod |R_ii| = sqrt(det(A A^T)) = the product of A's singular values, and
+  // A^+ r = A^T (A A^T)^-1 r = Q R^-T r, the minimum-norm solution. Householder QR is backward stable, as the SVD
+  // is: where A has full row rank, far from the SVD's rcond cut, the two give the same A^+ r to about kappa eps,
+  // without squaring kappa as the normal equations do. The work arrays are members (sized once per size).
+  struct SmallQR {
+    Mat V;                       // n x m: A^T, then R above the diagonal and the reflectors' vectors below
+    Vec rdiag, beta, z;          // R's diagonal, the reflectors' 2 / |v|^2, a work vector of size n
+    double prod = 1.0;
+    int m = 0, n = 0;
+    bool ok = false;
+
+    void compute(const MRef &A) {
+      m = (int)A.rows();
+      n = (int)A.cols();
+      ok = false;
+      if (m == 0 || m > n) return;
+      V = A.transpose();
+      rdiag.resize(m);
+      beta.resize(m);
+      prod = 1.0;
+      for (int k = 0; k < m; ++k) {
+        auto x = V.col(k).tail(n - k);
+        const double norm = x.norm();
+        if (!(norm > 0.0)) return;
+        const double alpha = x[0] > 0.0 ? -norm : norm;  // H x = alpha e_1, v = x - alpha e_1 (no cancellation)
+        x[0] -= alpha;
+        const double vv = x.squaredNorm();
+        beta[k] = 2.0 / vv;
+        rdiag[k] = alpha;
+        prod *= std::abs(alpha);
+        for (int j = k + 1; j < m; ++j) {  // H_k on the columns to the right: R's row k, and what is left below
+          auto c = V.col(j).tail(n - k);
+          c -= (beta[k] * x.dot(c)) * x;
+        }
+      }
+      ok = true;
+    }
+
+    // x = A^+ r = Q R^-T r (x sized n: allocates nothing once z is sized)
+    void solve(const CRef &r, Vec &x) {
+      z.setZero(n);
+      for (int i = 0; i < m; ++i) {  // R^T y = r, forward: R_ki = V(k, i) for k < i
+        double acc = r[i];
+        for (int k = 0; k < i; ++k) acc -= V(k, i) * z[k];
+        z[i] = acc / rdiag[i];
+      }
+      for (int k = m - 1; k >= 0; --k) {  // Q [y; 0] = H_0 (H_1 (... H_{m-1} [y; 0]))
+        auto v = V.col(k).tail(n - k);
+        auto t = z.tail(n - k);
+        t -= (beta[k] * v.dot(t)) * v;
+      }
+      x = z;
+    }
+  };
+
+  // Whether a QR factor may replace the SVD for the paper law's J~ where the normal equations may not (below
+  // sigma0, or k2 above kappa2_max): the Cholesky factor of J~ J~^T exists (no pivot lost) and its bound on kappa^2,
+  // k2 = trace(G) trace(G^-1) (over by at most m^2), is at most qr_kappa2_max = 1e6, so kappa <= 1e3: the QR's and
+  // the SVD's J~^+ r then differ by about kappa eps <= 2e-13 relative, below the stage tests' tolerance, and every
+  // singular value is at least 1e-3 of the largest, twelve orders above the SVD's rcond cut of 1e-15, which can
+  // then drop none. Nearer rank loss the law takes the SVD, as before.
+  static bool qr_ok(const SmallChol &c) { return c.ok && c.k2 <= qr_kappa2_max; }
+  static constexpr double qr_kappa2_max = 1e6;
 
   // Whether the normal equations of `c` may replace the SVD (the paper law's J~^+ r and w, and its v):
   //   (1) with sigma0 > 0 (J~: sp.sigma0, dls's threshold, singular.DampedRNS.sigma0): t sigma0^2 <= 1, so
@@ -1459,6 +1536,9 @@ class SpatialEngine {
   SmallSVD svd_H, svd_J, svd_T;
   SmallChol chol_J, chol_T;  // the paper law's normal equations (J_m J_m^T for v, J~ J~^T for w and J~^+)
   SmallChol chol_H;          // every law's Hhat Hhat^T (Hhat's pseudo-inverse and u), where normal_ok
+  SmallQR qr_T;              // the paper law's J~^T, where qr_ok but not normal_ok
+  enum { T_NORMAL = 0, T_QR = 1, T_SVD = 2 };
+  int t_path = T_SVD;        // how the last law stage took J~ (the paper law; the others: always the SVD)
   bool svd_always = false;   // the laws on the SVD at every step (tests, timing)
   // w-gradient: the dynamics at perturbed joints, their w, the gradient and the motion it adds
   Vec qe, grad, extra, extra_t, rate_t;
@@ -1739,6 +1819,8 @@ void bind_spatial(nb::module_ &m) {
            "Microseconds per step of Pinocchio's own calls for one step (the floor).")
       .def("generated_floor_us", &SpatialEngine::generated_floor_us, nb::arg("steps"),
            "Microseconds per step of the same calls on the generated library (the engine must be generated).")
+      .def_prop_ro("t_path", [](const SpatialEngine &e) { return e.t_path; },
+                   "How the last law stage took J~: 0 the normal equations, 1 a QR factor, 2 the SVD.")
       .def_rw("svd_always", &SpatialEngine::svd_always,
               "Every pseudo-inverse by the SVD at every step (False: Hhat's, and the paper law's J~^+, by Cholesky "
               "of A A^T where safe).");

@@ -468,6 +468,7 @@ def test_law_stage_on_both_of_its_paths_equals_the_python_law(name, dual_phase, 
     Both paths equal the Python law (its SVD) at healthy states and near the algorithmic and kinematic
     singularities of ``_stage_states``, where the safe-path test must fall back."""
     cls = laws.get(name).cls
+    paths = []
     for ph, q in _stage_states(dual_phase, planar_phase, rng):
         law = cls(K=ph.controller.K)
         inp = _law_input(ph, q, 0.4)
@@ -482,6 +483,38 @@ def test_law_stage_on_both_of_its_paths_equals_the_python_law(name, dual_phase, 
             assert (u, v, w) == pytest.approx((out.u, out.v_m, out.w), rel=1e-9)
             if name == "paper":
                 assert damping == 0.0
+                paths.append(eng.t_path)
+    if name == "paper":  # the dual arm healthy: the normal equations; both air-floating states: the SVD
+        assert paths == [0, 2, 0, 2, 2, 2, 2, 2]
+
+
+def test_paper_law_takes_a_qr_factor_below_sigma0_and_equals_the_python_law(rng):
+    """quadruped-hubrobo's experiment swing: J~'s smallest singular value is about 0.01, below dls's sigma0 = 0.02
+    where the normal equations hand over, but J~ is far from rank loss (kappa about 140). There the paper law
+    takes J~ by a Householder QR factor of J~^T (``t_path`` 1) and its phid_d and w equal the Python law's (numpy's
+    SVD) and the engine's own SVD path (``svd_always``) to rounding, not to the normal equations' kappa^2 eps."""
+    ph = general_case("quadruped-hubrobo")
+    law = TaskPriorityRNS(K=ph.controller.K)
+    n = ph.model.n
+    for _ in range(4):
+        q = np.concatenate([ph.x_s, np.asarray(ph.phi0) + rng.uniform(-0.05, 0.05, n)])
+        inp = _law_input(ph, q, 1.0 + rng.uniform(0.0, 2.0))
+        out = law(inp)
+        Jt = inp.terms.J_m @ out.R_rns
+        sv = np.linalg.svd(Jt, compute_uv=False)
+        assert sv[-1] < 0.02 and sv[0] / sv[-1] < 1e3  # the regime: below sigma0, well conditioned
+        eng = engine_for(ph)
+        res = eng.law(inp.terms.H_sm, inp.terms.J_m, inp.error, inp.xd_d, q)
+        assert eng.t_path == 1
+        eng.svd_always = True
+        ref = eng.law(inp.terms.H_sm, inp.terms.J_m, inp.error, inp.xd_d, q)
+        assert eng.t_path == 2
+        scale = np.abs(out.phid_d).max()
+        assert scale > 0
+        for phid_d, w in ((res[0], res[5]), (ref[0], ref[5])):
+            np.testing.assert_allclose(phid_d, out.phid_d, rtol=0, atol=1e-12 * scale)
+            assert w == pytest.approx(out.w, rel=1e-12)
+        np.testing.assert_allclose(res[0], ref[0], rtol=0, atol=1e-12 * scale)
 
 
 #: the robust laws' settings in the whole runs: sigma0 above the smallest singular values of J~ and J_m along
