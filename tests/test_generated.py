@@ -327,6 +327,7 @@ def test_rounding_residue_in_the_placements_is_made_zero_and_nothing_else():
     eps = np.finfo(float).eps
     rot = np.eye(3).reshape(1, 9).repeat(2, axis=0)
     rot[0, 1], rot[0, 3], rot[1, 2] = np.cos(np.pi / 2), -2.2e-16, 9 * eps  # residue, residue, kept
+    rot[1, 5] = -8 * eps  # on the bound: residue
     frot = np.eye(3).reshape(1, 9).copy()
     frot[0, 5] = 1.2246467991473532e-16  # sin(pi)
     arrays = {"rotations": rot, "frame_rotations": frot,
