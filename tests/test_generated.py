@@ -333,7 +333,8 @@ def test_rounding_residue_in_the_placements_is_made_zero_and_nothing_else():
     arrays = {"rotations": rot, "frame_rotations": frot,
               "translations": np.array([[0.1, 1e-18, 0.0], [0.0, 0.0, 9 * eps * 0.1]]),
               "frame_translations": np.array([[0.05, 1e-17, 0.0]]), "coms": np.array([[0.02, 1e-19, 0.0]]),
-              "masses": np.array([1e-17, 1.0]), "inertias": np.array([[1e-5, 1e-17, 0, 1e-17, 1e-5, 0, 0, 0, 1e-5]] * 2)}
+              "masses": np.array([1e-17, 1.0]),
+              "inertias": np.array([[1e-5, 1e-17, 0, 1e-17, 1e-5, 0, 0, 0, 1e-5]] * 2)}
     before = {k: np.array(v, copy=True) for k, v in arrays.items()}
     out = generated.without_residue(arrays)
     for k, v in before.items():

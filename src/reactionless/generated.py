@@ -155,9 +155,9 @@ def without_residue(arrays: dict) -> dict:
 
     A URDF's angles and the re-rooting of a tree leave entries like ``cos(pi / 2) = 6e-17`` or ``2.2e-16`` where the
     placement has a zero: ``quadruped-hubrobo``'s joints have 18 of them (16 in rotations). Each costs the generated
-    code products that a zero would fold away (its welded ABA: 4525 operations, 3867 without them). Entries of the rotations
-    within ``RESIDUE_ULPS`` ulps of 0, and of the translations and centres of mass within as many ulps of their
-    array's largest entry, are set to 0. That moves the model by rounding only (a rotation by at most 2e-15), so the
+    code products that a zero would fold away (its welded ABA: 4525 operations, 3867 without them). Entries of the
+    rotations within ``RESIDUE_ULPS`` ulps of 0, and of the translations and centres of mass within as many ulps of
+    their array's largest entry, are set to 0. That moves the model by rounding only (a rotation by at most 2e-15), so the
     generated dynamics still agree with the exact model's to rounding: the engine checks the generated terms (M, the
     bias, the tip's Jacobian and position) against Pinocchio's generic algorithms on the exact model before use, and
     the tests check the ABAs too. Masses and inertias are left as they are: their small entries
