@@ -1467,15 +1467,8 @@ class SpatialEngine {
   // The floor: Pinocchio's own calls that one step needs (CRBA, bias, the tip Jacobian, four ABA of the
   // plant: the welded tree, or the gripping one on the spring) and nothing else, in microseconds per step.
   double floor_us(int steps) {
-    Vec q(nv), v(nv);
-    q << sp.x_s, sp.phi0;
-    v << Vec::Zero(nx), sp.phid0;
-    Vec qpin(nv), vpin(nv), tpin = Vec::Constant(nv, 1e-3);
-    to_pin(q, qpin);
-    to_pin(v, vpin);
-    Vec qj = qpin.tail(n), vj = vpin.tail(n), tj = tpin.tail(n);
-    const auto t0 = std::chrono::steady_clock::now();
-    for (int i = 0; i < steps; ++i) {
+    return time_calls(steps, [&](const Vec &qpin, const Vec &vpin, const Vec &tpin, const Vec &qj, const Vec &vj,
+                                 const Vec &tj) {
       pin::crba(model, data, qpin, pin::Convention::LOCAL);
       pin::nonLinearEffects(model, data, qpin, vpin);
       pin::computeFrameJacobian(model, data, qpin, frames[1], pin::LOCAL_WORLD_ALIGNED, J6);
@@ -1483,33 +1476,38 @@ class SpatialEngine {
         if (sp.spring) pin::aba(model, data_plant, qpin, vpin, tpin, pin::Convention::LOCAL);
         else pin::aba(fixed, fdata, qj, vj, tj, pin::Convention::LOCAL);
       }
-    }
-    const double us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
-    return us / steps;
+    });
   }
 
   // The same calls as floor_us, on the generated library (the engine's own, loaded: `generated` true): terms
-  // once (M, the bias, the tip's Jacobian and pose) and four ABA, at the same state. floor_us over this is the
-  // most the generated dynamics can speed a step up, whatever the rest of the step costs (the law, the servo,
-  // the log and the checks cost the same on either engine).
+  // once (M, the bias, the tip's Jacobian and pose, moved to the phase's origin as a step moves them) and four
+  // ABA, at the same state. floor_us over this is the most the generated dynamics can speed a step up, whatever
+  // the rest of the step costs (the law, the servo, the log and the checks cost the same on either engine).
   double generated_floor_us(int steps) {
     if (!gen) throw std::invalid_argument("generated_floor_us: the engine runs without generated dynamics");
+    return time_calls(steps, [&](const Vec &qpin, const Vec &vpin, const Vec &tpin, const Vec &qj, const Vec &vj,
+                                 const Vec &tj) {
+      gen_terms(qpin, vpin, data, J6, tip_R, tip_p);
+      for (int s = 0; s < 4; ++s) {
+        if (sp.spring) gen->aba.call({qpin.data(), vpin.data(), tpin.data()}, {data_plant.ddq.data()});
+        else gen->aba_fixed.call({qj.data(), vj.data(), tj.data()}, {fdata.ddq.data()});
+      }
+    });
+  }
+
+  // Microseconds per call of calls(qpin, vpin, tpin, qj, vj, tj), `steps` times, at the phase's initial state in
+  // Pinocchio's order (tau 1e-3 on every coordinate; qj, vj, tj the joints' part, for the welded tree).
+  template <class Calls>
+  double time_calls(int steps, Calls calls) {
     Vec q(nv), v(nv);
     q << sp.x_s, sp.phi0;
     v << Vec::Zero(nx), sp.phid0;
     Vec qpin(nv), vpin(nv), tpin = Vec::Constant(nv, 1e-3);
     to_pin(q, qpin);
     to_pin(v, vpin);
-    Vec qj = qpin.tail(n), vj = vpin.tail(n), tj = tpin.tail(n);
+    const Vec qj = qpin.tail(n), vj = vpin.tail(n), tj = tpin.tail(n);
     const auto t0 = std::chrono::steady_clock::now();
-    for (int i = 0; i < steps; ++i) {
-      gen->terms.call({qpin.data(), vpin.data()}, {data.M.data(), data.nle.data(), J6.data(), R_gen.data(),
-                                                   p_gen.data()});
-      for (int s = 0; s < 4; ++s) {
-        if (sp.spring) gen->aba.call({qpin.data(), vpin.data(), tpin.data()}, {data_plant.ddq.data()});
-        else gen->aba_fixed.call({qj.data(), vj.data(), tj.data()}, {fdata.ddq.data()});
-      }
-    }
+    for (int i = 0; i < steps; ++i) calls(qpin, vpin, tpin, qj, vj, tj);
     const double us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
     return us / steps;
   }
