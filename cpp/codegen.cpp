@@ -15,6 +15,10 @@
 //   rl_aba(q[nv], v[nv], tau[nv]) -> ddq[nv]                                      of the gripping tree
 //   rl_aba_fixed(q[n], v[n], tau[n]) -> ddq[n]                                    of the welded tree
 //
+// Every function is made with CasADi's common subexpression elimination ("cse"): rl_terms runs three of
+// Pinocchio's algorithms (CRBA, the bias, the frame Jacobian), each of which computes the joints' sin and cos
+// again; merged, each is computed once. Merging identical operations on identical operands changes no result.
+//
 // The welded tree is generated with the weld at the origin: in zero gravity (the engine's, always)
 // its joint accelerations do not depend on where the weld sits in the world.
 
@@ -95,7 +99,7 @@ static casadi::Function terms_function(const Model &model, pin::FrameIndex tip) 
   const auto &pose = d.oMf[tip];
   return casadi::Function("rl_terms", {q, v},
                           {dense(d.M), dense(d.nle), dense(J), dense(pose.rotation()), dense(pose.translation())},
-                          {"q", "v"}, {"M", "nle", "J", "R", "p"});
+                          {"q", "v"}, {"M", "nle", "J", "R", "p"}, casadi::Dict{{"cse", true}});
 }
 
 static casadi::Function aba_function(const Model &model, const std::string &name) {
@@ -104,7 +108,7 @@ static casadi::Function aba_function(const Model &model, const std::string &name
   DataSX d(ms);
   const SX q = SX::sym("q", nv), v = SX::sym("v", nv), tau = SX::sym("tau", nv);
   pin::aba(ms, d, entries(q), entries(v), entries(tau), pin::Convention::LOCAL);
-  return casadi::Function(name, {q, v, tau}, {dense(d.ddq)}, {"q", "v", "tau"}, {"ddq"});
+  return casadi::Function(name, {q, v, tau}, {dense(d.ddq)}, {"q", "v", "tau"}, {"ddq"}, casadi::Dict{{"cse", true}});
 }
 
 // Write the C source of `model`'s functions (and the welded tree's, unless `fixed` is None) to `path`;

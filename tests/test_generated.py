@@ -318,6 +318,27 @@ def test_the_compiled_source_reads_every_input_plainly(tmp_path):
     assert sum(a != b for a, b in zip(before, after)) == n  # one read a line, as CasADi writes them
 
 
+def test_each_function_computes_a_joints_sin_and_cos_once(tmp_path):
+    """rl_terms runs CRBA, the bias and the frame Jacobian, each computing the joints' sin and cos again: made with
+    CasADi's common subexpression elimination, it computes each once, as ABA does (on planar-6dof's walk: the same
+    number of sin and of cos calls in both bodies, at most one a coordinate; without the merging rl_terms had three
+    times ABA's)."""
+    import re
+
+    import reactionless._codegen as cg
+    from reactionless.bench import walk_swing_case
+    from reactionless.sim.planar import PlanarModels, planar_phase
+
+    chain, kwargs = walk_swing_case()
+    phase = planar_phase(PlanarModels(chain.robot), chain, duration=0.1, **kwargs)
+    path = tmp_path / "rl.c"
+    cg.generate(generated.canonical_arrays(phase.model, phase.tip), None, str(path))
+    bodies = re.split(r"\nstatic int casadi_f\d+\(", path.read_text())[1:]  # casadi_f0 rl_terms, casadi_f1 rl_aba
+    assert len(bodies) == 2
+    calls = [[len(re.findall(rf"\b{f}\(", b.split("\n}\n", 1)[0])) for f in ("sin", "cos")] for b in bodies]
+    nv = phase.model.nv
+    assert calls[0] == calls[1] and 0 < calls[0][0] == calls[0][1] <= nv, calls
+
 
 def test_rounding_residue_in_the_placements_is_made_zero_and_nothing_else():
     """generated.without_residue: the rotations' entries within 8 ulps of 0 become 0 (cos(pi/2), 2.2e-16 from

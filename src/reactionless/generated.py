@@ -56,7 +56,8 @@ __all__ = ["VERSION", "enabled", "cache_dir", "compiler", "model_arrays", "canon
 
 #: The generated functions' layout (names, inputs, outputs) and calling contract: part of every cache key.
 #: 2: compiled on the contract that every input is given (:func:`inputs_given`).
-VERSION = 2
+#: 3: CasADi's common subexpression elimination on every function (a joint's sin and cos computed once in rl_terms).
+VERSION = 3
 
 #: CasADi's read of one input element, which stands for 0 when the input's pointer is null: ``arg[i]? arg[i][k] : 0``.
 _INPUT_READ = re.compile(r"\barg\[(\d+)\]\? arg\[\1\]\[(\d+)\] : 0")
