@@ -118,14 +118,17 @@ def planar_result(result: SpatialResult, chain: dyn.ChainModel, trajectory, *, s
     log.support[:], log.step[:] = (0 if chain.root == "a" else 1), step_index
     if N:
         # the chain's kinematics, for all samples at once: body k's frame sits at p_k, turned by
-        # theta_k = theta + phi_1 + ... + phi_k; p_{k+1} = p_k + L_k (cos theta_k, sin theta_k)
+        # theta_k = theta + phi_1 + ... + phi_k; p_{k+1} = p_k + L_k (cos theta_k, sin theta_k), each
+        # coordinate an (N, n + 1) array summed along its rows
         theta = log.q[:, 2:3] + np.cumsum(np.concatenate([np.zeros((N, 1)), log.q[:, NX:]], axis=1), axis=1)
         lengths = np.array([b.length for b in chain.bodies])
-        steps = lengths * np.stack([np.cos(theta), np.sin(theta)], axis=-1).transpose(2, 0, 1)  # (2, N, n + 1)
-        joints = log.q[:, :2].T[:, :, None] + np.concatenate([np.zeros((2, N, 1)), np.cumsum(steps, axis=2)], axis=2)
         k = chain.base_index
-        log.p_base[:] = (joints[:, :, k] + 0.5 * steps[:, :, k]).T
-        log.x_h[:, :2] = joints[:, :, -1].T
+        for i, trig in enumerate((np.cos, np.sin)):
+            step = trig(theta)
+            step *= lengths
+            reach = np.cumsum(step, axis=1)  # p_{k+1} - p_0
+            log.p_base[:, i] = (log.q[:, i] + (reach[:, k - 1] if k else 0.0)) + 0.5 * step[:, k]
+            log.x_h[:, i] = log.q[:, i] + reach[:, -1]
         log.x_h[:, 2] = theta[:, -1]  # the chain's tip angle: the sum of its angles, not wrapped
         log.x_d[:] = trajectory.desired(s.t)  # the swing's poses at every sample at once (SwingTrajectory.desired)
     if N:
