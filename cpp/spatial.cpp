@@ -857,13 +857,23 @@ class SpatialEngine {
       m = (int)A.rows();
       ok = false;
       if (m == 0 || m > 6 || m > A.cols()) return;
+      // G = A A^T (its lower triangle), read column by column where A's entries lie (A is column-major); each entry
+      // is summed over the columns in order, as A.row(i).dot(A.row(j)) sums it (the same result, bit for bit)
+      double G[6][6];
+      for (int i = 0; i < m; ++i)
+        for (int j = 0; j <= i; ++j) G[i][j] = A(i, 0) * A(j, 0);
+      for (Eigen::Index c = 1; c < A.cols(); ++c) {
+        const double *a = &A.coeffRef(0, c);
+        for (int i = 0; i < m; ++i)
+          for (int j = 0; j <= i; ++j) G[i][j] += a[i] * a[j];
+      }
       double trG = 0.0;
       for (int j = 0; j < m; ++j) {
         for (int i = j; i < m; ++i) {
-          double g = A.row(i).dot(A.row(j));
+          double g = G[i][j];
           for (int k = 0; k < j; ++k) g -= L[i][k] * L[j][k];
           if (i == j) {
-            trG += A.row(j).squaredNorm();
+            trG += G[j][j];
             if (!(g > 0.0)) return;
             L[j][j] = std::sqrt(g);
           } else {
