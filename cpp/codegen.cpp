@@ -140,6 +140,9 @@ static std::map<std::string, long long> generate(const nb::dict &model_d, nb::ob
 
 NB_MODULE(_codegen, m) {
   m.doc() = "C code of one robot's dynamics from Pinocchio on CasADi's SX (see reactionless.generated)";
+  // the layout of the functions written here (names, inputs, outputs, options): reactionless.generated.VERSION,
+  // which keys the cache, must be the same number, or the generator is not used
+  m.attr("LAYOUT") = 3;
   m.def("generate", &reactionless::generate, nb::arg("model"), nb::arg("fixed").none(), nb::arg("path"),
         "Write the C source of the robot's rl_terms, rl_aba (and rl_aba_fixed) to `path`; {name: instructions}.");
 }

@@ -858,7 +858,8 @@ class SpatialEngine {
       ok = false;
       if (m == 0 || m > 6 || m > A.cols()) return;
       // G = A A^T (its lower triangle), read column by column where A's entries lie (A is column-major); each entry
-      // is summed over the columns in order, as A.row(i).dot(A.row(j)) sums it (the same result, bit for bit)
+      // is summed over the columns in order, as A.row(i).dot(A.row(j)) sums it (the same result, bit for bit, on the
+      // default build; with -DREACTIONLESS_NATIVE=ON the compiler may fuse multiply-adds in either differently)
       double G[6][6];
       for (int i = 0; i < m; ++i)
         for (int j = 0; j <= i; ++j) G[i][j] = A(i, 0) * A(j, 0);

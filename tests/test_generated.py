@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+import types
 
 import numpy as np
 import pinocchio as pin
@@ -165,7 +166,7 @@ def test_a_library_of_another_robot_is_refused_and_the_run_falls_back(other, mon
     np.testing.assert_allclose(a.series.phi, b.series.phi, atol=1e-12)
 
 
-@pytest.mark.parametrize("why", ["off", "no-compiler", "no-generator"])
+@pytest.mark.parametrize("why", ["off", "no-compiler", "no-generator", "stale-generator"])
 def test_fallback_runs_the_generic_algorithms_with_one_notice(why, monkeypatch, tmp_path, capsys):
     monkeypatch.setenv("REACTIONLESS_CACHE", str(tmp_path))  # nothing cached
     monkeypatch.setattr(generated, "_libraries", {})
@@ -174,8 +175,13 @@ def test_fallback_runs_the_generic_algorithms_with_one_notice(why, monkeypatch, 
         monkeypatch.setenv("REACTIONLESS_GENERATED", "0")
     elif why == "no-compiler":
         monkeypatch.setenv("CC", "no-such-compiler-here")
-    else:
+    elif why == "no-generator":
         monkeypatch.setitem(sys.modules, "reactionless._codegen", None)  # its import raises ImportError
+    else:  # a generator of another build, which writes another layout: never called
+        def generate(*args):
+            raise AssertionError("a generator of another layout was called")
+        monkeypatch.setitem(sys.modules, "reactionless._codegen",
+                            types.SimpleNamespace(LAYOUT=generated.VERSION - 1, generate=generate))
     phase = _phase(duration=0.2)
     engines = [engine_for(phase), engine_for(phase)]
     assert not any(e.generated for e in engines)
@@ -183,7 +189,9 @@ def test_fallback_runs_the_generic_algorithms_with_one_notice(why, monkeypatch, 
     if why == "off":
         assert err == ""
     else:
-        expected = "no C compiler found" if why == "no-compiler" else "built without its code generator"
+        expected = {"no-compiler": "no C compiler found", "no-generator": "built without its code generator",
+                    "stale-generator": f"built for layout {generated.VERSION - 1}, this package's is "
+                                       f"{generated.VERSION} (rebuild the package)"}[why]
         assert err.count("reactionless: no generated dynamics") == 1 and expected in err
         assert "generic algorithms (same results, slower)" in err
     a, b = simulate_compiled(phase), simulate_spatial_phase(phase)
@@ -320,24 +328,31 @@ def test_the_compiled_source_reads_every_input_plainly(tmp_path):
 
 def test_each_function_computes_a_joints_sin_and_cos_once(tmp_path):
     """rl_terms runs CRBA, the bias and the frame Jacobian, each computing the joints' sin and cos again: made with
-    CasADi's common subexpression elimination, it computes each once, as ABA does (on planar-6dof's walk: the same
-    number of sin and of cos calls in both bodies, at most one a coordinate; without the merging rl_terms had three
-    times ABA's)."""
+    CasADi's common subexpression elimination, every function computes them once per revolute joint of its tree
+    that its outputs depend on (on planar-6dof's swing: rl_terms and rl_aba on the gripping tree, rl_aba_fixed on
+    the welded one; without the merging rl_terms had three times as many). The built generator writes the layout this package keys by."""
     import re
 
     import reactionless._codegen as cg
     from reactionless.bench import walk_swing_case
     from reactionless.sim.planar import PlanarModels, planar_phase
 
+    assert cg.LAYOUT == generated.VERSION
     chain, kwargs = walk_swing_case()
     phase = planar_phase(PlanarModels(chain.robot), chain, duration=0.1, **kwargs)
+    arrays, welded = generated.canonical_arrays(phase.model, phase.tip), generated.welded_arrays(phase.model)
     path = tmp_path / "rl.c"
-    cg.generate(generated.canonical_arrays(phase.model, phase.tip), None, str(path))
-    bodies = re.split(r"\nstatic int casadi_f\d+\(", path.read_text())[1:]  # casadi_f0 rl_terms, casadi_f1 rl_aba
-    assert len(bodies) == 2
+    cg.generate(arrays, welded, str(path))
+    # CasADi writes casadi_f0, f1, f2 for rl_terms, rl_aba, rl_aba_fixed, each body closed by a "}" at column 0
+    bodies = re.split(r"\nstatic int casadi_f\d+\(", path.read_text())[1:]
+    assert len(bodies) == 3
     calls = [[len(re.findall(rf"\b{f}\(", b.split("\n}\n", 1)[0])) for f in ("sin", "cos")] for b in bodies]
-    nv = phase.model.nv
-    assert calls[0] == calls[1] and 0 < calls[0][0] == calls[0][1] <= nv, calls
+    revolute = [sum(c in (0, 1, 2, 6) for c in a["codes"]) for a in (arrays, arrays, welded)]  # RX, RY, RZ, unaligned
+    assert revolute[0] > revolute[2] > 0  # the gripping tree's root turns too
+    assert calls[:2] == [[revolute[0]] * 2] * 2, (calls, revolute)
+    # the welded tree's first joint turns the whole tree about its axis, which in zero gravity changes no
+    # acceleration: its angle drops out of rl_aba_fixed, and every other joint's sin and cos appear once
+    assert calls[2] == [revolute[2] - 1] * 2, (calls, revolute)
 
 
 def test_rounding_residue_in_the_placements_is_made_zero_and_nothing_else():

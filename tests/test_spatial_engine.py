@@ -517,6 +517,28 @@ def test_paper_law_takes_a_qr_factor_below_sigma0_and_equals_the_python_law(rng)
         np.testing.assert_allclose(res[0], ref[0], rtol=0, atol=1e-12 * scale)
 
 
+@pytest.mark.parametrize("s_max, s_min, path", [(1.0, 0.5, 0), (4.0, 0.03, 1), (40.0, 0.03, 2)])
+def test_paper_law_path_follows_its_bounds_on_the_conditioning_of_j_tilde(dual_phase, rng, s_max, s_min, path):
+    """Eq. 13's gate on a J~ of chosen singular values (J_m = U diag(s) V^T, H_sm = 0 so that J~ = J_m), all of them
+    at or above dls's sigma0 = 0.02: the normal equations while the bound k2 = trace(G) trace(G^-1) >= kappa^2 is
+    at most 1e4 (kappa^2 = 4), the QR while it is at most 1e6 (kappa^2 = 1.8e4), else the SVD (1.8e6). On every
+    path phid_d = V diag(1 / s) U^T K e and w = prod s, the closed forms of the construction."""
+    law = TaskPriorityRNS(K=np.full(6, 2.0))
+    eng = engine_for(dataclasses.replace(dual_phase, controller=law))
+    n, nx, m = dual_phase.model.n, dual_phase.model.nx, 6
+    s = np.geomspace(s_max, s_min, m)
+    U = np.linalg.qr(rng.normal(size=(m, m)))[0]
+    V = np.linalg.qr(rng.normal(size=(n, m)))[0]
+    J = U @ np.diag(s) @ V.T
+    err = rng.normal(size=m)
+    phid_d, _, _, _, _, w, damping = eng.law(np.zeros((nx, n)), J, err, np.zeros(m))
+    assert eng.t_path == path and damping == 0.0
+    K = np.asarray(law.K) if np.ndim(law.K) == 2 else np.diag(law.K)
+    want = V @ ((U.T @ (K @ err)) / s)
+    np.testing.assert_allclose(phid_d, want, rtol=0, atol=1e-12 * np.abs(want).max() * s_max / s_min)
+    assert w == pytest.approx(np.prod(s), rel=1e-12)
+
+
 #: the robust laws' settings in the whole runs: sigma0 above the smallest singular values of J~ and J_m along
 #: both swings (~0.04-0.08), so that every law damps all the way
 DAMPED = {"sigma0": 0.1, "lambda_max": 0.05}

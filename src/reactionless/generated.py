@@ -54,7 +54,8 @@ import pinocchio as pin
 __all__ = ["VERSION", "enabled", "cache_dir", "compiler", "model_arrays", "canonical_arrays", "welded_arrays", "library_for",
            "inputs_given", "without_residue", "notice"]
 
-#: The generated functions' layout (names, inputs, outputs) and calling contract: part of every cache key.
+#: The generated functions' layout (names, inputs, outputs) and calling contract: part of every cache key. The
+#: generator (cpp/codegen.cpp) says which layout it writes as ``_codegen.LAYOUT``; another is not used.
 #: 2: compiled on the contract that every input is given (:func:`inputs_given`).
 #: 3: CasADi's common subexpression elimination on every function (a joint's sin and cos computed once in rl_terms).
 VERSION = 3
@@ -215,9 +216,14 @@ def _key(model: dict, fixed: dict | None) -> str:
 
 def _codegen():
     try:
-        return importlib.import_module("reactionless._codegen"), ""
+        gen = importlib.import_module("reactionless._codegen")
     except ImportError as exc:  # built without casadi, or its library missing at run time
         return None, f"the package was built without its code generator, or casadi is missing ({exc})"
+    layout = getattr(gen, "LAYOUT", None)
+    if layout != VERSION:  # a generator left from another build would write another layout under this key
+        return None, (f"the code generator was built for layout {layout}, this package's is {VERSION} "
+                      "(rebuild the package)")
+    return gen, ""
 
 
 def library_for(model: dict, fixed: dict | None, *, name: str = "robot") -> str | None:
