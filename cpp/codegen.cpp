@@ -84,6 +84,9 @@ static ModelSpec spec_of(const nb::dict &d) {
   return s;
 }
 
+// Every generated function's options (the comment at the top: common subexpressions merged).
+static casadi::Dict function_options() { return casadi::Dict{{"cse", true}}; }
+
 static casadi::Function terms_function(const Model &model, pin::FrameIndex tip) {
   const int nv = model.nv;
   ModelSX ms = model.cast<SX>();
@@ -99,7 +102,7 @@ static casadi::Function terms_function(const Model &model, pin::FrameIndex tip) 
   const auto &pose = d.oMf[tip];
   return casadi::Function("rl_terms", {q, v},
                           {dense(d.M), dense(d.nle), dense(J), dense(pose.rotation()), dense(pose.translation())},
-                          {"q", "v"}, {"M", "nle", "J", "R", "p"}, casadi::Dict{{"cse", true}});
+                          {"q", "v"}, {"M", "nle", "J", "R", "p"}, function_options());
 }
 
 static casadi::Function aba_function(const Model &model, const std::string &name) {
@@ -108,7 +111,7 @@ static casadi::Function aba_function(const Model &model, const std::string &name
   DataSX d(ms);
   const SX q = SX::sym("q", nv), v = SX::sym("v", nv), tau = SX::sym("tau", nv);
   pin::aba(ms, d, entries(q), entries(v), entries(tau), pin::Convention::LOCAL);
-  return casadi::Function(name, {q, v, tau}, {dense(d.ddq)}, {"q", "v", "tau"}, {"ddq"}, casadi::Dict{{"cse", true}});
+  return casadi::Function(name, {q, v, tau}, {dense(d.ddq)}, {"q", "v", "tau"}, {"ddq"}, function_options());
 }
 
 // Write the C source of `model`'s functions (and the welded tree's, unless `fixed` is None) to `path`;

@@ -302,21 +302,29 @@ def test_the_library_is_compiled_from_the_rewritten_source(tmp_path, monkeypatch
     assert ctypes.c_int.in_dll(ctypes.CDLL(lib), "rl_rewritten_marker").value == 1
 
 
-def test_the_compiled_source_reads_every_input_plainly(tmp_path):
-    """On the generator's own C for planar-6dof's walk (its rl_terms and rl_aba), every CasADi read of an input
-    element is rewritten: none of the conditional form is left for the compiler (the pairing of sin and cos
-    needs all of them gone), and the function bodies are otherwise unchanged (the same lines, but those)."""
-    import re
-
+def _walk_swing_source(tmp_path, welded: bool = False):
+    """The generator's C for planar-6dof's walk swing (its gripping tree; with ``welded``, its welded tree too):
+    (the source, the gripping tree's arrays, the welded tree's or None)."""
     import reactionless._codegen as cg
     from reactionless.bench import walk_swing_case
     from reactionless.sim.planar import PlanarModels, planar_phase
 
     chain, kwargs = walk_swing_case()
     phase = planar_phase(PlanarModels(chain.robot), chain, duration=0.1, **kwargs)
+    arrays = generated.canonical_arrays(phase.model, phase.tip)
+    fixed = generated.welded_arrays(phase.model) if welded else None
     path = tmp_path / "rl.c"
-    cg.generate(generated.canonical_arrays(phase.model, phase.tip), None, str(path))
-    src = path.read_text()
+    cg.generate(arrays, fixed, str(path))
+    return path.read_text(), arrays, fixed
+
+
+def test_the_compiled_source_reads_every_input_plainly(tmp_path):
+    """On the generator's own C for planar-6dof's walk (its rl_terms and rl_aba), every CasADi read of an input
+    element is rewritten: none of the conditional form is left for the compiler (the pairing of sin and cos
+    needs all of them gone), and the function bodies are otherwise unchanged (the same lines, but those)."""
+    import re
+
+    src = _walk_swing_source(tmp_path)[0]
     out, n = generated.inputs_given(src)
     conditional = re.compile(r"arg\[\d+\]\s*\?")
     assert n == len(conditional.findall(src)) > 0
@@ -330,24 +338,20 @@ def test_each_function_computes_a_joints_sin_and_cos_once(tmp_path):
     """rl_terms runs CRBA, the bias and the frame Jacobian, each computing the joints' sin and cos again: made with
     CasADi's common subexpression elimination, every function computes them once per revolute joint of its tree
     that its outputs depend on (on planar-6dof's swing: rl_terms and rl_aba on the gripping tree, rl_aba_fixed on
-    the welded one; without the merging rl_terms had three times as many). The built generator writes the layout this package keys by."""
+    the welded one; without the merging rl_terms had three times as many). The built generator writes the layout
+    this package keys by."""
     import re
 
     import reactionless._codegen as cg
-    from reactionless.bench import walk_swing_case
-    from reactionless.sim.planar import PlanarModels, planar_phase
 
     assert cg.LAYOUT == generated.VERSION
-    chain, kwargs = walk_swing_case()
-    phase = planar_phase(PlanarModels(chain.robot), chain, duration=0.1, **kwargs)
-    arrays, welded = generated.canonical_arrays(phase.model, phase.tip), generated.welded_arrays(phase.model)
-    path = tmp_path / "rl.c"
-    cg.generate(arrays, welded, str(path))
+    src, arrays, welded = _walk_swing_source(tmp_path, welded=True)
     # CasADi writes casadi_f0, f1, f2 for rl_terms, rl_aba, rl_aba_fixed, each body closed by a "}" at column 0
-    bodies = re.split(r"\nstatic int casadi_f\d+\(", path.read_text())[1:]
+    bodies = re.split(r"\nstatic int casadi_f\d+\(", src)[1:]
     assert len(bodies) == 3
     calls = [[len(re.findall(rf"\b{f}\(", b.split("\n}\n", 1)[0])) for f in ("sin", "cos")] for b in bodies]
-    revolute = [sum(c in (0, 1, 2, 6) for c in a["codes"]) for a in (arrays, arrays, welded)]  # RX, RY, RZ, unaligned
+    revolute_codes = {c for kind, c in generated._CODES.items() if kind.startswith("JointModelR")}
+    revolute = [sum(c in revolute_codes for c in a["codes"]) for a in (arrays, arrays, welded)]
     assert revolute[0] > revolute[2] > 0  # the gripping tree's root turns too
     assert calls[:2] == [[revolute[0]] * 2] * 2, (calls, revolute)
     # the welded tree's first joint turns the whole tree about its axis, which in zero gravity changes no
