@@ -542,32 +542,40 @@ def test_a_shared_cluster_refuses_a_bad_worker_count_before_starting(fake_dask, 
     assert clusters == []
 
 
-def test_local_cluster_workers_keep_glibcs_memory_trimming_and_one_blas_thread(fake_dask):
-    """The workers start without Dask's ``MALLOC_TRIM_THRESHOLD_`` (it slows a walk by about a fifth), with the
-    rest of Dask's worker environment (one BLAS thread each); Dask's own setting is left as it was."""
+def test_local_cluster_workers_get_our_malloc_settings_and_one_blas_thread(fake_dask):
+    """The workers start with ``_memory.WORKER_ENVIRONMENT`` in place of Dask's ``MALLOC_TRIM_THRESHOLD_=65536``
+    (which slows a walk by about a fifth), with the rest of Dask's worker environment (one BLAS thread each);
+    Dask's own setting is left as it was."""
     import dask
+
+    from reactionless._memory import WORKER_ENVIRONMENT
 
     clusters, _ = fake_dask
     before = dict(dask.config.get("distributed.nanny.pre-spawn-environ"))
-    assert before.get("MALLOC_TRIM_THRESHOLD_") is not None  # Dask's default, which the cluster leaves out
+    assert before.get("MALLOC_TRIM_THRESHOLD_") not in (None, WORKER_ENVIRONMENT["MALLOC_TRIM_THRESHOLD_"])
     run_study(TINY, runs=1, workers=1, progress=False)
-    assert "MALLOC_TRIM_THRESHOLD_" not in clusters[0].environ
-    assert clusters[0].environ == {k: v for k, v in before.items() if k != "MALLOC_TRIM_THRESHOLD_"}
-    assert clusters[0].environ.get("OPENBLAS_NUM_THREADS") in (1, "1")
+    env = clusters[0].environ
+    assert {k: env[k] for k in WORKER_ENVIRONMENT} == WORKER_ENVIRONMENT
+    assert {k: v for k, v in env.items() if k not in WORKER_ENVIRONMENT} == \
+        {k: v for k, v in before.items() if k not in WORKER_ENVIRONMENT}
+    assert env.get("OPENBLAS_NUM_THREADS") in (1, "1")
     assert dict(dask.config.get("distributed.nanny.pre-spawn-environ")) == before
 
 
-def test_a_real_local_clusters_worker_runs_without_the_trim_threshold():
-    """In a real worker process (one, started by ``_local_cluster``) the variable is unset, and one BLAS thread."""
+def test_a_real_local_clusters_worker_runs_with_our_malloc_settings():
+    """In a real worker process (one, started by ``_local_cluster``) glibc's variables are ours, and one BLAS
+    thread; this process's environment is not changed."""
     from dask.distributed import Client
 
+    from reactionless._memory import WORKER_ENVIRONMENT
+
+    names = (*WORKER_ENVIRONMENT, "OPENBLAS_NUM_THREADS")
+    ours = {k: os.environ.get(k) for k in names}
     cluster = study._local_cluster(1)
     try:
         with Client(cluster) as client:
-            env = client.submit(lambda: {k: os.environ.get(k) for k in ("MALLOC_TRIM_THRESHOLD_",
-                                                                         "OPENBLAS_NUM_THREADS")},
-                                pure=False).result()
+            env = client.submit(lambda: {k: os.environ.get(k) for k in names}, pure=False).result()
     finally:
         cluster.close()
-    assert env == {"MALLOC_TRIM_THRESHOLD_": os.environ.get("MALLOC_TRIM_THRESHOLD_"),  # nothing added to ours
-                   "OPENBLAS_NUM_THREADS": "1"}
+    assert env == WORKER_ENVIRONMENT | {"OPENBLAS_NUM_THREADS": "1"}
+    assert {k: os.environ.get(k) for k in names} == ours

@@ -30,6 +30,7 @@ import time
 import warnings
 from pathlib import Path
 
+from ._memory import keep_freed_memory
 from .checks import check_gravity, check_seed, check_whole
 from .engines import ENGINES
 from .errors import ReactionlessError
@@ -714,6 +715,7 @@ def _run(raw: list[str], running: dict) -> int:
     running["command"] = f"reactionless {args.command}"
     if getattr(args, "out", None) is not None:
         _check_out_dir(args.out)
+    keep_freed_memory()  # the process is the command's: glibc keeps freed memory for the next phase (_memory)
     status = args.func(args)
     sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's last flush
     return status

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
+from ._memory import WORKER_ENVIRONMENT
 from .checks import check_number, check_seed
 from .config import initial_joints, to_dict
 from .errors import ConfigError
@@ -245,7 +246,8 @@ def _local_cluster(workers: int | None):
 
     Dask's nanny starts its workers with ``MALLOC_TRIM_THRESHOLD_=65536``, which makes glibc hand freed memory
     back to the system at once: it keeps a worker's unmanaged memory low, and costs a walk about 20 % of its time
-    (docs/benchmarks.md). A walk's memory is small, so the workers keep glibc's default; the rest of Dask's
+    (docs/benchmarks.md). A walk's memory is small, so the workers get :data:`reactionless._memory.WORKER_ENVIRONMENT`
+    instead, which keeps freed memory for the next phase (no page faults for it); the rest of Dask's
     ``distributed.nanny.pre-spawn-environ`` (one BLAS thread per worker) stays.
     """
     import dask
@@ -253,7 +255,7 @@ def _local_cluster(workers: int | None):
 
     n = workers or os.cpu_count() or 1
     environ = {k: v for k, v in dask.config.get("distributed.nanny.pre-spawn-environ", {}).items()
-               if k != "MALLOC_TRIM_THRESHOLD_"}
+               if k not in WORKER_ENVIRONMENT} | WORKER_ENVIRONMENT
     with dask.config.set({"distributed.nanny.pre-spawn-environ": environ}):
         return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                             silence_logs=40)
