@@ -49,6 +49,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <initializer_list>
 #include <limits>
 #include <memory>
@@ -445,6 +446,130 @@ struct SpatialOut {
       tip_position, tip_rotation, desired_position, desired_rotation, u, v_m, w, theta, thetad;
 };
 
+// The law's small products, by hand and out of line. Its matrices have at most 6 rows (Hhat, J_m, J~) or a depth
+// of at most 6 (Hhat's k, the root's nx), where Eigen's blocked GEMM (which dynamic sizes take once rows + cols +
+// depth >= 20: the spatial robots' J_m Hpinv, S H_sm, JmHp Hhat) and its matrix-vector kernel spend more on packing
+// and dispatch than on the multiplications. Each entry is one sum over k in order, first term a_0 b_0, as Eigen's
+// coefficient-based (lazy) products and its column-major matrix-vector products form it (the planar robots' sizes
+// stay below that threshold: their products are the same, bit for bit, on the default build). Out of line, so that
+// the compiler's inlining of the rest of this file (Pinocchio's algorithms) does not depend on them (w_at keeps
+// Eigen's products: with them gone, GCC inlined the generic engine's ABA differently, 2.5k instructions a step more
+// on the quadruped). Up to 6 rows are unrolled, in pairs of lanes, the partial sums in registers.
+namespace small {
+
+// Two doubles (SSE2's register, NEON's), as GCC and Clang vectorise them: each lane rounded as the scalar would be.
+typedef double v2d __attribute__((vector_size(16)));
+inline v2d load2(const double *p) {
+  v2d v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+inline void store2(double *p, v2d v) { std::memcpy(p, &v, sizeof v); }
+
+// C = A B (or D - A B) for A of M rows: column j of C is sum_k A.col(k) B(k, j), the rows in pairs (an odd last
+// row alone), the pairs' partial sums in registers
+template <int M>
+void mm_rows(const double *A, Eigen::Index lda, const double *B, Eigen::Index ldb, const double *D, Eigen::Index ldd,
+             double *C, Eigen::Index ldc, Eigen::Index p, Eigen::Index n) {
+  constexpr int P = M / 2;
+  constexpr bool odd = M % 2;
+  for (Eigen::Index j = 0; j < n; ++j) {
+    const double *b = B + j * ldb;
+    v2d acc[P > 0 ? P : 1];
+    double acc1 = 0.0;
+    {
+      const v2d bk = {b[0], b[0]};
+      for (int q = 0; q < P; ++q) acc[q] = load2(A + 2 * q) * bk;
+      if (odd) acc1 = A[M - 1] * b[0];
+    }
+    for (Eigen::Index k = 1; k < p; ++k) {
+      const double *a = A + k * lda;
+      const v2d bk = {b[k], b[k]};
+      for (int q = 0; q < P; ++q) acc[q] += load2(a + 2 * q) * bk;
+      if (odd) acc1 += a[M - 1] * b[k];
+    }
+    double *c = C + j * ldc;
+    if (D) {
+      const double *d = D + j * ldd;
+      for (int q = 0; q < P; ++q) store2(c + 2 * q, load2(d + 2 * q) - acc[q]);
+      if (odd) c[M - 1] = d[M - 1] - acc1;
+    } else {
+      for (int q = 0; q < P; ++q) store2(c + 2 * q, acc[q]);
+      if (odd) c[M - 1] = acc1;
+    }
+  }
+}
+
+// mm_rows for m <= 6 rows; false: more rows
+inline bool mm_upto6(Eigen::Index m, const double *A, Eigen::Index lda, const double *B, Eigen::Index ldb,
+                     const double *D, Eigen::Index ldd, double *C, Eigen::Index ldc, Eigen::Index p, Eigen::Index n) {
+  switch (m) {
+    case 1: mm_rows<1>(A, lda, B, ldb, D, ldd, C, ldc, p, n); return true;
+    case 2: mm_rows<2>(A, lda, B, ldb, D, ldd, C, ldc, p, n); return true;
+    case 3: mm_rows<3>(A, lda, B, ldb, D, ldd, C, ldc, p, n); return true;
+    case 4: mm_rows<4>(A, lda, B, ldb, D, ldd, C, ldc, p, n); return true;
+    case 5: mm_rows<5>(A, lda, B, ldb, D, ldd, C, ldc, p, n); return true;
+    case 6: mm_rows<6>(A, lda, B, ldb, D, ldd, C, ldc, p, n); return true;
+  }
+  return false;
+}
+
+// C = A B, or C = D - A B with D (C aliasing neither A nor B; D may be C)
+__attribute__((noinline)) inline void mm(const MRef &A, const MRef &B, Mat &C, const MRef *D = nullptr) {
+  const Eigen::Index m = A.rows(), p = A.cols(), n = B.cols();
+  C.resize(m, n);
+  if (m == 0 || n == 0) return;
+  if (p == 0) {
+    if (D) C = *D; else C.setZero();
+    return;
+  }
+  if (mm_upto6(m, A.data(), A.outerStride(), B.data(), B.outerStride(), D ? D->data() : nullptr,
+               D ? D->outerStride() : 0, C.data(), C.outerStride(), p, n))
+    return;
+  if (D) {  // more than 6 rows: Eigen's lazy product sums in the same order
+    C = *D;
+    C.noalias() -= A.lazyProduct(B);
+  } else {
+    C.noalias() = A.lazyProduct(B);
+  }
+}
+
+// y = A x, or y -= A x with sub (y aliasing neither)
+__attribute__((noinline)) inline void mv(const MRef &A, const CRef &x, Vec &y, bool sub = false) {
+  const Eigen::Index m = A.rows(), p = A.cols();
+  y.resize(m);
+  if (m == 0) return;
+  if (p == 0) {
+    if (!sub) y.setZero();
+    return;
+  }
+  const double *a = A.data(), *xv = x.data();
+  const Eigen::Index lda = A.outerStride();
+  double *yv = y.data();
+  if (mm_upto6(m, a, lda, xv, p, sub ? yv : nullptr, m, yv, m, p, 1)) return;  // a wide A: C = A x, one column
+  // a tall A (Hpinv): the columns in order, acc in a work array
+  constexpr Eigen::Index chunk = 32;
+  for (Eigen::Index i0 = 0; i0 < m; i0 += chunk) {
+    const Eigen::Index len = std::min(chunk, m - i0);
+    double acc[chunk];
+    const double *a0 = a + i0;
+    for (Eigen::Index i = 0; i < len; ++i) acc[i] = a0[i] * xv[0];
+    for (Eigen::Index k = 1; k < p; ++k) {
+      const double *ak = a0 + k * lda;
+      const double xk = xv[k];
+      for (Eigen::Index i = 0; i < len; ++i) acc[i] += ak[i] * xk;
+    }
+    double *yi = yv + i0;
+    if (sub) {
+      for (Eigen::Index i = 0; i < len; ++i) yi[i] -= acc[i];
+    } else {
+      for (Eigen::Index i = 0; i < len; ++i) yi[i] = acc[i];
+    }
+  }
+}
+
+}  // namespace small
+
 class SpatialEngine {
  public:
   explicit SpatialEngine(const SpatialSpec &spec) : sp(spec) {
@@ -761,8 +886,8 @@ class SpatialEngine {
   // and sr-tp), J~ = J_m R_rns (w; and J~^+ or J~^# for the others). q (canonical [x_s, phi]): where
   // w-gradient evaluates the dynamics at perturbed joints (ControlInput.evaluate); the other laws ignore it.
   void law(const MRef &Hsm, const MRef &Jm, const CRef &err, const CRef &xdd, const Vec *q) {
-    Hhat.noalias() = sp.S * Hsm;
-    r.noalias() = sp.K * err;
+    small::mm(sp.S, Hsm, Hhat);  // Hhat = S H_sm
+    small::mv(sp.K, err, r);     // r = K err
     if (sp.feedforward) r += xdd;
     if (ns) {  // Hhat's pseudo-inverse and u: the normal equations where safe (every law), else the SVD
       bool normal = false;
@@ -790,10 +915,11 @@ class SpatialEngine {
       svd_J.compute(Jm, on_J);
       v = svd_J.product();
     }
-    Jt = Jm;
-    if (ns) {  // J~ = J_m (I - Hpinv Hhat)
-      JmHp.noalias() = Jm * Hpinv;
-      Jt.noalias() -= JmHp * Hhat;
+    if (ns) {  // J~ = J_m (I - Hpinv Hhat) = J_m - (J_m Hpinv) Hhat
+      small::mm(Jm, Hpinv, JmHp);
+      small::mm(JmHp, Hhat, Jt, &Jm);
+    } else {
+      Jt = Jm;
     }
     lam = 0.0;
     t_path = T_SVD;
@@ -861,12 +987,13 @@ class SpatialEngine {
       // is summed over the columns in order, as A.row(i).dot(A.row(j)) sums it (the same result, bit for bit, on the
       // default build; with -DREACTIONLESS_NATIVE=ON the compiler may fuse multiply-adds in either differently)
       double G[6][6];
-      for (int i = 0; i < m; ++i)
-        for (int j = 0; j <= i; ++j) G[i][j] = A(i, 0) * A(j, 0);
-      for (Eigen::Index c = 1; c < A.cols(); ++c) {
-        const double *a = &A.coeffRef(0, c);
-        for (int i = 0; i < m; ++i)
-          for (int j = 0; j <= i; ++j) G[i][j] += a[i] * a[j];
+      switch (m) {
+        case 1: gram<1>(A, G); break;
+        case 2: gram<2>(A, G); break;
+        case 3: gram<3>(A, G); break;
+        case 4: gram<4>(A, G); break;
+        case 5: gram<5>(A, G); break;
+        case 6: gram<6>(A, G); break;
       }
       double trG = 0.0;
       for (int j = 0; j < m; ++j) {
@@ -897,6 +1024,43 @@ class SpatialEngine {
       }
       k2 = trG * t;
       ok = true;
+    }
+
+    // G's lower triangle for M rows, the sums as compute describes them: the rows in pairs (an odd last row alone),
+    // G(2q, j) and G(2q + 1, j) of a pair q reaching row j summed together in one register
+    template <int M>
+    static void gram(const MRef &A, double G[6][6]) {
+      using small::v2d;
+      constexpr int P = M / 2;
+      constexpr bool odd = M % 2;
+      v2d acc[P > 0 ? P : 1][M];  // acc[q][j] = (G(2q, j), G(2q + 1, j)), for 2q + 1 >= j
+      double last[M];             // G(M - 1, j), M odd
+      const Eigen::Index n = A.cols(), lda = A.outerStride();
+      const double *a = A.data();
+      for (int j = 0; j < M; ++j) {  // column 0 of A
+        const v2d aj = {a[j], a[j]};
+        for (int q = 0; q < P; ++q)
+          if (2 * q + 1 >= j) acc[q][j] = small::load2(a + 2 * q) * aj;
+        if (odd) last[j] = a[M - 1] * a[j];
+      }
+      for (Eigen::Index c = 1; c < n; ++c) {
+        const double *col = a + c * lda;
+        v2d x[P > 0 ? P : 1];
+        for (int q = 0; q < P; ++q) x[q] = small::load2(col + 2 * q);
+        for (int j = 0; j < M; ++j) {
+          const v2d aj = {col[j], col[j]};
+          for (int q = 0; q < P; ++q)
+            if (2 * q + 1 >= j) acc[q][j] += x[q] * aj;
+          if (odd) last[j] += col[M - 1] * col[j];
+        }
+      }
+      for (int j = 0; j < M; ++j) {
+        for (int q = 0; q < P; ++q) {
+          if (2 * q >= j) G[2 * q][j] = acc[q][j][0];
+          if (2 * q + 1 >= j) G[2 * q + 1][j] = acc[q][j][1];
+        }
+        if (odd) G[M - 1][j] = last[j];
+      }
     }
 
     // P = A^T G^-1 = A^T L^-T L^-1 = A^+ (A of full row rank; P sized n x m: allocates nothing)
@@ -1074,8 +1238,8 @@ class SpatialEngine {
 
   // x <- R_rns x = x - Hpinv (Hhat x)
   void project(Vec &x) {
-    tmp_s.noalias() = Hhat * x;
-    x.noalias() -= Hpinv * tmp_s;
+    small::mv(Hhat, x, tmp_s);        // Hhat x
+    small::mv(Hpinv, tmp_s, x, true);  // x -= Hpinv (Hhat x)
   }
 
   // The qp law's sizes and work arrays (reactionless.qp.GripQP.problem): the grip's rows with a finite bound,
