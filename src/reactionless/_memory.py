@@ -1,10 +1,10 @@
 """glibc's malloc told to keep freed memory for the next walk instead of giving it back to the system.
 
 A walk allocates its records afresh for every phase (the engine's output, the planar record, the walk's
-concatenation: about 75 MB a walk). With glibc's defaults the large ones are mapped with ``mmap`` and
-unmapped when freed, so every phase pays the kernel again to hand out zeroed pages: about 20,000 page faults
-a walk, 7 % of its time in the kernel (docs/benchmarks.md, measured on 8 normal walks: 157k page faults and
-0.61 s of system time against 40k and 0.22 s with these settings, the same peak memory, 250 MB).
+concatenation). With glibc's defaults the large blocks are mapped with ``mmap`` and unmapped when freed, and
+the heap's top is trimmed, so every phase pays the kernel again to hand out zeroed pages: about 15,000 page
+faults a walk, 7 % of its time in the kernel (docs/benchmarks.md, measured on 8 normal walks: 157k page faults
+and 0.61 s of system time against 40k and 0.22 s with these settings, the same peak memory, 250 MB).
 
 The settings, the same in both places:
 
