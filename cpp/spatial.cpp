@@ -449,12 +449,14 @@ struct SpatialOut {
 // The law's small products, by hand and out of line. Its matrices have at most 6 rows (Hhat, J_m, J~) or a depth
 // of at most 6 (Hhat's k, the root's nx), where Eigen's blocked GEMM (which dynamic sizes take once rows + cols +
 // depth >= 20: the spatial robots' J_m Hpinv, S H_sm, JmHp Hhat) and its matrix-vector kernel spend more on packing
-// and dispatch than on the multiplications. Each entry is one sum over k in order, first term a_0 b_0, as Eigen's
-// coefficient-based (lazy) products and its column-major matrix-vector products form it (the planar robots' sizes
-// stay below that threshold: their products are the same, bit for bit, on the default build). Out of line, so that
-// the compiler's inlining of the rest of this file (Pinocchio's algorithms) does not depend on them (w_at keeps
-// Eigen's products: with them gone, GCC inlined the generic engine's ABA differently, 2.5k instructions a step more
-// on the quadruped). Up to 6 rows are unrolled, in pairs of lanes, the partial sums in registers.
+// and dispatch than on the multiplications (docs/benchmarks.md). Each entry is one sum over k in order, first term
+// a_0 b_0, as Eigen's coefficient-based (lazy) products and its column-major matrix-vector products form it. Eigen's
+// blocked GEMM may sum in another order (Eigen 3.4 splits even and odd k on some shapes once the depth reaches 8),
+// so on such shapes the last bits can differ from Eigen's product: on the presets' shapes every output is the
+// same, bit for bit, on the default x86-64 build (with -DREACTIONLESS_NATIVE=ON, or on aarch64, the compiler may
+// fuse the multiply-adds). Out of line, so that the compiler's inlining of the rest of this file (Pinocchio's
+// algorithms) depends on them as little as possible (w_at keeps Eigen's products for that reason). Up to 6 rows
+// are unrolled, in pairs of lanes, the partial sums in registers.
 namespace small {
 
 // Two doubles (SSE2's register, NEON's), as GCC and Clang vectorise them: each lane rounded as the scalar would be.
@@ -514,7 +516,7 @@ inline bool mm_upto6(Eigen::Index m, const double *A, Eigen::Index lda, const do
   return false;
 }
 
-// C = A B, or C = D - A B with D (C aliasing neither A nor B; D may be C)
+// C = A B, or C = D - A B with D (C aliasing none of A, B and D)
 __attribute__((noinline)) inline void mm(const MRef &A, const MRef &B, Mat &C, const MRef *D = nullptr) {
   const Eigen::Index m = A.rows(), p = A.cols(), n = B.cols();
   C.resize(m, n);
@@ -534,7 +536,7 @@ __attribute__((noinline)) inline void mm(const MRef &A, const MRef &B, Mat &C, c
   }
 }
 
-// y = A x, or y -= A x with sub (y aliasing neither)
+// y = A x, or y -= A x with sub (y already of A's rows then; y aliasing neither A nor x)
 __attribute__((noinline)) inline void mv(const MRef &A, const CRef &x, Vec &y, bool sub = false) {
   const Eigen::Index m = A.rows(), p = A.cols();
   y.resize(m);
@@ -1179,7 +1181,9 @@ class SpatialEngine {
   }
   static constexpr double kappa2_max = 1e4;
 
-  // w of the dynamics (H_sm, J_m) at perturbed joints: the law's own computation of w, on its own work arrays.
+  // w of the dynamics (H_sm, J_m) at perturbed joints: the law's computation of w, on its own work arrays, with
+  // Eigen's products where the law uses small::mm (the same bits on the presets' shapes, see small; elsewhere a
+  // difference at rounding level, which the gradient divides by h: about 1e-16 / h, far below its own error).
   double w_at(const Mat &Hsm, const Mat &Jm) {
     if (!ns) {
       svd_We.compute(Jm, false);

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import platform
 import subprocess
 import sys
 from pathlib import Path
@@ -37,8 +38,7 @@ for _ in range(3):
 print(json.dumps({{"took": took, "faults": faults}}))
 """
 
-glibc = pytest.mark.skipif(not sys.platform.startswith("linux") or "glibc" not in (os.confstr("CS_GNU_LIBC_VERSION")
-                                                                                    if hasattr(os, "confstr") else ""),
+glibc = pytest.mark.skipif(not sys.platform.startswith("linux") or platform.libc_ver()[0] != "glibc",
                            reason="the settings are glibc's")
 
 
@@ -71,13 +71,13 @@ def test_keep_freed_memory_makes_later_rounds_reuse_the_pages():
 def test_the_worker_environment_has_the_same_effect_at_start():
     got = _rounds(call=False, env=_memory.WORKER_ENVIRONMENT)
     first, *later = got["faults"]
+    assert first > 1000
     assert max(later) < 0.05 * first
 
 
-def test_one_source_for_the_numbers():
+def test_the_worker_environment_is_made_of_the_same_numbers():
     assert _memory.WORKER_ENVIRONMENT == {"MALLOC_MMAP_THRESHOLD_": str(_memory.MMAP_THRESHOLD),
                                           "MALLOC_TRIM_THRESHOLD_": str(_memory.TRIM_THRESHOLD)}
-    assert _memory.MMAP_THRESHOLD == 32 * 2**20 and _memory.TRIM_THRESHOLD == 256 * 2**20
 
 
 def test_without_mallopt_it_does_nothing_and_says_so(monkeypatch):
@@ -97,9 +97,11 @@ def test_without_mallopt_it_does_nothing_and_says_so(monkeypatch):
 
 
 def test_the_command_line_sets_them_before_running_a_command(monkeypatch, capsys):
+    """Called once, before the command has printed anything."""
     from reactionless import cli
 
-    calls = []
-    monkeypatch.setattr(cli, "keep_freed_memory", lambda: calls.append(1) or True)
+    printed_before = []
+    monkeypatch.setattr(cli, "keep_freed_memory", lambda: printed_before.append(capsys.readouterr().out) or True)
     assert cli.main(["robot", "planar-6dof"]) == 0
-    assert calls == [1]
+    assert printed_before == [""]
+    assert "planar-6dof" in capsys.readouterr().out  # the command ran after it

@@ -21,7 +21,6 @@ from. Other C libraries ignore the variables, and :func:`keep_freed_memory` does
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 
 __all__ = ["MMAP_THRESHOLD", "TRIM_THRESHOLD", "WORKER_ENVIRONMENT", "keep_freed_memory"]
 
@@ -41,10 +40,11 @@ def keep_freed_memory() -> bool:
 
     Does nothing and returns False where the C library has no ``mallopt`` (not glibc).
     """
-    name = ctypes.util.find_library("c")
     try:
-        mallopt = ctypes.CDLL(name).mallopt
+        mallopt = ctypes.CDLL(None).mallopt  # the symbols already loaded in this process: glibc's, where it is the C library
     except (OSError, AttributeError, TypeError):
         return False
     mallopt.argtypes, mallopt.restype = (ctypes.c_int, ctypes.c_int), ctypes.c_int
-    return bool(mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD)) & bool(mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD))
+    took_mmap = bool(mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD))  # both set, whatever the first answers
+    took_trim = bool(mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD))
+    return took_mmap and took_trim

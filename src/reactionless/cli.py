@@ -715,7 +715,7 @@ def _run(raw: list[str], running: dict) -> int:
     running["command"] = f"reactionless {args.command}"
     if getattr(args, "out", None) is not None:
         _check_out_dir(args.out)
-    keep_freed_memory()  # the process is the command's: glibc keeps freed memory for the next phase (_memory)
+    keep_freed_memory()  # glibc keeps freed memory for the next phase (_memory), in this process from now on
     status = args.func(args)
     sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's last flush
     return status
