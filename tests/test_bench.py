@@ -95,3 +95,38 @@ def test_generated_floor_needs_the_generated_engine(monkeypatch):
     assert engine_for(phase).generated_floor_us(2) > 0.0
     with pytest.raises(ValueError, match="runs without generated dynamics"):
         engine_for(phase, generate=False).generated_floor_us(2)
+
+
+def test_bench_runs_both_studies_on_one_cluster_started_apart(monkeypatch):
+    """The two studies share one cluster (as ``reactionless paper``), whose start is timed apart from them."""
+    from reactionless import study
+
+    events: list = []
+
+    class Result:
+        def outcomes(self):
+            return {"completed": 1}
+
+    from contextlib import contextmanager
+
+    @contextmanager
+    def cluster(workers=None, scheduler=None):
+        events.append(("start", workers))
+        yield "tcp://fake:8786"
+        events.append(("close",))
+
+    def run_study(config, *, runs, seed, workers, scheduler, progress):
+        events.append(("study", config.control.axis, runs, scheduler))
+        return Result()
+
+    monkeypatch.setattr(study, "shared_cluster", cluster)
+    monkeypatch.setattr(study, "run_study", run_study)
+    monkeypatch.setattr(bench, "_time_phase", lambda *a, **k: {})
+    monkeypatch.setattr(bench, "mujoco_rk4_timer", lambda *a, **k: (None, "test"))
+    lines: list[str] = []
+    res = bench.run_bench(log=lines.append, runs=2, workers=2, repeats=1, swing_s=0.02)
+    assert events == [("start", 2), ("study", "tangential", 2, "tcp://fake:8786"),
+                      ("study", "normal", 2, "tcp://fake:8786"), ("close",)]
+    assert set(res["montecarlo_s"]) == {"tangential", "normal"} and res["cluster_start_s"] >= 0.0
+    assert res["montecarlo_outcomes"]["normal"] == {"completed": 1}
+    assert sum("cluster started in" in line for line in lines) == 1

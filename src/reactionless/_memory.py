@@ -41,7 +41,7 @@ def keep_freed_memory() -> bool:
     Does nothing and returns False where the C library has no ``mallopt`` (not glibc).
     """
     try:
-        mallopt = ctypes.CDLL(None).mallopt  # the symbols already loaded in this process: glibc's, where it is the C library
+        mallopt = ctypes.CDLL(None).mallopt  # among the symbols already loaded: glibc's, where it is the C library
     except (OSError, AttributeError, TypeError):
         return False
     mallopt.argtypes, mallopt.restype = (ctypes.c_int, ctypes.c_int), ctypes.c_int

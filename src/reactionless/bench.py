@@ -22,7 +22,9 @@ Measures, on this machine and in this process:
   ``ratios["fast_over_mujoco_rk4"]``, ``ratios["generated_over_mujoco_rk4"]``;
   without MuJoCo, one line says so and the key is left out;
 * ``montecarlo_s``: wall time of the 50-terrain study for both axes on the
-  default engine (a local Dask cluster, one worker per CPU).
+  default engine, both on one local Dask cluster (one worker per CPU) as
+  ``reactionless paper`` runs them; the cluster's start (``cluster_start_s``)
+  is timed apart.
 
 ``fast`` and ``generated`` are timed as whole ``engine.run()`` calls (the law,
 servo, log, checks and RK4 of every step, the engine's construction included).
@@ -253,16 +255,23 @@ def run_bench(*, repeats: int = 5, runs: int = 50, studies: bool = True, workers
     extra = {} if timer is None else {"mujoco_rk4": timer}
     result = _time_phase("planar-6dof (walk swing)", phase, repeats=repeats, log=log, extra=extra)
     if studies:
-        from .study import run_study
+        from . import study
 
         result["montecarlo_s"] = {}
         result["montecarlo_outcomes"] = {}
-        for axis in ("tangential", "normal"):
-            t0 = time.perf_counter()
-            res = run_study(WalkConfig().with_control(axis=axis), runs=runs, seed=0, workers=workers, progress=False)
-            result["montecarlo_s"][axis] = time.perf_counter() - t0
-            result["montecarlo_outcomes"][axis] = res.outcomes()
-            log(f"montecarlo {axis} ({runs} runs): {result['montecarlo_s'][axis]:.1f} s, {res.outcomes()}")
+        t0 = time.perf_counter()
+        # one cluster for both studies, as `reactionless paper` runs them
+        with study.shared_cluster(workers) as address:
+            result["cluster_start_s"] = time.perf_counter() - t0
+            if address is not None:
+                log(f"montecarlo: a local Dask cluster started in {result['cluster_start_s']:.1f} s, apart")
+            for axis in ("tangential", "normal"):
+                t0 = time.perf_counter()
+                res = study.run_study(WalkConfig().with_control(axis=axis), runs=runs, seed=0, workers=workers,
+                                      scheduler=address, progress=False)
+                result["montecarlo_s"][axis] = time.perf_counter() - t0
+                result["montecarlo_outcomes"][axis] = res.outcomes()
+                log(f"montecarlo {axis} ({runs} runs): {result['montecarlo_s'][axis]:.1f} s, {res.outcomes()}")
         result["montecarlo_runs"] = runs
     return result
 
