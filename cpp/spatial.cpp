@@ -525,15 +525,10 @@ __attribute__((noinline)) inline void mm(const MRef &A, const MRef &B, Mat &C, c
     if (D) C = *D; else C.setZero();
     return;
   }
-  if (mm_upto6(m, A.data(), A.outerStride(), B.data(), B.outerStride(), D ? D->data() : nullptr,
-               D ? D->outerStride() : 0, C.data(), C.outerStride(), p, n))
-    return;
-  if (D) {  // more than 6 rows: Eigen's lazy product sums in the same order
-    C = *D;
-    C.noalias() -= A.lazyProduct(B);
-  } else {
-    C.noalias() = A.lazyProduct(B);
-  }
+  // A is S (nx <= 6 rows), J_m or J_m Hpinv (the task's rows, at most 6): more rows are never asked for
+  if (!mm_upto6(m, A.data(), A.outerStride(), B.data(), B.outerStride(), D ? D->data() : nullptr,
+                D ? D->outerStride() : 0, C.data(), C.outerStride(), p, n))
+    throw std::logic_error("small::mm: at most 6 rows");
 }
 
 // y = A x, or y -= A x with sub (y already of A's rows then; y aliasing neither A nor x)

@@ -101,13 +101,13 @@ def test_bench_runs_both_studies_on_one_cluster_started_apart(monkeypatch):
     """The two studies share one cluster (as ``reactionless paper``), whose start is timed apart from them."""
     from reactionless import study
 
+    from contextlib import contextmanager
+
     events: list = []
 
     class Result:
         def outcomes(self):
             return {"completed": 1}
-
-    from contextlib import contextmanager
 
     @contextmanager
     def cluster(workers=None, scheduler=None):
