@@ -402,3 +402,110 @@ def test_the_generated_dynamics_without_residue_are_smaller(tmp_path):
     clean = cg.generate(generated.without_residue(a), generated.without_residue(f), str(tmp_path / "clean.c"))
     assert set(exact) == set(clean) == {"rl_terms", "rl_aba", "rl_aba_fixed"}
     assert all(clean[k] < 0.9 * exact[k] for k in exact), (exact, clean)
+
+
+def _call(lib, name: str, inputs: list[np.ndarray]) -> list[np.ndarray]:
+    """Call generated function ``name`` of the library ``lib`` (ctypes) on ``inputs`` in CasADi's convention (the
+    engine's GeneratedFn, written again here from CasADi's documented interface): its outputs, dense."""
+    import ctypes
+
+    i64, dbl = ctypes.c_longlong, ctypes.c_double
+    n_out = getattr(lib, f"{name}_n_out")
+    n_out.restype = i64
+    sp_out = getattr(lib, f"{name}_sparsity_out")
+    sp_out.restype = ctypes.POINTER(i64)
+    sizes = [(sp_out(i)[0], sp_out(i)[1]) for i in range(n_out())]
+    sz = [i64() for _ in range(4)]
+    getattr(lib, f"{name}_work")(*[ctypes.byref(x) for x in sz])
+    ins = [np.ascontiguousarray(x, dtype=float) for x in inputs]
+    outs = [np.zeros(r * c) for r, c in sizes]
+    arg = (ctypes.POINTER(dbl) * max(sz[0].value, 1))(*[x.ctypes.data_as(ctypes.POINTER(dbl)) for x in ins])
+    res = (ctypes.POINTER(dbl) * max(sz[1].value, 1))(*[x.ctypes.data_as(ctypes.POINTER(dbl)) for x in outs])
+    iw, w = (i64 * max(sz[2].value, 1))(), (dbl * max(sz[3].value, 1))()
+    assert getattr(lib, name)(arg, res, iw, w, 0) == 0
+    return outs
+
+
+def _isa_libraries(tmp_path, monkeypatch, isa):
+    """planar-6dof's walk-swing library (both trees), made by library_for under isa_flags() -> ``isa``, and the
+    compile commands it ran (a wrapper of the real compiler that logs its arguments)."""
+    import stat
+
+    log = tmp_path / f"cc{len(isa)}.log"
+    wrapper = tmp_path / f"cc{len(isa)}"
+    wrapper.write_text(f'#!/bin/sh\necho "$@" >> {log}\nexec {generated.compiler()} "$@"\n')
+    wrapper.chmod(wrapper.stat().st_mode | stat.S_IEXEC)
+    monkeypatch.setenv("REACTIONLESS_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("CC", str(wrapper))
+    monkeypatch.setattr(generated, "_libraries", {})
+    monkeypatch.setattr(generated, "isa_flags", lambda: isa)
+    _, arrays, welded = _walk_swing_source(tmp_path, welded=True)
+    lib = generated.library_for(arrays, welded)
+    return lib, log.read_text().splitlines() if log.exists() else [], arrays, welded
+
+
+def test_the_isa_flags_key_the_cache_and_change_no_bit(tmp_path, monkeypatch, rng):
+    """The library made with this machine's instruction-set flags (isa_flags) and the portable one: each compiled
+    with exactly its flags, cached under its own key (a cache shared with a CPU without AVX never hands it the AVX
+    library), and every output of rl_terms, rl_aba and rl_aba_fixed the same bit for bit at random states."""
+    import ctypes
+
+    isa = generated.isa_flags()
+    if not isa:
+        pytest.skip("this machine compiles the generated C portably (no AVX)")
+    plain, plain_cmds, arrays, welded = _isa_libraries(tmp_path, monkeypatch, ())
+    fast, fast_cmds, _, _ = _isa_libraries(tmp_path, monkeypatch, isa)
+    assert plain != fast and len(list((tmp_path / "cache" / "generated").glob("rl_*.so"))) == 2
+    assert len(plain_cmds) == len(fast_cmds) == 1
+    assert "-mavx" not in plain_cmds[0].split() and all(f in fast_cmds[0].split() for f in isa)
+    assert all(f in c.split() for c in plain_cmds + fast_cmds for f in generated.C_FLAGS)
+    libs = [ctypes.CDLL(plain), ctypes.CDLL(fast)]
+    nv, n = len(arrays["codes"]), len(welded["codes"])
+    for _ in range(20):
+        q, v, tau = (rng.uniform(-2, 2, nv) for _ in range(3))
+        for name, ins in (("rl_terms", [q, v]), ("rl_aba", [q, v, tau]), ("rl_aba_fixed", [q[-n:], v[-n:], tau[-n:]])):
+            a, b = (_call(lib, name, ins) for lib in libs)
+            assert all(np.isfinite(x).all() for x in a)
+            for x, y in zip(a, b):
+                np.testing.assert_array_equal(x.view(np.uint64), y.view(np.uint64), err_msg=name)
+
+
+def test_a_compiler_that_refuses_the_isa_flags_makes_the_portable_library(tmp_path, monkeypatch):
+    """A compiler that does not take -mavx: library_for compiles again without it (the engine still gets its
+    generated dynamics, no notice of a fallback)."""
+    import stat
+
+    real = generated.compiler()
+    log = tmp_path / "cc.log"
+    cc = tmp_path / "picky-cc"
+    cc.write_text(f'#!/bin/sh\necho "$@" >> {log}\nfor a in "$@"; do [ "$a" = -mavx ] && '
+                  f'{{ echo "picky-cc: unknown option -mavx" >&2; exit 1; }}; done\nexec {real} "$@"\n')
+    cc.chmod(cc.stat().st_mode | stat.S_IEXEC)
+    monkeypatch.setenv("REACTIONLESS_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("CC", str(cc))
+    monkeypatch.setattr(generated, "_libraries", {})
+    monkeypatch.setattr(generated, "isa_flags", lambda: ("-mavx", "-ffp-contract=off"))
+    _, arrays, welded = _walk_swing_source(tmp_path, welded=True)
+    lib = generated.library_for(arrays, welded)
+    cmds = log.read_text().splitlines()
+    assert lib is not None and len(cmds) == 2 and "-mavx" in cmds[0].split() and "-mavx" not in cmds[1].split()
+    import ctypes
+    assert ctypes.CDLL(lib).rl_aba_fixed is not None
+
+
+@pytest.mark.parametrize("machine,flags,expected", [
+    ("x86_64", "fpu sse2 avx avx2 fma", ("-mavx", "-ffp-contract=off")),
+    ("x86_64", "fpu sse2 sse4_2 avx512f", ()),  # only whole words: no "avx" itself
+    ("x86_64", "fpu sse2 sse4_2", ()),
+    ("aarch64", "fp asimd avx", ()),  # the flag is x86's: never on another machine
+])
+def test_isa_flags_read_the_cpus_avx(machine, flags, expected, tmp_path, monkeypatch):
+    import platform
+
+    info = tmp_path / "cpuinfo"
+    info.write_text(f"processor\t: 0\nmodel name\t: test\nflags\t\t: {flags}\n\nprocessor\t: 1\n")
+    monkeypatch.setattr(generated, "_CPUINFO", str(info))
+    monkeypatch.setattr(platform, "machine", lambda: machine)
+    assert generated.isa_flags() == expected
+    monkeypatch.setattr(generated, "_CPUINFO", str(tmp_path / "none"))  # no cpuinfo (not Linux): portable
+    assert generated.isa_flags() == ()

@@ -12,7 +12,8 @@ the generic algorithms. The result is the same to rounding, only faster.
 Where and when the code is made:
 
 * **At first use, for every robot, cached on disk** by a hash of the model (the
-  joints, placements, inertias and the two frames the step reads) in
+  joints, placements, inertias and the two frames the step reads) and of the
+  compiler's flags (:func:`isa_flags`: AVX's encoding where the CPU has it) in
   ``$REACTIONLESS_CACHE`` (default ``~/.cache/reactionless``), ``generated/``.
   Shipped presets are not generated at build time: a preset has one model per
   supporting gripper, the user's own robots need the same path anyway, and the
@@ -52,7 +53,7 @@ import numpy as np
 import pinocchio as pin
 
 __all__ = ["VERSION", "enabled", "cache_dir", "compiler", "model_arrays", "canonical_arrays", "welded_arrays", "library_for",
-           "inputs_given", "without_residue", "notice"]
+           "inputs_given", "without_residue", "notice", "C_FLAGS", "isa_flags"]
 
 #: The generated functions' layout (names, inputs, outputs) and calling contract: part of every cache key. The
 #: generator (cpp/codegen.cpp) says which layout it writes as ``_codegen.LAYOUT``; another is not used.
@@ -120,6 +121,37 @@ def compiler() -> str | None:
             if os.environ.get("CC") == cand:  # asked for by name, and absent: no silent second choice
                 return None
     return None
+
+
+#: The flags every generated library is compiled with (gcc and clang read them alike). -O2: -O3 gave the same code's
+#: speed (docs/benchmarks.md).
+C_FLAGS = ("-O2", "-fPIC", "-shared")
+
+
+_CPUINFO = "/proc/cpuinfo"
+
+
+def isa_flags() -> tuple[str, ...]:
+    """The instruction-set flags for the generated C on this machine: ``-mavx`` on an x86-64 CPU whose kernel has
+    AVX on (Linux's ``/proc/cpuinfo`` lists ``avx`` only then), else none.
+
+    AVX's three-operand encoding makes the generated functions 15-25 % faster (docs/benchmarks.md) and changes no
+    bit: no FMA instructions (``-ffp-contract=off``, and ``-mavx`` has none to fuse with), no reassociation, each
+    operation rounded as before, and glibc's ``sin``/``cos`` are the ones it picks for the CPU in any case. The
+    flags are part of the cache key, so a cache shared by machines of other CPUs never hands one of them a
+    library it cannot run."""
+    import platform
+
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        return ()
+    try:
+        with open(_CPUINFO, encoding="ascii", errors="replace") as f:
+            for line in f:
+                if line.startswith("flags"):
+                    return ("-mavx", "-ffp-contract=off") if "avx" in line.split(":", 1)[1].split() else ()
+    except OSError:
+        pass
+    return ()
 
 
 def model_arrays(model: pin.Model, frames: list[int]) -> dict:
@@ -203,14 +235,14 @@ def welded_arrays(rooted) -> dict:
     return hit[1]
 
 
-def _key(model: dict, fixed: dict | None) -> str:
+def _key(model: dict, fixed: dict | None, flags: tuple[str, ...]) -> str:
     def plain(d):
         return None if d is None else {k: np.asarray(v).tolist() for k, v in sorted(d.items())}
 
     import casadi
 
     blob = json.dumps({"version": VERSION, "casadi": casadi.__version__, "model": plain(model),
-                       "fixed": plain(fixed)}, sort_keys=True)
+                       "fixed": plain(fixed), "flags": list(flags)}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:32]
 
 
@@ -238,7 +270,8 @@ def library_for(model: dict, fixed: dict | None, *, name: str = "robot") -> str 
         return None
     model = without_residue(model)
     fixed = None if fixed is None else without_residue(fixed)
-    key = _key(model, fixed)
+    isa = isa_flags()
+    key = _key(model, fixed, C_FLAGS + isa)
     if key in _libraries:
         return _libraries[key]
     target = cache_dir() / f"rl_{key}.so"
@@ -263,8 +296,9 @@ def library_for(model: dict, fixed: dict | None, *, name: str = "robot") -> str 
             with open(src, "w", encoding="utf-8") as f:
                 f.write(text)
             lib = os.path.join(tmp, "rl_gen.so")
-            run = subprocess.run([cc, "-O2", "-fPIC", "-shared", "-o", lib, src, "-lm"], capture_output=True,
-                                 text=True)
+            run = subprocess.run([cc, *C_FLAGS, *isa, "-o", lib, src, "-lm"], capture_output=True, text=True)
+            if run.returncode != 0 and isa:  # a compiler that does not take them: the portable code, as correct
+                run = subprocess.run([cc, *C_FLAGS, "-o", lib, src, "-lm"], capture_output=True, text=True)
             if run.returncode != 0:
                 raise RuntimeError(f"{os.path.basename(cc)} failed: {run.stderr.strip().splitlines()[-1:]}")
             os.replace(lib, target)  # atomic: a parallel worker sees the whole library or none
