@@ -592,6 +592,10 @@ class SpatialEngine {
         sp.phi0.size() != n || sp.phid0.size() != n || sp.surface.rows() != 3 || sp.surface.cols() != 3 ||
         (sp.limits.rows() && (sp.limits.rows() != n || sp.limits.cols() != 2)))
       throw std::invalid_argument("spatial spec: S, K, x_s, phi0, phid0, surface or limits of the wrong size");
+    if (sp.origin.size() != 3 || sp.rotvec.size() != 3 || sp.basis.rows() != 3 || sp.basis.cols() != 3 ||
+        sp.R0.rows() != 3 || sp.R0.cols() != 3)
+      throw std::invalid_argument("spatial spec: origin and rotvec need 3 entries, basis and R0 must be 3 x 3");
+    traj_origin = sp.origin, traj_rotvec = sp.rotvec, traj_basis = sp.basis, traj_R0 = sp.R0;
     if (sp.law < PAPER || sp.law > QP)
       throw std::invalid_argument("spatial spec: unknown law code " + std::to_string(sp.law));
     if (sp.law == QP) {  // the nominal law (reactionless.qp.GripQP.nominal), then the QP after the servo
@@ -857,23 +861,28 @@ class SpatialEngine {
     const double c = std::cos(th), sn = std::sin(th), cp = std::cos(sp.psi), spp = std::sin(sp.psi);
     double ex = sp.a * c, ey = sp.b * sn;
     const double u = cp * ex - spp * ey + sp.rx, w = spp * ex + cp * ey + sp.ry;
-    p = sp.origin + sp.basis.col(0) * u + sp.basis.col(1) * w;
-    const Vec3 rv = sp.rotvec;
-    R = sp.R0 * pin::exp3(Vec3(s * rv));
+    const Mat3 &basis = traj_basis, &R0 = traj_R0;
+    const Vec3 &rv = traj_rotvec;
+    p = traj_origin + basis.col(0) * u + basis.col(1) * w;
+    const Mat3 E = pin::exp3(Vec3(s * rv));
+    // R = R0 E, each entry summed in order, as the dynamic-size product (which made a heap temporary) summed it;
+    // Eigen's fixed-size product vectorises in another order (a 1e-31 difference on the entries near zero)
+    for (int j = 0; j < 3; ++j)
+      for (int i = 0; i < 3; ++i) R(i, j) = R0(i, 0) * E(0, j) + R0(i, 1) * E(1, j) + R0(i, 2) * E(2, j);
     const bool inside = t >= sp.traj_t0 && t <= sp.traj_t0 + sp.traj_duration;
     ex = -sp.a * sn;
     ey = sp.b * c;
     if (sp.traj_min_jerk) {
       const double srate = inside ? 30.0 * tau * tau * (1.0 - tau) * (1.0 - tau) / sp.traj_duration : 0.0;
       const double rate = (sp.theta2 - sp.theta1) * srate;
-      twist.head<3>() = sp.basis.col(0) * ((cp * ex - spp * ey) * rate) + sp.basis.col(1) * ((spp * ex + cp * ey) * rate);
-      twist.tail<3>() = Vec3(sp.R0 * rv * srate);
+      twist.head<3>() = basis.col(0) * ((cp * ex - spp * ey) * rate) + basis.col(1) * ((spp * ex + cp * ey) * rate);
+      twist.tail<3>() = Vec3(R0 * rv * srate);
       return;
     }
     const double rate = (sp.theta2 - sp.theta1) / sp.traj_duration;
     const double du = inside ? (cp * ex - spp * ey) * rate : 0.0, dw = inside ? (spp * ex + cp * ey) * rate : 0.0;
-    twist.head<3>() = sp.basis.col(0) * du + sp.basis.col(1) * dw;
-    twist.tail<3>() = inside ? Vec3(sp.R0 * rv / sp.traj_duration) : Vec3::Zero();
+    twist.head<3>() = basis.col(0) * du + basis.col(1) * dw;
+    twist.tail<3>() = inside ? Vec3(R0 * rv / sp.traj_duration) : Vec3::Zero();
   }
 
   // Stage: the law (control.TaskPriorityRNS, NoReactionless; singular.DampedRNS, SingularityRobustTP,
@@ -1743,6 +1752,10 @@ class SpatialEngine {
   Mat3 origin_R = Mat3::Identity(), R_gen = Mat3::Identity(), R_e = Mat3::Identity();
   Vec3 origin_p = Vec3::Zero(), p_gen = Vec3::Zero(), p_e = Vec3::Zero();
   bool origin_identity = true;
+  // the swing's plane and rotation (sp.origin, rotvec, basis, R0) at fixed size: the desired pose's products
+  // then need no heap (a dynamic matrix times a fixed one makes a dynamic temporary)
+  Vec3 traj_origin = Vec3::Zero(), traj_rotvec = Vec3::Zero();
+  Mat3 traj_basis = Mat3::Identity(), traj_R0 = Mat3::Identity();
   Vec ve;
 };
 

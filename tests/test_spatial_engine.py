@@ -342,6 +342,25 @@ def test_stage_arguments_of_the_wrong_size_are_refused(phase):
         eng.spring_accel(np.zeros(n + 6), np.zeros(n + 6), np.zeros(n))  # a rigid grip's engine has no spring
 
 
+@pytest.mark.parametrize("field, bad", [("origin", np.zeros(2)), ("rotvec", np.zeros(4)), ("basis", np.eye(2)),
+                                        ("R0", np.zeros((3, 2)))])
+def test_a_swing_plane_of_the_wrong_size_is_refused(phase, field, bad, monkeypatch):
+    """The desired pose's plane and rotation are held at fixed size (3, 3 x 3): another size is named, not read
+    out of bounds."""
+    from reactionless.sim import compiled
+
+    eng = compiled._engine_module()
+    real = eng.SpatialEngine
+
+    def with_bad_field(spec):
+        setattr(spec, field, bad)
+        return real(spec)
+
+    monkeypatch.setattr(eng, "SpatialEngine", with_bad_field)
+    with pytest.raises(ValueError, match="spatial spec: origin and rotvec need 3 entries, basis and R0 must be 3 x 3"):
+        engine_for(phase, generate=False)
+
+
 # --------------------------------------------------------------------------- reach targets and grip limits
 def test_a_reach_target_stops_both_loops_at_the_same_sample(phase):
     """The tip's logged pose at 0.4 s, offset within the tolerances: both loops stop there, ``reached``."""
