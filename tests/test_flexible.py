@@ -85,6 +85,62 @@ def test_substeps_resolve_the_fastest_joint_mode():
     assert FlexibleJoints(substeps=7).steps(1e-3, H) == 7
 
 
+def test_a_light_link_behind_a_damper_is_resolved_for_stability():
+    """One joint, worked numbers: a link of 2.5e-5 kg m^2 (the dual arm's wrist) behind d = 1.35 N m s/rad. The
+    twist obeys deltadd = -a (k delta + d deltad), a = 1/H + 1/B: overdamped, its fast root
+    -(a d + sqrt(a^2 d^2 - 4 a k)) / 2 is about -5.4e4 1/s, and RK4 (stable to 2.785 on the real axis) needs
+    h |lambda| <= 2 there: 27 steps per ms, where the undamped omega = sqrt(a k) = 4473 rad/s alone asks 18."""
+    H, B, k, d = 2.5e-5, 0.067, 500.0, 1.35
+    a = 1.0 / H + 1.0 / B
+    fast = (a * d + math.sqrt((a * d) ** 2 - 4.0 * a * k)) / 2.0
+    flex = FlexibleJoints(stiffness=k, damping=d, rotor_inertia=B)
+    assert flex.fastest_rate(np.array([[H]])) == pytest.approx(fast, rel=1e-12)
+    assert flex.fastest_mode(np.array([[H]])) == pytest.approx(math.sqrt(a * k), rel=1e-12)
+    assert math.ceil(1e-3 * math.sqrt(a * k) / 0.25) == 18
+    assert flex.steps(1e-3, np.array([[H]])) == math.ceil(1e-3 * fast / 2.0) == 27
+    # lightly damped (the paper's robot): |lambda| = omega, and the accuracy bound is the one that counts
+    light = FlexibleJoints(stiffness=k, damping=0.01, rotor_inertia=B)
+    assert light.fastest_rate(np.array([[0.02]])) == pytest.approx(light.fastest_mode(np.array([[0.02]])), rel=1e-12)
+
+
+def _rk4_growth(z):
+    """RK4's amplification of the mode e^(lambda t) over one step, z = h lambda."""
+    return np.abs(1 + z + z ** 2 / 2 + z ** 3 / 6 + z ** 4 / 24)
+
+
+def test_the_substeps_keep_every_damped_mode_of_the_dual_arm_stable():
+    """spatial-dual-arm's links at the start of its swing, coupled: the rate is the largest |lambda| of the
+    twists' damped equation written in the coordinates [phi, theta] (M qdd + C qd + K q = 0, M = diag(H, B); its
+    other roots are the zeros of the rigid motion), and RK4 at the chosen step damps every mode (growth < 1).
+    The accuracy bound alone (the rule before) made the fastest mode grow, and the run diverged at once."""
+    from scipy.linalg import eig
+
+    phase = _dual_arm_phase(TaskPriorityRNS(K=np.full(6, 2.0)), duration=0.1)[0]
+    H = R.compute_terms(phase.model, phase.model.create_data(), np.concatenate([phase.x_s, phase.phi0]),
+                        np.zeros(phase.model.nv), phase.tip).H_m
+    n = H.shape[0]
+    for stiffness in (500.0, 2700.0):
+        flex = FlexibleJoints(stiffness=stiffness)
+        k, d, B = flex.resolved(n)
+        Kq = np.block([[np.diag(k), -np.diag(k)], [-np.diag(k), np.diag(k)]])
+        Cq = np.block([[np.diag(d), -np.diag(d)], [-np.diag(d), np.diag(d)]])
+        Mq = np.block([[H, np.zeros((n, n))], [np.zeros((n, n)), np.diag(B)]])
+        lhs = np.block([[np.zeros((2 * n, 2 * n)), np.eye(2 * n)], [-Kq, -Cq]])
+        rhs = np.block([[np.eye(2 * n), np.zeros((2 * n, 2 * n))], [np.zeros((2 * n, 2 * n)), Mq]])
+        lam = eig(lhs, rhs, right=False)
+        lam = lam[np.abs(lam) > 1e-6 * np.abs(lam).max()]  # the rigid motion's zeros (1e-8 in rounding) left out
+        assert len(lam) == 2 * n  # the twists' modes, each joint's pair
+        assert flex.fastest_rate(H) == pytest.approx(np.abs(lam).max(), rel=1e-8)
+        h = 1e-3 / flex.steps(1e-3, H)
+        assert _rk4_growth(h * lam).max() < 1.0 + 1e-12, stiffness
+        accuracy_only = 1e-3 / max(1, math.ceil(flex.fastest_mode(H) * 1e-3 / 0.25))
+        if stiffness == 500.0:
+            assert _rk4_growth(accuracy_only * lam).max() > 1.0
+        phase_k = dataclasses.replace(phase, flexible=flex)
+        a, _ = simulate(phase_k, "reference")
+        assert a.outcome.value == "completed" and len(a.series) == 101, (stiffness, a.reason)
+
+
 def test_fastest_mode_of_coupled_links_is_the_generalised_eigenvalue():
     """Coupled links: the largest omega of K q = omega^2 M q in the coordinates [phi, theta] (scipy), M = diag(H, B)."""
     from scipy.linalg import eigh
@@ -307,8 +363,9 @@ def test_compiled_flexible_run_on_the_spring_grip_in_space_equals_the_python_loo
                                 theta0=phase.phi0 + 1e-4)
     a, _ = simulate(phase, "reference")
     b, _ = simulate(phase, "fast")
+    assert a.outcome.value == "completed" and len(a.series) == 301  # (with too few substeps both diverged at once)
     _assert_same(a, b)
-    assert np.abs(a.series.theta - a.series.phi).max() > 1e-5
+    assert np.abs(a.series.theta - a.series.phi)[1:].max() > 1e-5
 
 
 @needs_engine

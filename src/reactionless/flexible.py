@@ -104,29 +104,52 @@ class FlexibleJoints:
                 _per_joint(self.rotor_inertia, n, "rotor_inertia", positive=True))
 
     def steps(self, dt: float, H: np.ndarray) -> int:
-        """RK4 steps per control period ``dt``: :attr:`substeps`, or enough for the fastest joint mode.
+        """RK4 steps per control period ``dt``: :attr:`substeps`, or enough for the joints' modes.
 
         With the motors' torque held, the twists ``delta = theta - phi`` obey
-        ``deltadd = -(B^-1 + H^-1) K delta`` (``H`` the links' joint-space
-        inertia, here at the phase's start), so the joints' modes have
-        ``omega^2`` the eigenvalues of ``K^1/2 (H^-1 + B^-1) K^1/2``. Classical
-        RK4 is stable up to ``omega h = 2.8`` and loses ``(omega h)^6 / 72`` of
-        an undamped mode's energy per step; the step is chosen so that
-        ``omega_max h <= 0.25``: 3e-6 per step, below the damping that the
-        defaults give. (On the spring grip the root's own compliance is left out
-        of this estimate; the grip's mode is far slower than the joints'.)
+        ``deltadd = -(B^-1 + H^-1) (K delta + D deltad)`` (``H`` the links'
+        joint-space inertia, here at the phase's start). Two bounds on the step
+        ``h = dt / steps``, the larger count taken:
+
+        * **accuracy** of the oscillating modes: ``omega_max h <= 0.25``, with
+          ``omega^2`` the eigenvalues of ``K^1/2 (H^-1 + B^-1) K^1/2`` (the
+          undamped modes, :meth:`fastest_mode`). Classical RK4 loses
+          ``(omega h)^6 / 72`` of an undamped mode's energy per step: 3e-6 at
+          0.25, below the damping that the defaults give.
+        * **stability** of every mode, the damped ones too: ``|lambda| h <= 2``
+          for each eigenvalue ``lambda`` of the damped twists' equation
+          (:meth:`fastest_rate`). RK4 is stable out to 2.785 on the negative
+          real axis and 2.83 on the imaginary one. A light link behind a damper
+          (``spatial-dual-arm``'s wrist: 2.5e-5 kg m^2 behind 1.35 N m s/rad)
+          decays at ``d / H``, about 2.5e5 1/s, far faster than any joint
+          oscillates; the accuracy bound alone then gave too few steps and RK4
+          diverged within the first control period.
+
+        (On the spring grip the root's own compliance is left out of both; the
+        grip's mode is far slower than the joints'.)
         """
         if self.substeps is not None:
             return self.substeps
-        return max(1, math.ceil(self.fastest_mode(H) * dt / 0.25))
+        return max(1, math.ceil(dt * max(self.fastest_mode(H) / 0.25, self.fastest_rate(H) / 2.0)))
 
     def fastest_mode(self, H: np.ndarray) -> float:
-        """The joints' fastest mode [rad/s] for the links' joint-space inertia ``H`` (n, n); see :meth:`steps`."""
+        """The joints' fastest undamped mode [rad/s] for the links' joint-space inertia ``H`` (n, n); see
+        :meth:`steps`."""
         H = np.asarray(H, dtype=float)
         k, _, B = self.resolved(H.shape[0])
         r = np.sqrt(k)
         A = r[:, None] * (np.linalg.inv(H) + np.diag(1.0 / B)) * r[None, :]
         return float(np.sqrt(np.linalg.eigvalsh(0.5 * (A + A.T)).max()))
+
+    def fastest_rate(self, H: np.ndarray) -> float:
+        """The largest ``|lambda|`` [1/s] over the eigenvalues of the damped twists' equation
+        ``deltadd = -(H^-1 + B^-1) (K delta + D deltad)`` as a first-order system; see :meth:`steps`."""
+        H = np.asarray(H, dtype=float)
+        n = H.shape[0]
+        k, d, B = self.resolved(n)
+        A = np.linalg.inv(H) + np.diag(1.0 / B)
+        Z = np.block([[np.zeros((n, n)), np.eye(n)], [-A * k[None, :], -A * d[None, :]]])
+        return float(np.abs(np.linalg.eigvals(Z)).max())
 
 
 def joint_torque(k: np.ndarray, d: np.ndarray, twist, twist_rate) -> np.ndarray:
