@@ -851,6 +851,21 @@ class SpatialEngine {
     joints_from_pin(data_plant.ddq.tail(n), a.tail(n));
   }
 
+  // A x and A E for a 3 x 3 A, each entry summed in order, (a_i0 x_0 + a_i1 x_1) + a_i2 x_2: as Eigen's dynamic-size
+  // products summed them when the swing's plane and rotation were dynamic matrices (which made heap temporaries).
+  // Eigen's fixed-size products sum a_i0 x_0 + (a_i1 x_1 + a_i2 x_2), which differs in the last bit in about 3 of
+  // 10 random cases; these keep every output's bits, whatever the swing's rotation.
+  static Vec3 in_order(const Mat3 &A, const Vec3 &x) {
+    Vec3 y;
+    for (int i = 0; i < 3; ++i) y[i] = A(i, 0) * x[0] + A(i, 1) * x[1] + A(i, 2) * x[2];
+    return y;
+  }
+  static Mat3 in_order(const Mat3 &A, const Mat3 &E) {
+    Mat3 R;
+    for (int j = 0; j < 3; ++j) R.col(j) = in_order(A, Vec3(E.col(j)));
+    return R;
+  }
+
   // Stage: desired pose and twist (reactionless.plan.swing.SpatialSwing).
   void desired(double t, Vec3 &p, Mat3 &R, Vec6 &twist) const {
     double tau = (t - sp.traj_t0) / sp.traj_duration;
@@ -864,11 +879,7 @@ class SpatialEngine {
     const Mat3 &basis = traj_basis, &R0 = traj_R0;
     const Vec3 &rv = traj_rotvec;
     p = traj_origin + basis.col(0) * u + basis.col(1) * w;
-    const Mat3 E = pin::exp3(Vec3(s * rv));
-    // R = R0 E, each entry summed in order, as the dynamic-size product (which made a heap temporary) summed it;
-    // Eigen's fixed-size product vectorises in another order (a 1e-31 difference on the entries near zero)
-    for (int j = 0; j < 3; ++j)
-      for (int i = 0; i < 3; ++i) R(i, j) = R0(i, 0) * E(0, j) + R0(i, 1) * E(1, j) + R0(i, 2) * E(2, j);
+    R = in_order(R0, pin::exp3(Vec3(s * rv)));
     const bool inside = t >= sp.traj_t0 && t <= sp.traj_t0 + sp.traj_duration;
     ex = -sp.a * sn;
     ey = sp.b * c;
@@ -876,13 +887,13 @@ class SpatialEngine {
       const double srate = inside ? 30.0 * tau * tau * (1.0 - tau) * (1.0 - tau) / sp.traj_duration : 0.0;
       const double rate = (sp.theta2 - sp.theta1) * srate;
       twist.head<3>() = basis.col(0) * ((cp * ex - spp * ey) * rate) + basis.col(1) * ((spp * ex + cp * ey) * rate);
-      twist.tail<3>() = Vec3(R0 * rv * srate);
+      twist.tail<3>() = in_order(R0, rv) * srate;
       return;
     }
     const double rate = (sp.theta2 - sp.theta1) / sp.traj_duration;
     const double du = inside ? (cp * ex - spp * ey) * rate : 0.0, dw = inside ? (spp * ex + cp * ey) * rate : 0.0;
     twist.head<3>() = basis.col(0) * du + basis.col(1) * dw;
-    twist.tail<3>() = inside ? Vec3(R0 * rv / sp.traj_duration) : Vec3::Zero();
+    twist.tail<3>() = inside ? Vec3(in_order(R0, rv) / sp.traj_duration) : Vec3::Zero();
   }
 
   // Stage: the law (control.TaskPriorityRNS, NoReactionless; singular.DampedRNS, SingularityRobustTP,

@@ -51,6 +51,7 @@ def cases():
 
 def count(phase, generate):
     engine = engine_for(phase, generate=generate)
+    engine.run()  # a first run: whatever is allocated once, lazily, is not counted against either length
     counter.rl_count_on(1)
     before = counter.rl_count()
     out = engine.run()

@@ -96,7 +96,8 @@ def test_a_light_link_behind_a_damper_is_resolved_for_stability():
     flex = FlexibleJoints(stiffness=k, damping=d, rotor_inertia=B)
     assert flex.fastest_rate(np.array([[H]])) == pytest.approx(fast, rel=1e-12)
     assert flex.fastest_mode(np.array([[H]])) == pytest.approx(math.sqrt(a * k), rel=1e-12)
-    assert math.ceil(1e-3 * math.sqrt(a * k) / 0.25) == 18
+    undamped = FlexibleJoints(stiffness=k, damping=0.0, rotor_inertia=B)  # |lambda| = omega: accuracy decides
+    assert undamped.steps(1e-3, np.array([[H]])) == math.ceil(1e-3 * math.sqrt(a * k) / 0.25) == 18
     assert flex.steps(1e-3, np.array([[H]])) == math.ceil(1e-3 * fast / 2.0) == 27
     # lightly damped (the paper's robot): |lambda| = omega, and the accuracy bound is the one that counts
     light = FlexibleJoints(stiffness=k, damping=0.01, rotor_inertia=B)

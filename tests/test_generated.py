@@ -458,6 +458,7 @@ def test_the_isa_flags_key_the_cache_and_change_no_bit(tmp_path, monkeypatch, rn
     assert plain != fast and len(list((tmp_path / "cache" / "generated").glob("rl_*.so"))) == 2
     assert len(plain_cmds) == len(fast_cmds) == 1
     assert "-mavx" not in plain_cmds[0].split() and all(f in fast_cmds[0].split() for f in isa)
+    assert "-ffp-contract=off" in plain_cmds[0].split()  # no fused multiply-add on any target
     assert all(f in c.split() for c in plain_cmds + fast_cmds for f in generated.C_FLAGS)
     libs = [ctypes.CDLL(plain), ctypes.CDLL(fast)]
     nv, n = len(arrays["codes"]), len(welded["codes"])
@@ -484,7 +485,7 @@ def test_a_compiler_that_refuses_the_isa_flags_makes_the_portable_library(tmp_pa
     monkeypatch.setenv("REACTIONLESS_CACHE", str(tmp_path / "cache"))
     monkeypatch.setenv("CC", str(cc))
     monkeypatch.setattr(generated, "_libraries", {})
-    monkeypatch.setattr(generated, "isa_flags", lambda: ("-mavx", "-ffp-contract=off"))
+    monkeypatch.setattr(generated, "isa_flags", lambda: ("-mavx",))
     _, arrays, welded = _walk_swing_source(tmp_path, welded=True)
     lib = generated.library_for(arrays, welded)
     cmds = log.read_text().splitlines()
@@ -494,7 +495,7 @@ def test_a_compiler_that_refuses_the_isa_flags_makes_the_portable_library(tmp_pa
 
 
 @pytest.mark.parametrize("machine,flags,expected", [
-    ("x86_64", "fpu sse2 avx avx2 fma", ("-mavx", "-ffp-contract=off")),
+    ("x86_64", "fpu sse2 avx avx2 fma", ("-mavx",)),
     ("x86_64", "fpu sse2 sse4_2 avx512f", ()),  # only whole words: no "avx" itself
     ("x86_64", "fpu sse2 sse4_2", ()),
     ("aarch64", "fp asimd avx", ()),  # the flag is x86's: never on another machine
@@ -506,6 +507,15 @@ def test_isa_flags_read_the_cpus_avx(machine, flags, expected, tmp_path, monkeyp
     info.write_text(f"processor\t: 0\nmodel name\t: test\nflags\t\t: {flags}\n\nprocessor\t: 1\n")
     monkeypatch.setattr(generated, "_CPUINFO", str(info))
     monkeypatch.setattr(platform, "machine", lambda: machine)
-    assert generated.isa_flags() == expected
-    monkeypatch.setattr(generated, "_CPUINFO", str(tmp_path / "none"))  # no cpuinfo (not Linux): portable
-    assert generated.isa_flags() == ()
+    generated.isa_flags.cache_clear()  # read once per process: each case reads its own file
+    try:
+        assert generated.isa_flags() == expected
+        generated.isa_flags.cache_clear()
+        monkeypatch.setattr(generated, "_CPUINFO", str(tmp_path / "none"))  # no cpuinfo (not Linux): portable
+        assert generated.isa_flags() == ()
+        generated.isa_flags.cache_clear()
+        info.write_text("flags\n")  # a flags line without its colon: no flags, no error
+        monkeypatch.setattr(generated, "_CPUINFO", str(info))
+        assert generated.isa_flags() == ()
+    finally:
+        generated.isa_flags.cache_clear()  # the machine's own, for the tests after

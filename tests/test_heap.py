@@ -1,11 +1,13 @@
 """The compiled engine's step allocates nothing on the heap (issue 13: "no heap allocation per step").
 
-Measured, not assumed: a malloc counter (a few lines of C, compiled here and preloaded into a fresh interpreter)
-counts every malloc, calloc and realloc while ``engine.run()`` runs, on every law, both grips, gravity, flexible
-joints, a planar and the spatial presets, on the generated dynamics and on Pinocchio's generic algorithms. A run
-of twice the steps must allocate no more than the shorter one: what a run allocates (its output arrays) does
-not depend on its length. (The desired pose's product of a dynamic and a fixed-size matrix made a heap
-temporary twice a step until this test found it.)
+Measured, not assumed: a malloc counter (a few lines of C, compiled here and preloaded into a fresh
+interpreter) counts every malloc, calloc, realloc and aligned allocation while ``engine.run()`` runs (after a
+first run of the same engine), on every law, both grips, gravity, flexible joints, a planar and the spatial
+presets, on the generated dynamics and on Pinocchio's generic algorithms. A run of twice the steps must
+allocate no more than the shorter one: what a run allocates (its output arrays) does not depend on its length.
+Python's own small objects come from its pymalloc arenas and are not seen; the claim is the engine's, whose
+allocations all go through malloc. (The desired pose's product of a dynamic and a fixed-size matrix made a
+heap temporary twice a step until this test found it.)
 """
 
 from __future__ import annotations
@@ -19,20 +21,30 @@ from pathlib import Path
 
 import pytest
 
+import reactionless
 from reactionless import generated
 
 pytest.importorskip("reactionless._engine")
 
 COUNTER = r"""
+#include <errno.h>
 #include <stddef.h>
 extern void *__libc_malloc(size_t);
 extern void *__libc_calloc(size_t, size_t);
 extern void *__libc_realloc(void *, size_t);
+extern void *__libc_memalign(size_t, size_t);
 static unsigned long long calls;
 static int on;
 void *malloc(size_t n) { if (on) calls++; return __libc_malloc(n); }
 void *calloc(size_t a, size_t b) { if (on) calls++; return __libc_calloc(a, b); }
 void *realloc(void *p, size_t n) { if (on) calls++; return __libc_realloc(p, n); }
+void *memalign(size_t a, size_t n) { if (on) calls++; return __libc_memalign(a, n); }
+void *aligned_alloc(size_t a, size_t n) { if (on) calls++; return __libc_memalign(a, n); }
+int posix_memalign(void **p, size_t a, size_t n) {
+  if (on) calls++;
+  *p = __libc_memalign(a, n);
+  return *p ? 0 : ENOMEM;
+}
 void rl_count_on(int v) { on = v; }
 unsigned long long rl_count(void) { return calls; }
 """
@@ -49,8 +61,12 @@ def counts(tmp_path_factory):
     (d / "counter.c").write_text(COUNTER)
     subprocess.run([cc, "-O2", "-fPIC", "-shared", "-o", str(d / "counter.so"), str(d / "counter.c")], check=True)
     tests = Path(__file__).parent
-    env = dict(os.environ, LD_PRELOAD=str(d / "counter.so"),
-               PYTHONPATH=os.pathsep.join([str(tests), os.environ.get("PYTHONPATH", "")]))
+    root = Path(reactionless.__file__).resolve().parents[1]  # the package the tests import (as conftest.run_cli)
+    path = [str(root), str(tests)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
+    preload = [str(d / "counter.so")] + [p for p in os.environ.get("LD_PRELOAD", "").split() if p]
+    env = dict(os.environ, LD_PRELOAD=" ".join(preload), PYTHONPATH=os.pathsep.join(path))
+    if env.get("MUTANT_UNDER_TEST") == "stats":  # mutmut's coverage pass needs its own folder (conftest.run_cli)
+        del env["MUTANT_UNDER_TEST"]
     run = subprocess.run([sys.executable, str(tests / "heap_probe.py")], env=env, capture_output=True, text=True,
                          timeout=600)
     assert run.returncode == 0, run.stderr[-2000:]

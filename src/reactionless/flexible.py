@@ -118,12 +118,15 @@ class FlexibleJoints:
           0.25, below the damping that the defaults give.
         * **stability** of every mode, the damped ones too: ``|lambda| h <= 2``
           for each eigenvalue ``lambda`` of the damped twists' equation
-          (:meth:`fastest_rate`). RK4 is stable out to 2.785 on the negative
-          real axis and 2.83 on the imaginary one. A light link behind a damper
-          (``spatial-dual-arm``'s wrist: 2.5e-5 kg m^2 behind 1.35 N m s/rad)
-          decays at ``d / H``, about 2.5e5 1/s, far faster than any joint
-          oscillates; the accuracy bound alone then gave too few steps and RK4
-          diverged within the first control period.
+          (:meth:`fastest_rate`). RK4's stability region holds the whole
+          left half-disc of radius 2.6 (2.785 on the negative real axis, 2.83
+          on the imaginary one), so every mode is damped there. A light link
+          behind a damper decays far faster than any joint oscillates: on
+          ``spatial-dual-arm`` (its wrist 2.5e-5 kg m^2, behind 1.35 N m s/rad)
+          the largest eigenvalue of ``(H^-1 + B^-1) D`` is about 2.5e5 1/s (the
+          coupled ``(H^-1)_ii`` of the wrist is 1.2e5, three times its
+          ``1 / H_ii``). The accuracy bound alone then gave too few steps, and
+          RK4 diverged within the first control period.
 
         (On the spring grip the root's own compliance is left out of both; the
         grip's mode is far slower than the joints'.)

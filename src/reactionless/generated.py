@@ -36,6 +36,7 @@ dynamics off.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib
 import json
@@ -124,22 +125,24 @@ def compiler() -> str | None:
 
 
 #: The flags every generated library is compiled with (gcc and clang read them alike). -O2: -O3 gave the same code's
-#: speed (docs/benchmarks.md).
-C_FLAGS = ("-O2", "-fPIC", "-shared")
+#: speed (docs/benchmarks.md). -ffp-contract=off: no multiply-add is fused where the target has them (aarch64, a
+#: compiler whose default target has FMA), so each operation rounds as the engine's own code does.
+C_FLAGS = ("-O2", "-ffp-contract=off", "-fPIC", "-shared")
 
 
 _CPUINFO = "/proc/cpuinfo"
 
 
+@functools.lru_cache(maxsize=None)
 def isa_flags() -> tuple[str, ...]:
     """The instruction-set flags for the generated C on this machine: ``-mavx`` on an x86-64 CPU whose kernel has
-    AVX on (Linux's ``/proc/cpuinfo`` lists ``avx`` only then), else none.
+    AVX on (Linux's ``/proc/cpuinfo`` lists ``avx`` only then), else none. Read once per process.
 
     AVX's three-operand encoding makes the generated functions 15-25 % faster (docs/benchmarks.md) and changes no
-    bit: no FMA instructions (``-ffp-contract=off``, and ``-mavx`` has none to fuse with), no reassociation, each
-    operation rounded as before, and glibc's ``sin``/``cos`` are the ones it picks for the CPU in any case. The
-    flags are part of the cache key, so a cache shared by machines of other CPUs never hands one of them a
-    library it cannot run."""
+    bit: AVX has no fused multiply-add (FMA is its own CPU flag, and ``-ffp-contract=off`` would keep it unused),
+    the compiler does not reassociate, each operation rounds as before, and glibc's ``sin``/``cos`` are the ones
+    it picks for the CPU in any case. The flags are part of the cache key, so a cache shared by machines of other
+    CPUs never hands one of them a library it cannot run."""
     import platform
 
     if platform.machine().lower() not in ("x86_64", "amd64"):
@@ -148,7 +151,7 @@ def isa_flags() -> tuple[str, ...]:
         with open(_CPUINFO, encoding="ascii", errors="replace") as f:
             for line in f:
                 if line.startswith("flags"):
-                    return ("-mavx", "-ffp-contract=off") if "avx" in line.split(":", 1)[1].split() else ()
+                    return ("-mavx",) if "avx" in line.partition(":")[2].split() else ()
     except OSError:
         pass
     return ()
@@ -297,7 +300,9 @@ def library_for(model: dict, fixed: dict | None, *, name: str = "robot") -> str 
                 f.write(text)
             lib = os.path.join(tmp, "rl_gen.so")
             run = subprocess.run([cc, *C_FLAGS, *isa, "-o", lib, src, "-lm"], capture_output=True, text=True)
-            if run.returncode != 0 and isa:  # a compiler that does not take them: the portable code, as correct
+            if run.returncode != 0 and isa:
+                # a compiler that does not take them: the portable code, as correct (kept under the key of the flags
+                # asked for, which this machine can run; the compiler's own identity is not part of the key)
                 run = subprocess.run([cc, *C_FLAGS, "-o", lib, src, "-lm"], capture_output=True, text=True)
             if run.returncode != 0:
                 raise RuntimeError(f"{os.path.basename(cc)} failed: {run.stderr.strip().splitlines()[-1:]}")
