@@ -851,18 +851,18 @@ class SpatialEngine {
     joints_from_pin(data_plant.ddq.tail(n), a.tail(n));
   }
 
-  // A x and A E for a 3 x 3 A, each entry summed in order, (a_i0 x_0 + a_i1 x_1) + a_i2 x_2: as Eigen's dynamic-size
-  // products summed them when the swing's plane and rotation were dynamic matrices (which made heap temporaries).
-  // Eigen's fixed-size products sum a_i0 x_0 + (a_i1 x_1 + a_i2 x_2), which differs in the last bit in about 3 of
-  // 10 random cases; these keep every output's bits, whatever the swing's rotation.
+  // A x and A E for a 3 x 3 A by small::mm_rows, each entry summed in order, (a_i0 x_0 + a_i1 x_1) + a_i2 x_2: as
+  // Eigen's dynamic-size products summed them when the swing's plane and rotation were dynamic matrices (which made
+  // heap temporaries). Eigen's fixed-size products sum a_i0 x_0 + (a_i1 x_1 + a_i2 x_2), which differs in the last
+  // bit in about 3 of 10 random cases; these keep every output's bits, whatever the swing's rotation.
   static Vec3 in_order(const Mat3 &A, const Vec3 &x) {
     Vec3 y;
-    for (int i = 0; i < 3; ++i) y[i] = A(i, 0) * x[0] + A(i, 1) * x[1] + A(i, 2) * x[2];
+    small::mm_rows<3>(A.data(), 3, x.data(), 3, nullptr, 0, y.data(), 3, 3, 1);
     return y;
   }
   static Mat3 in_order(const Mat3 &A, const Mat3 &E) {
     Mat3 R;
-    for (int j = 0; j < 3; ++j) R.col(j) = in_order(A, Vec3(E.col(j)));
+    small::mm_rows<3>(A.data(), 3, E.data(), 3, nullptr, 0, R.data(), 3, 3, 3);
     return R;
   }
 

@@ -37,12 +37,13 @@ def walk(grip="rigid"):
 
 def cases():
     for name in laws.LAWS:  # every law, on the dual arm held
-        yield f"dual-arm {name}", lambda d, n=name: dataclasses.replace(dual(n), duration=d)
+        yield f"dual-arm {name}", lambda d, n=name: dual(n, duration=d)
+    base = dual()
     yield "dual-arm spring", lambda d: dual(grip=SpringDamperGrip(), duration=d)
-    yield "dual-arm gravity", lambda d: dual(settings=dataclasses.replace(dual().settings, gravity=(0, 0, -9.81)),
+    yield "dual-arm gravity", lambda d: dual(settings=dataclasses.replace(base.settings, gravity=(0, 0, -9.81)),
                                               duration=d)
     yield "dual-arm flexible, spring", lambda d: dual(grip=SpringDamperGrip(), flexible=FlexibleJoints(),
-                                                      theta0=dual().phi0 + 1e-4, duration=d)
+                                                      theta0=base.phi0 + 1e-4, duration=d)
     yield "planar-6dof walk swing", walk()
     yield "planar-6dof walk swing, spring", walk("spring")
     for preset in ("quadruped-hubrobo", "air-floating"):

@@ -212,6 +212,28 @@ def test_first_generation_says_what_it_does(monkeypatch, tmp_path, capsys):
     assert engine_for(phase).generated and capsys.readouterr().err == ""  # cached: silent
 
 
+def _call(lib, name: str, inputs: list[np.ndarray]) -> list[np.ndarray]:
+    """Call generated function ``name`` of the library ``lib`` (ctypes) on ``inputs`` in CasADi's convention (the
+    engine's GeneratedFn, written again here from CasADi's documented interface): its outputs, dense."""
+    import ctypes
+
+    i64, dbl = ctypes.c_longlong, ctypes.c_double
+    n_out = getattr(lib, f"{name}_n_out")
+    n_out.restype = i64
+    sp_out = getattr(lib, f"{name}_sparsity_out")
+    sp_out.restype = ctypes.POINTER(i64)
+    sizes = [(sp_out(i)[0], sp_out(i)[1]) for i in range(n_out())]
+    sz = [i64() for _ in range(4)]
+    getattr(lib, f"{name}_work")(*[ctypes.byref(x) for x in sz])
+    ins = [np.ascontiguousarray(x, dtype=float) for x in inputs]
+    outs = [np.zeros(r * c) for r, c in sizes]
+    arg = (ctypes.POINTER(dbl) * max(sz[0].value, 1))(*[x.ctypes.data_as(ctypes.POINTER(dbl)) for x in ins])
+    res = (ctypes.POINTER(dbl) * max(sz[1].value, 1))(*[x.ctypes.data_as(ctypes.POINTER(dbl)) for x in outs])
+    iw, w = (i64 * max(sz[2].value, 1))(), (dbl * max(sz[3].value, 1))()
+    assert getattr(lib, name)(arg, res, iw, w, 0) == 0
+    return outs
+
+
 def test_only_the_eight_joint_kinds_of_the_compiled_collection_reach_it(tmp_path):
     """The compiled modules are built for revolute and prismatic joints about x, y, z or an axis (cpp/model.hpp's
     joint collection). Every one of the 8 is coded (and the generated dynamics of a chain of all 8 equals
@@ -244,17 +266,9 @@ def test_only_the_eight_joint_kinds_of_the_compiled_collection_reach_it(tmp_path
         subprocess.run([cc, "-O1", "-fPIC", "-shared", "-o", str(tmp_path / "rl.so"), str(tmp_path / "rl.c"), "-lm"],
                        check=True)
         lib = ctypes.CDLL(str(tmp_path / "rl.so"))
-        sizes = [ctypes.c_longlong() for _ in range(4)]
-        assert lib.rl_aba_work(*(ctypes.byref(x) for x in sizes)) == 0
-        P = ctypes.POINTER(ctypes.c_double)
         for _ in range(3):
             q, v, tau = (rng.uniform(-1.0, 1.0, 8) for _ in range(3))
-            ddq = np.zeros(8)
-            args = (P * max(3, sizes[0].value))(*(x.ctypes.data_as(P) for x in (q, v, tau)))
-            res = (P * max(1, sizes[1].value))(ddq.ctypes.data_as(P))
-            iw = (ctypes.c_longlong * max(1, sizes[2].value))()
-            w = (ctypes.c_double * max(1, sizes[3].value))()
-            assert lib.rl_aba(args, res, iw, w, 0) == 0
+            (ddq,) = _call(lib, "rl_aba", [q, v, tau])
             expected = pin.aba(model, model.createData(), q, v, tau)
             np.testing.assert_allclose(ddq, expected, rtol=0, atol=1e-12 * (1.0 + np.abs(expected).max()))
 
@@ -404,36 +418,17 @@ def test_the_generated_dynamics_without_residue_are_smaller(tmp_path):
     assert all(clean[k] < 0.9 * exact[k] for k in exact), (exact, clean)
 
 
-def _call(lib, name: str, inputs: list[np.ndarray]) -> list[np.ndarray]:
-    """Call generated function ``name`` of the library ``lib`` (ctypes) on ``inputs`` in CasADi's convention (the
-    engine's GeneratedFn, written again here from CasADi's documented interface): its outputs, dense."""
-    import ctypes
-
-    i64, dbl = ctypes.c_longlong, ctypes.c_double
-    n_out = getattr(lib, f"{name}_n_out")
-    n_out.restype = i64
-    sp_out = getattr(lib, f"{name}_sparsity_out")
-    sp_out.restype = ctypes.POINTER(i64)
-    sizes = [(sp_out(i)[0], sp_out(i)[1]) for i in range(n_out())]
-    sz = [i64() for _ in range(4)]
-    getattr(lib, f"{name}_work")(*[ctypes.byref(x) for x in sz])
-    ins = [np.ascontiguousarray(x, dtype=float) for x in inputs]
-    outs = [np.zeros(r * c) for r, c in sizes]
-    arg = (ctypes.POINTER(dbl) * max(sz[0].value, 1))(*[x.ctypes.data_as(ctypes.POINTER(dbl)) for x in ins])
-    res = (ctypes.POINTER(dbl) * max(sz[1].value, 1))(*[x.ctypes.data_as(ctypes.POINTER(dbl)) for x in outs])
-    iw, w = (i64 * max(sz[2].value, 1))(), (dbl * max(sz[3].value, 1))()
-    assert getattr(lib, name)(arg, res, iw, w, 0) == 0
-    return outs
-
-
-def _isa_libraries(tmp_path, monkeypatch, isa):
-    """planar-6dof's walk-swing library (both trees), made by library_for under isa_flags() -> ``isa``, and the
-    compile commands it ran (a wrapper of the real compiler that logs its arguments)."""
+def _isa_libraries(tmp_path, monkeypatch, isa, name="cc", refuse=""):
+    """planar-6dof's walk-swing library (both trees), made by library_for under isa_flags() -> ``isa`` with the
+    compiler ``$CC`` set to a wrapper of the real one that logs its arguments (and fails on the flag ``refuse``):
+    (the library, the compile commands it ran, the gripping tree's arrays, the welded tree's)."""
     import stat
 
-    log = tmp_path / f"cc{len(isa)}.log"
-    wrapper = tmp_path / f"cc{len(isa)}"
-    wrapper.write_text(f'#!/bin/sh\necho "$@" >> {log}\nexec {generated.compiler()} "$@"\n')
+    log = tmp_path / f"{name}.log"
+    wrapper = tmp_path / name
+    check = (f'for a in "$@"; do [ "$a" = {refuse} ] && {{ echo "{name}: unknown option {refuse}" >&2; exit 1; }}; '
+             'done\n') if refuse else ""
+    wrapper.write_text(f'#!/bin/sh\necho "$@" >> {log}\n{check}exec {generated.compiler()} "$@"\n')
     wrapper.chmod(wrapper.stat().st_mode | stat.S_IEXEC)
     monkeypatch.setenv("REACTIONLESS_CACHE", str(tmp_path / "cache"))
     monkeypatch.setenv("CC", str(wrapper))
@@ -453,8 +448,8 @@ def test_the_isa_flags_key_the_cache_and_change_no_bit(tmp_path, monkeypatch, rn
     isa = generated.isa_flags()
     if not isa:
         pytest.skip("this machine compiles the generated C portably (no AVX)")
-    plain, plain_cmds, arrays, welded = _isa_libraries(tmp_path, monkeypatch, ())
-    fast, fast_cmds, _, _ = _isa_libraries(tmp_path, monkeypatch, isa)
+    plain, plain_cmds, arrays, welded = _isa_libraries(tmp_path, monkeypatch, (), name="cc0")
+    fast, fast_cmds, _, _ = _isa_libraries(tmp_path, monkeypatch, isa, name="cc1")
     assert plain != fast and len(list((tmp_path / "cache" / "generated").glob("rl_*.so"))) == 2
     assert len(plain_cmds) == len(fast_cmds) == 1
     assert "-mavx" not in plain_cmds[0].split() and all(f in fast_cmds[0].split() for f in isa)
@@ -474,21 +469,7 @@ def test_the_isa_flags_key_the_cache_and_change_no_bit(tmp_path, monkeypatch, rn
 def test_a_compiler_that_refuses_the_isa_flags_makes_the_portable_library(tmp_path, monkeypatch):
     """A compiler that does not take -mavx: library_for compiles again without it (the engine still gets its
     generated dynamics, no notice of a fallback)."""
-    import stat
-
-    real = generated.compiler()
-    log = tmp_path / "cc.log"
-    cc = tmp_path / "picky-cc"
-    cc.write_text(f'#!/bin/sh\necho "$@" >> {log}\nfor a in "$@"; do [ "$a" = -mavx ] && '
-                  f'{{ echo "picky-cc: unknown option -mavx" >&2; exit 1; }}; done\nexec {real} "$@"\n')
-    cc.chmod(cc.stat().st_mode | stat.S_IEXEC)
-    monkeypatch.setenv("REACTIONLESS_CACHE", str(tmp_path / "cache"))
-    monkeypatch.setenv("CC", str(cc))
-    monkeypatch.setattr(generated, "_libraries", {})
-    monkeypatch.setattr(generated, "isa_flags", lambda: ("-mavx",))
-    _, arrays, welded = _walk_swing_source(tmp_path, welded=True)
-    lib = generated.library_for(arrays, welded)
-    cmds = log.read_text().splitlines()
+    lib, cmds, _, _ = _isa_libraries(tmp_path, monkeypatch, ("-mavx",), name="picky-cc", refuse="-mavx")
     assert lib is not None and len(cmds) == 2 and "-mavx" in cmds[0].split() and "-mavx" not in cmds[1].split()
     import ctypes
     assert ctypes.CDLL(lib).rl_aba_fixed is not None

@@ -135,22 +135,25 @@ class FlexibleJoints:
             return self.substeps
         return max(1, math.ceil(dt * max(self.fastest_mode(H) / 0.25, self.fastest_rate(H) / 2.0)))
 
+    def _twist_terms(self, H: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(k, d, A) of the twists' equation ``deltadd = -A (K delta + D deltad)``, ``A = H^-1 + B^-1``."""
+        H = np.asarray(H, dtype=float)
+        k, d, B = self.resolved(H.shape[0])
+        return k, d, np.linalg.inv(H) + np.diag(1.0 / B)
+
     def fastest_mode(self, H: np.ndarray) -> float:
         """The joints' fastest undamped mode [rad/s] for the links' joint-space inertia ``H`` (n, n); see
         :meth:`steps`."""
-        H = np.asarray(H, dtype=float)
-        k, _, B = self.resolved(H.shape[0])
+        k, _, A = self._twist_terms(H)
         r = np.sqrt(k)
-        A = r[:, None] * (np.linalg.inv(H) + np.diag(1.0 / B)) * r[None, :]
+        A = r[:, None] * A * r[None, :]
         return float(np.sqrt(np.linalg.eigvalsh(0.5 * (A + A.T)).max()))
 
     def fastest_rate(self, H: np.ndarray) -> float:
         """The largest ``|lambda|`` [1/s] over the eigenvalues of the damped twists' equation
         ``deltadd = -(H^-1 + B^-1) (K delta + D deltad)`` as a first-order system; see :meth:`steps`."""
-        H = np.asarray(H, dtype=float)
-        n = H.shape[0]
-        k, d, B = self.resolved(n)
-        A = np.linalg.inv(H) + np.diag(1.0 / B)
+        k, d, A = self._twist_terms(H)
+        n = len(k)
         Z = np.block([[np.zeros((n, n)), np.eye(n)], [-A * k[None, :], -A * d[None, :]]])
         return float(np.abs(np.linalg.eigvals(Z)).max())
 
