@@ -468,6 +468,44 @@ inline v2d load2(const double *p) {
 }
 inline void store2(double *p, v2d v) { std::memcpy(p, &v, sizeof v); }
 
+// sum_i a_i b_i (s >= 1) as Eigen 3.4 reduces a dynamic-size vector's products with SSE2's packets of two
+// (Redux.h, LinearVectorizedTraversal: the products unaligned, so from index 0): two packet sums over the whole
+// quadruples, added, then the pair left, the packet's two lanes added, then the odd last product.
+inline double dot(const double *a, const double *b, int s) {
+  if (s < 2) return a[0] * b[0];
+  const int end2 = (s / 4) * 4, end = (s / 2) * 2;
+  v2d p0 = load2(a) * load2(b);
+  if (end > 2) {
+    v2d p1 = load2(a + 2) * load2(b + 2);
+    for (int i = 4; i < end2; i += 4) {
+      p0 += load2(a + i) * load2(b + i);
+      p1 += load2(a + i + 2) * load2(b + i + 2);
+    }
+    p0 += p1;
+    if (end > end2) p0 += load2(a + end2) * load2(b + end2);
+  }
+  double res = p0[0] + p0[1];
+  for (int i = end; i < s; ++i) res += a[i] * b[i];
+  return res;
+}
+
+// y_i += a x_i, i < s, in pairs of lanes (x and y may lie in one array, never overlapping): y_i + a x_i, as Eigen's
+// y -= b * x gives y_i - b x_i for a = -b
+inline void axpy(double a, const double *x, double *y, int s) {
+  const v2d av = {a, a};
+  int i = 0;
+  for (; i + 2 <= s; i += 2) store2(y + i, load2(y + i) + av * load2(x + i));
+  for (; i < s; ++i) y[i] += a * x[i];
+}
+
+// Whether every entry of x is finite (Eigen's allFinite() forms x - x and compares it with 0)
+inline bool finite(const Vec &x) {
+  const double *v = x.data();
+  for (Eigen::Index i = 0; i < x.size(); ++i)
+    if (!std::isfinite(v[i])) return false;
+  return true;
+}
+
 // C = A B (or D - A B) for A of M rows: column j of C is sum_k A.col(k) B(k, j), the rows in pairs (an odd last
 // row alone), the pairs' partial sums in registers
 template <int M>
@@ -640,7 +678,7 @@ class SpatialEngine {
     qc = Vec::Zero(nv), vc = Vec::Zero(nv), H_sm_t = Mat::Zero(nx, n), c_s_t = Vec::Zero(nx);
     // work arrays, sized once
     qp = Vec::Zero(nv), vp = Vec::Zero(nv), tp = Vec::Zero(nv);
-    qf = Vec::Zero(n), vf = Vec::Zero(n), tf = Vec::Zero(n);
+    qf = Vec::Zero(n), vf = Vec::Zero(n), tf = Vec::Zero(n), tw = Vec::Zero(n), yp = Vec::Zero(2 * n), k1p = Vec::Zero(n);
     J6 = Data::Matrix6x::Zero(6, nv);
     H_sm = Mat::Zero(nx, n), J_m = Mat::Zero(nr, n), c_s = Vec::Zero(nx), c_m = Vec::Zero(n);
     Hhat = Mat::Zero(ns, n), Hpinv = Mat::Zero(n, ns), JmHp = Mat::Zero(nr, ns), Jt = Mat::Zero(nr, n);
@@ -681,16 +719,23 @@ class SpatialEngine {
   // A root row of the grip Jacobian: planar roots keep (v_x, v_y, w_z).
   int task_row(int i) const { return sp.planar ? (i == 2 ? 5 : i) : i; }
 
-  // canonical [root, joints] <-> Pinocchio's order and signs (an index map: no matrix products)
+  // canonical [root, joints] <-> Pinocchio's order and signs (an index map: no matrix products). The loops read
+  // raw pointers taken once: through the spec's containers the compiler reloads them after every store.
   void to_pin(const CRef &x, Vec &y) const {
     y.head(nx) = x.head(nx);
-    for (int k = 0; k < n; ++k) y[nx + k] = sp.sign[k] * x[nx + sp.order[k]];
+    joints_to_pin(x.tail(n), y.tail(n));
   }
   void joints_to_pin(const CRef &x, Eigen::Ref<Vec> y) const {
-    for (int k = 0; k < n; ++k) y[k] = sp.sign[k] * x[sp.order[k]];
+    const int *order = sp.order.data();
+    const double *sign = sp.sign.data(), *xv = x.data();
+    double *yv = y.data();
+    for (int k = 0; k < n; ++k) yv[k] = sign[k] * xv[order[k]];
   }
   void joints_from_pin(const CRef &y, Eigen::Ref<Vec> x) const {
-    for (int k = 0; k < n; ++k) x[sp.order[k]] = sp.sign[k] * y[k];
+    const int *order = sp.order.data();
+    const double *sign = sp.sign.data(), *yv = y.data();
+    double *xv = x.data();
+    for (int k = 0; k < n; ++k) xv[order[k]] = sign[k] * yv[k];
   }
 
   // Stage: dynamics (reactionless.model.rooted.compute_terms) at (q, v) canonical. Pinocchio's M
@@ -713,13 +758,18 @@ class SpatialEngine {
       data.nle += wdata.g;
       weight_s = wdata.g.head(nx);
     }
-    const Mat &M = data.M;
+    // the blocks, through raw pointers taken once (as the permutations above)
+    const double *M = data.M.data(), *nle = data.nle.data(), *J = J6.data(), *sgn = isign.data();
+    const int *pin_col = inv.data(), *rows = sp.rows.data();
+    const Eigen::Index ldm = data.M.outerStride(), ldh = H_sm.outerStride(), ldj = J_m.outerStride();
+    double *H = H_sm.data(), *Jm = J_m.data(), *cm = c_m.data();
     for (int j = 0; j < n; ++j) {
-      const int col = nx + inv[j];
-      const double s = isign[j];
-      for (int i = 0; i < nx; ++i) H_sm(i, j) = s * M(i, col);  // rows < nx: the upper triangle
-      c_m[j] = s * data.nle[col];
-      for (int i = 0; i < nr; ++i) J_m(i, j) = s * J6(sp.rows[i], col);
+      const int col = nx + pin_col[j];
+      const double s = sgn[j];
+      const double *Mc = M + col * ldm, *Jc = J + col * 6;
+      for (int i = 0; i < nx; ++i) H[i + j * ldh] = s * Mc[i];  // rows < nx: the upper triangle
+      cm[j] = s * nle[col];
+      for (int i = 0; i < nr; ++i) Jm[i + j * ldj] = s * Jc[rows[i]];
     }
     c_s = data.nle.head(nx);
   }
@@ -732,10 +782,17 @@ class SpatialEngine {
       R.noalias() = origin_R * R_gen;
       p.noalias() = origin_R * p_gen;
       p += origin_p;
-      for (int c = 0; c < nv; ++c) {
-        const Vec3 lin = J.col(c).head<3>(), ang = J.col(c).tail<3>();
-        J.col(c).head<3>().noalias() = origin_R * lin;
-        J.col(c).tail<3>().noalias() = origin_R * ang;
+      // each column's linear and angular parts (3-vectors, 3 apart in J's storage) times origin_R, summed as
+      // Eigen's fixed-size 3 x 3 product sums them: rows 0 and 1 in a pair of lanes, in order, row 2 alone with its
+      // last two terms first (the same bits; a loop without Eigen's per-column temporaries)
+      const double *Rm = origin_R.data();
+      double *Jd = J.data();
+      for (int c = 0; c < 2 * nv; ++c) {
+        double *x = Jd + 3 * c;
+        const double x0 = x[0], x1 = x[1], x2 = x[2];
+        x[0] = (Rm[0] * x0 + Rm[3] * x1) + Rm[6] * x2;
+        x[1] = (Rm[1] * x0 + Rm[4] * x1) + Rm[7] * x2;
+        x[2] = Rm[2] * x0 + (Rm[5] * x1 + Rm[8] * x2);
       }
     } else {
       R = R_gen;
@@ -812,18 +869,26 @@ class SpatialEngine {
     joints_to_pin(phi, qf);
     joints_to_pin(phid, vf);
     joints_to_pin(tq, tf);
+    pin_fixed_accel(qf, vf, tf, fdata.ddq);
+    joints_from_pin(fdata.ddq, a);
+  }
+
+  // fixed_accel in Pinocchio's order and signs: accelerations a of the joints at (q, v) under torque tq.
+  void pin_fixed_accel(const CRef &q, const CRef &v, const CRef &tq, Eigen::Ref<Vec> a) {
+    const double *t = tq.data();
     if (weighs) {  // the welded tree weighs as the rooted one with its root held at x_s
       g_q.head(nx) = sp.x_s;
-      g_q.tail(n) = qf;
+      g_q.tail(n) = q;
       pin::computeGeneralizedGravity(weight, wdata, g_q);
-      tf -= wdata.g.tail(n);
+      tw = tq - wdata.g.tail(n);
+      t = tw.data();
     }
     if (gen) {
-      gen->aba_fixed.call({qf.data(), vf.data(), tf.data()}, {fdata.ddq.data()});
+      gen->aba_fixed.call({q.data(), v.data(), t}, {a.data()});
     } else {
-      pin::aba(fixed, fdata, qf, vf, tf, pin::Convention::LOCAL);
+      pin::aba(fixed, fdata, q, v, Eigen::Map<const Vec>(t, n), pin::Convention::LOCAL);
+      a = fdata.ddq;
     }
-    joints_from_pin(fdata.ddq, a);
   }
 
   // The spring-damper's generalised force on the root coordinates (eq. 24).
@@ -996,25 +1061,33 @@ class SpatialEngine {
     int m = 0;
     bool ok = false;
 
+    // Each stage dispatches once on m to its body for M = m rows, whose loops the compiler then unrolls: the
+    // sums and their order are those of the loops as written, whatever M (the bits do not depend on the unrolling).
     void compute(const MRef &A) {
       m = (int)A.rows();
       ok = false;
       if (m == 0 || m > 6 || m > A.cols()) return;
-      // G = A A^T (its lower triangle), read column by column where A's entries lie (A is column-major); each entry
-      // is summed over the columns in order, as A.row(i).dot(A.row(j)) sums it (the same result, bit for bit, on the
-      // default build; with -DREACTIONLESS_NATIVE=ON the compiler may fuse multiply-adds in either differently)
-      double G[6][6];
       switch (m) {
-        case 1: gram<1>(A, G); break;
-        case 2: gram<2>(A, G); break;
-        case 3: gram<3>(A, G); break;
-        case 4: gram<4>(A, G); break;
-        case 5: gram<5>(A, G); break;
-        case 6: gram<6>(A, G); break;
+        case 1: factor<1>(A); break;
+        case 2: factor<2>(A); break;
+        case 3: factor<3>(A); break;
+        case 4: factor<4>(A); break;
+        case 5: factor<5>(A); break;
+        case 6: factor<6>(A); break;
       }
+    }
+
+    // G = A A^T (its lower triangle), read column by column where A's entries lie (A is column-major); each entry
+    // is summed over the columns in order, as A.row(i).dot(A.row(j)) sums it (the same result, bit for bit, on the
+    // default build; with -DREACTIONLESS_NATIVE=ON the compiler may fuse multiply-adds in either differently);
+    // then L column by column, and L^-1 column by column
+    template <int M>
+    void factor(const MRef &A) {
+      double G[6][6];
+      gram<M>(A, G);
       double trG = 0.0;
-      for (int j = 0; j < m; ++j) {
-        for (int i = j; i < m; ++i) {
+      for (int j = 0; j < M; ++j) {
+        for (int i = j; i < M; ++i) {
           double g = G[i][j];
           for (int k = 0; k < j; ++k) g -= L[i][k] * L[j][k];
           if (i == j) {
@@ -1028,11 +1101,11 @@ class SpatialEngine {
       }
       t = 0.0;
       prod = 1.0;
-      for (int j = 0; j < m; ++j) {  // L^-1, column by column
+      for (int j = 0; j < M; ++j) {
         prod *= L[j][j];
         Li[j][j] = 1.0 / L[j][j];
         t += Li[j][j] * Li[j][j];
-        for (int i = j + 1; i < m; ++i) {
+        for (int i = j + 1; i < M; ++i) {
           double acc = 0.0;
           for (int k = j; k < i; ++k) acc += L[i][k] * Li[k][j];
           Li[i][j] = -acc / L[i][i];
@@ -1082,36 +1155,71 @@ class SpatialEngine {
 
     // P = A^T G^-1 = A^T L^-T L^-1 = A^+ (A of full row rank; P sized n x m: allocates nothing)
     void pinv(const MRef &A, Mat &P) const {
+      switch (m) {
+        case 1: pinv_rows<1>(A, P); break;
+        case 2: pinv_rows<2>(A, P); break;
+        case 3: pinv_rows<3>(A, P); break;
+        case 4: pinv_rows<4>(A, P); break;
+        case 5: pinv_rows<5>(A, P); break;
+        case 6: pinv_rows<6>(A, P); break;
+      }
+    }
+    template <int M>
+    void pinv_rows(const MRef &A, Mat &P) const {
       double Gi[6][6];
-      for (int i = 0; i < m; ++i)
+      for (int i = 0; i < M; ++i)
         for (int j = 0; j <= i; ++j) {  // (L^-T L^-1)_ij = sum_k Li_ki Li_kj over k >= max(i, j) = i
           double acc = 0.0;
-          for (int k = i; k < m; ++k) acc += Li[k][i] * Li[k][j];
+          for (int k = i; k < M; ++k) acc += Li[k][i] * Li[k][j];
           Gi[i][j] = Gi[j][i] = acc;
         }
-      for (Eigen::Index c = 0; c < A.cols(); ++c)
-        for (int j = 0; j < m; ++j) {
+      const double *a = A.data();
+      const Eigen::Index lda = A.outerStride(), ldp = P.outerStride();
+      double *p = P.data();
+      for (Eigen::Index c = 0; c < A.cols(); ++c) {
+        const double *ac = a + c * lda;
+        for (int j = 0; j < M; ++j) {
           double acc = 0.0;
-          for (int i = 0; i < m; ++i) acc += A(i, c) * Gi[i][j];
-          P(c, j) = acc;
+          for (int i = 0; i < M; ++i) acc += ac[i] * Gi[i][j];
+          p[c + j * ldp] = acc;
         }
+      }
     }
 
     // x = A^T G^-1 r = A^T L^-T (L^-1 r) = A^+ r (A of full row rank), into x (sized n: allocates nothing)
     void solve(const MRef &A, const CRef &r, Vec &x) const {
+      switch (m) {
+        case 1: solve_rows<1>(A, r, x); break;
+        case 2: solve_rows<2>(A, r, x); break;
+        case 3: solve_rows<3>(A, r, x); break;
+        case 4: solve_rows<4>(A, r, x); break;
+        case 5: solve_rows<5>(A, r, x); break;
+        case 6: solve_rows<6>(A, r, x); break;
+      }
+    }
+    template <int M>
+    void solve_rows(const MRef &A, const CRef &r, Vec &x) const {
       double z[6], y[6];
-      for (int i = 0; i < m; ++i) {
+      for (int i = 0; i < M; ++i) {
         double acc = 0.0;
         for (int k = 0; k <= i; ++k) acc += Li[i][k] * r[k];
         z[i] = acc;
       }
-      for (int i = 0; i < m; ++i) {
+      for (int i = 0; i < M; ++i) {
         double acc = 0.0;
-        for (int k = i; k < m; ++k) acc += Li[k][i] * z[k];
+        for (int k = i; k < M; ++k) acc += Li[k][i] * z[k];
         y[i] = acc;
       }
-      x.setZero(A.cols());
-      for (int i = 0; i < m; ++i) x.noalias() += y[i] * A.row(i).transpose();
+      const Eigen::Index n = A.cols(), lda = A.outerStride();
+      const double *a = A.data();
+      x.resize(n);
+      double *xv = x.data();
+      for (Eigen::Index c = 0; c < n; ++c) {  // x_c = sum_i y_i A(i, c), summed from 0.0 in order
+        const double *ac = a + c * lda;
+        double acc = 0.0;
+        for (int i = 0; i < M; ++i) acc += y[i] * ac[i];
+        xv[c] = acc;
+      }
     }
   };
 
@@ -1119,10 +1227,11 @@ class SpatialEngine {
   // triangular. Then A A^T = R^T R, so prod |R_ii| = sqrt(det(A A^T)) = the product of A's singular values, and
   // A^+ r = A^T (A A^T)^-1 r = Q R^-T r, the minimum-norm solution. Householder QR is backward stable, as the SVD
   // is: where A has full row rank, far from the SVD's rcond cut, the two give the same A^+ r to about kappa eps,
-  // without squaring kappa as the normal equations do. The work arrays are members (sized once per size).
+  // without squaring kappa as the normal equations do. The work arrays are members (sized once per size). Plain
+  // loops on the columns of V; each dot product sums as Eigen's dynamic-size reduction does (small::dot).
   struct SmallQR {
     Mat V;                       // n x m: A^T, then R above the diagonal and the reflectors' vectors below
-    Vec rdiag, beta, z;          // R's diagonal, the reflectors' 2 / |v|^2, a work vector of size n
+    Vec rdiag, beta;             // R's diagonal, the reflectors' 2 / |v|^2
     double prod = 1.0;
     int m = 0, n = 0;
     bool ok = false;
@@ -1132,42 +1241,50 @@ class SpatialEngine {
       n = (int)A.cols();
       ok = false;
       if (m == 0 || m > n) return;
-      V = A.transpose();
+      V.resize(n, m);
       rdiag.resize(m);
       beta.resize(m);
+      double *v = V.data();
+      const double *a = A.data();
+      const Eigen::Index lda = A.outerStride();
+      for (int c = 0; c < n; ++c)
+        for (int i = 0; i < m; ++i) v[c + i * n] = a[i + c * lda];
       prod = 1.0;
       for (int k = 0; k < m; ++k) {
-        auto x = V.col(k).tail(n - k);
-        const double norm = x.norm();
+        double *x = v + k * n + k;  // V.col(k).tail(n - k)
+        const int len = n - k;
+        const double norm = std::sqrt(small::dot(x, x, len));
         if (!(norm > 0.0)) return;
         const double alpha = x[0] > 0.0 ? -norm : norm;  // H x = alpha e_1, v = x - alpha e_1 (no cancellation)
         x[0] -= alpha;
-        const double vv = x.squaredNorm();
+        const double vv = small::dot(x, x, len);
         beta[k] = 2.0 / vv;
         rdiag[k] = alpha;
         prod *= std::abs(alpha);
         for (int j = k + 1; j < m; ++j) {  // H_k on the columns to the right: R's row k, and what is left below
-          auto c = V.col(j).tail(n - k);
-          c -= (beta[k] * x.dot(c)) * x;
+          double *c = v + j * n + k;
+          small::axpy(-beta[k] * small::dot(x, c, len), x, c, len);
         }
       }
       ok = true;
     }
 
-    // x = A^+ r = Q R^-T r (x sized n: allocates nothing once z is sized)
-    void solve(const CRef &r, Vec &x) {
-      z.setZero(n);
+    // x = A^+ r = Q R^-T r (x sized n: allocates nothing once sized)
+    void solve(const CRef &r, Vec &x) const {
+      x.setZero(n);
+      double *z = x.data();
+      const double *v = V.data();
       for (int i = 0; i < m; ++i) {  // R^T y = r, forward: R_ki = V(k, i) for k < i
         double acc = r[i];
-        for (int k = 0; k < i; ++k) acc -= V(k, i) * z[k];
+        for (int k = 0; k < i; ++k) acc -= v[k + i * n] * z[k];
         z[i] = acc / rdiag[i];
       }
       for (int k = m - 1; k >= 0; --k) {  // Q [y; 0] = H_0 (H_1 (... H_{m-1} [y; 0]))
-        auto v = V.col(k).tail(n - k);
-        auto t = z.tail(n - k);
-        t -= (beta[k] * v.dot(t)) * v;
+        const double *vk = v + k * n + k;
+        double *t = z + k;
+        const int len = n - k;
+        small::axpy(-beta[k] * small::dot(vk, t, len), vk, t, len);
       }
-      x = z;
     }
   };
 
@@ -1371,12 +1488,17 @@ class SpatialEngine {
   bool servo(const CRef &phi, const CRef &phid, const Vec *Fs) {
     phidd_c = sp.kv * (phid_d - phid);
     if (sp.reactionless && sp.project && ns) {  // phidd = R phidd_c - Hpinv (S c_s + km Hhat phid)
-      tmp_s.noalias() = Hhat * phidd_c;
-      tmp_s.noalias() += sp.S * c_s;
-      if (weighs) tmp_s.noalias() -= sp.S * weight_s;  // the reaction beyond the weight (control.swing_bias)
-      tmp_s2.noalias() = Hhat * phid;
+      // small::mv's sums, each product's sum formed first and then added, as Eigen's matrix-vector kernel adds it
+      small::mv(Hhat, phidd_c, tmp_s);
+      small::mv(sp.S, c_s, tmp_s2);
+      tmp_s += tmp_s2;
+      if (weighs) {  // the reaction beyond the weight (control.swing_bias)
+        small::mv(sp.S, weight_s, tmp_s2);
+        tmp_s -= tmp_s2;
+      }
+      small::mv(Hhat, phid, tmp_s2);
       tmp_s += sp.km * tmp_s2;
-      phidd_c.noalias() -= Hpinv * tmp_s;
+      small::mv(Hpinv, tmp_s, phidd_c, true);
     }
     if (qp_on && !qp_filter(phi, phid)) return false;
     // tau = H_m phidd + c_m, in Pinocchio's order on CRBA's upper triangle
@@ -1397,8 +1519,18 @@ class SpatialEngine {
 
   // Stage: one RK4 step of the held plant, state y = [phi, phid], torque held; k1a: the
   // accelerations at y if known (the log's), else computed.
+  // RK4 runs on the state in Pinocchio's order and signs: the map is exact (a permutation and sign flips) and each
+  // of RK4's sums is per coordinate, with rounding symmetric in sign, so y's bits are those of RK4 in canonical
+  // order, with two maps of the state each way instead of four per stage.
   void step(Vec &y, const CRef &tq, const Vec *k1a) {
-    rk4(y, [&](const CRef &q, const CRef &v, Eigen::Ref<Vec> a) { fixed_accel(q, v, tq, a); }, k1a, n, sp.dt);
+    joints_to_pin(y.head(n), yp.head(n));
+    joints_to_pin(y.tail(n), yp.tail(n));
+    joints_to_pin(tq, tf);
+    if (k1a) joints_to_pin(*k1a, k1p);
+    rk4(yp, [&](const CRef &q, const CRef &v, Eigen::Ref<Vec> a) { pin_fixed_accel(q, v, tf, a); }, k1a ? &k1p : nullptr,
+        n, sp.dt);
+    joints_from_pin(yp.head(n), y.head(n));
+    joints_from_pin(yp.tail(n), y.tail(n));
   }
 
   // Stage: one RK4 step of the spring plant, state y = [x_s, phi, xd_s, phid], torque held.
@@ -1531,7 +1663,7 @@ class SpatialEngine {
     J6.setZero();
     for (int k = 0; k < N; ++k) {
       const double t = sp.t0 + k * sp.dt;
-      if (!y.allFinite()) {
+      if (!small::finite(y)) {
         out.code = NONFINITE_STATE;
         out.t_stop = t;
         break;
@@ -1574,7 +1706,7 @@ class SpatialEngine {
         break;
       }
       if (flex) tau += sp.fB.cwiseProduct(phidd_c);  // the rigid model's torque with the rotors' inertia
-      if (!tau.allFinite() || !phid_d.allFinite()) {
+      if (!small::finite(tau) || !small::finite(phid_d)) {
         out.code = NONFINITE_CONTROL;
         out.t_stop = t;
         out.w_stop = w;
@@ -1588,8 +1720,8 @@ class SpatialEngine {
       }
       if (spring) spring_accel(q, vel, *tq, acc);
       else fixed_accel(phi, phid, *tq, acc);
-      F = motor ? c_s_t : c_s;
-      F.noalias() += (motor ? H_sm_t : H_sm) * acc.tail(n);
+      small::mv(motor ? H_sm_t : H_sm, acc.tail(n), F);  // F = c_s + H_sm phidd (the sum formed, then added)
+      F += motor ? c_s_t : c_s;
       wrench(F, W6, comp);
       out.t(k, 0) = t;
       out.phi.row(k) = phi;
@@ -1601,8 +1733,8 @@ class SpatialEngine {
       out.reaction.row(k) = comp;
       out.reaction_world.row(k) = W6;
       if (ns) {
-        const Vec6d SF = sp.S * F;
-        out.reaction_axis(k, 0) = SF.norm();
+        small::mv(sp.S, F, tmp_s);
+        out.reaction_axis(k, 0) = tmp_s.norm();
       }
       if (spring) {
         wrench(F_s, W6, comp);
@@ -1747,7 +1879,7 @@ class SpatialEngine {
   Vec qq, qbeq, qlo, qhi, qx, qbase, qstat, qres, qres_eq;
   std::unique_ptr<reactionless::DenseQP> qsolver;
   Eigen::LLT<Mat6> hs_llt;
-  Vec qp, vp, tp, qf, vf, tf, k1, k2, k3, k4, yt;
+  Vec qp, vp, tp, qf, vf, tf, tw, yp, k1p, k1, k2, k3, k4, yt;  // yp, k1p: step's state and k1 in Pinocchio's order
   // flexible joints: the state's halves (nq links' positions, half in all), the gear's torque, the motors,
   // the controller's state with motor sensing and the links' terms kept for the log
   int nq = 0, half = 0;
