@@ -498,7 +498,7 @@ inline void axpy(double a, const double *x, double *y, int s) {
   for (; i < s; ++i) y[i] += a * x[i];
 }
 
-// Whether every entry of x is finite (Eigen's allFinite() forms x - x and compares it with 0)
+// Whether every entry of x is finite (Eigen's allFinite() forms x - x and tests it for NaN: the same answer)
 inline bool finite(const Vec &x) {
   const double *v = x.data();
   for (Eigen::Index i = 0; i < x.size(); ++i)
@@ -918,8 +918,8 @@ class SpatialEngine {
 
   // A x and A E for a 3 x 3 A by small::mm_rows, each entry summed in order, (a_i0 x_0 + a_i1 x_1) + a_i2 x_2: as
   // Eigen's dynamic-size products summed them when the swing's plane and rotation were dynamic matrices (which made
-  // heap temporaries). Eigen's fixed-size products sum a_i0 x_0 + (a_i1 x_1 + a_i2 x_2), which differs in the last
-  // bit in about 3 of 10 random cases; these keep every output's bits, whatever the swing's rotation.
+  // heap temporaries). Eigen's fixed-size products sum row 2 as a_20 x_0 + (a_21 x_1 + a_22 x_2) (rows 0 and 1 in order,
+  // in a pair of lanes: gen_terms), which differs in the last bit in about 3 of 10 random cases; these keep every output's bits, whatever the swing's rotation.
   static Vec3 in_order(const Mat3 &A, const Vec3 &x) {
     Vec3 y;
     small::mm_rows<3>(A.data(), 3, x.data(), 3, nullptr, 0, y.data(), 3, 3, 1);
@@ -1269,7 +1269,7 @@ class SpatialEngine {
       ok = true;
     }
 
-    // x = A^+ r = Q R^-T r (x sized n: allocates nothing once sized)
+    // x = A^+ r = Q R^-T r (x sized n: allocates nothing once sized; x must not be r, which it overwrites)
     void solve(const CRef &r, Vec &x) const {
       x.setZero(n);
       double *z = x.data();
@@ -1521,7 +1521,8 @@ class SpatialEngine {
   // accelerations at y if known (the log's), else computed.
   // RK4 runs on the state in Pinocchio's order and signs: the map is exact (a permutation and sign flips) and each
   // of RK4's sums is per coordinate, with rounding symmetric in sign, so y's bits are those of RK4 in canonical
-  // order, with two maps of the state each way instead of four per stage.
+  // order, up to the sign of an exact zero (a sum cancelling to +0 comes back -0 through a sign flip: the same
+  // number), with two maps of the state each way instead of four per stage.
   void step(Vec &y, const CRef &tq, const Vec *k1a) {
     joints_to_pin(y.head(n), yp.head(n));
     joints_to_pin(y.tail(n), yp.tail(n));
