@@ -918,8 +918,9 @@ class SpatialEngine {
 
   // A x and A E for a 3 x 3 A by small::mm_rows, each entry summed in order, (a_i0 x_0 + a_i1 x_1) + a_i2 x_2: as
   // Eigen's dynamic-size products summed them when the swing's plane and rotation were dynamic matrices (which made
-  // heap temporaries). Eigen's fixed-size products sum row 2 as a_20 x_0 + (a_21 x_1 + a_22 x_2) (rows 0 and 1 in order,
-  // in a pair of lanes: gen_terms), which differs in the last bit in about 3 of 10 random cases; these keep every output's bits, whatever the swing's rotation.
+  // heap temporaries). Eigen's fixed-size products sum row 2 as a_20 x_0 + (a_21 x_1 + a_22 x_2) (rows 0 and 1 in
+  // order, in a pair of lanes: gen_terms), which differs in the last bit in about 3 of 10 random cases; these keep
+  // every output's bits, whatever the swing's rotation.
   static Vec3 in_order(const Mat3 &A, const Vec3 &x) {
     Vec3 y;
     small::mm_rows<3>(A.data(), 3, x.data(), 3, nullptr, 0, y.data(), 3, 3, 1);
