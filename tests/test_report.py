@@ -23,6 +23,7 @@ from PIL import Image
 from reactionless import paper, report, study
 from reactionless.cli import main
 from reactionless.experiment import ExperimentConfig
+from reactionless.errors import ConfigError
 from reactionless.gait import WalkConfig
 
 
@@ -154,6 +155,65 @@ def test_montecarlo_writes_a_report_with_a_row_per_run(tmp_path, capsys):
     links = {v for tag, k, v in page.refs if tag == "a"}
     assert {"runs/run_0002/motion_sequence.png", "runs.csv"} <= links
     assert "runs 0, 2 link to their walk's figures" in " ".join(" ".join(page.text).split())
+
+
+def _short_walks(tmp_path, axes=("tangential", "normal")):
+    """The paper's walk jobs on short settings (one cycle of 1 s swings), each into its own folder."""
+    cfg = WalkConfig(cycles=1, step_time=1.0, settle_time=0.5)
+    return [(axis, cfg.with_control(axis=axis), 0, str(tmp_path / f"walk-{axis}"), 1) for axis in axes]
+
+
+def test_paper_walks_in_their_own_process_equal_the_walks_run_here(tmp_path):
+    """``paper._Walker`` runs the paper's walks in a spawned process beside the studies: the records and every
+    file it writes are those of the same walks run in this process (``paper._walks``), to the byte."""
+    here = paper._walks(_short_walks(tmp_path / "here"))
+    walker = paper._Walker(_short_walks(tmp_path / "there"))
+    try:
+        there = walker.results()
+    finally:
+        walker.stop()
+    assert not walker._proc.is_alive() and walker._proc.exitcode == 0
+    assert set(here) == set(there) == {"tangential", "normal"}
+    for axis in here:
+        assert here[axis][0] == there[axis][0]  # the records
+        assert there[axis][1] > 0.0  # its own time
+        files = sorted(p.relative_to(tmp_path / "here") for p in (tmp_path / "here").rglob("*") if p.is_file())
+        assert Path(f"walk-{axis}/timeseries.csv") in files and Path(f"walk-{axis}/walk.gif") in files
+    for rel in files:
+        if rel.suffix in (".csv", ".json"):  # (images: the same pixels; their metadata may differ)
+            assert (tmp_path / "here" / rel).read_bytes() == (tmp_path / "there" / rel).read_bytes(), rel
+
+
+def test_paper_walker_raises_what_its_walks_raised_and_stops_at_once(tmp_path):
+    """An error in the walks' process comes back as the same exception, with its message; ``stop`` ends a
+    process still walking (an error or an interrupt in the studies) instead of waiting for it."""
+    bad = [("normal", WalkConfig(robot="no-such-robot"), 0, str(tmp_path / "bad"), 1)]
+    walker = paper._Walker(bad)
+    try:
+        with pytest.raises(ConfigError, match="no-such-robot"):
+            walker.results()
+    finally:
+        walker.stop()
+    long = [("normal", WalkConfig().with_control(axis="normal"), 0, str(tmp_path / "long"), 1)]  # a full walk
+    walker = paper._Walker(long)
+    walker.stop()
+    assert not walker._proc.is_alive() and walker._proc.exitcode != 0
+    assert not (tmp_path / "long" / "walk.gif").exists()
+
+
+def test_serial_paper_walks_here_without_a_process(tmp_path, monkeypatch):
+    """``workers=0`` (serial) runs the paper's walks in this process, after the studies: no walker is started."""
+    monkeypatch.setattr(paper, "ExperimentConfig", lambda: ExperimentConfig(control_time=1.0, measure_time=1.5))
+    monkeypatch.setattr(paper, "WalkConfig", lambda cycles: WalkConfig(cycles=cycles, step_time=1.0, settle_time=0.5))
+
+    def no_walker(jobs):
+        raise AssertionError("a serial paper started a walker process")
+
+    monkeypatch.setattr(paper, "_Walker", no_walker)
+    data = paper.run_paper(tmp_path / "p", runs=1, cycles=1, workers=0, progress=False, log=lambda *a: None)
+    for axis in ("tangential", "normal"):
+        assert (tmp_path / "p" / f"walk-{axis}" / "timeseries.csv").exists()
+        assert data["walks"][axis]["outcome"] and data["timings_s"][f"walk-{axis}"] > 0.0
 
 
 def test_paper_writes_a_report_with_every_figure_beside_its_claim(tmp_path, monkeypatch):

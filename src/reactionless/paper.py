@@ -8,7 +8,9 @@ Writes, under ``DIR``:
 * ``montecarlo-tangential/`` and ``montecarlo-normal/``: the 50-terrain studies
   (section 5), resumable;
 * ``walk-tangential/`` and ``walk-normal/``: one walk each on terrain 0 of the
-  study (Figs. 8-13) with its animation;
+  study (Figs. 8-13) with its animation, made in a process of their own beside
+  the experiments and the studies (:class:`_Walker`; here after the studies when
+  the run is serial);
 * ``outcomes.png``: outcome counts of both studies;
 * ``index.md``: each figure beside the paper's claim it tests, and the
   comparison table;
@@ -20,6 +22,7 @@ Writes, under ``DIR``:
 from __future__ import annotations
 
 import json
+import multiprocessing
 import time
 from pathlib import Path
 from typing import Any
@@ -50,30 +53,36 @@ def run_paper(out: str | Path = "out/paper", *, runs: int = 50, cycles: int = 8,
 
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    exp = {}
-    for tag, cfg in (("rns", ExperimentConfig()), ("no-rns", ExperimentConfig().with_control(controller="no-rns"))):
-        t = time.perf_counter()
-        exp[tag] = run_experiment(cfg)
-        exp[tag].write(out / f"experiment-{tag}", log_every=log_every)
-        timings[f"experiment-{tag}"] = time.perf_counter() - t
-        log(f"experiment {tag}: {exp[tag].outcome.value}, peak tangential "
-            f"{exp[tag].peak_reaction()['tangential']:.3e} N")
-    plotting.experiment_comparison(exp["no-rns"], exp["rns"], out / "experiment-comparison.png")
-
-    studies = {}
-    walks = {}
-    with shared_cluster(workers, scheduler) as address:  # both studies on one cluster: it starts once
-        for axis in ("tangential", "normal"):
-            cfg = WalkConfig(cycles=cycles).with_control(axis=axis)
+    configs = {axis: WalkConfig(cycles=cycles).with_control(axis=axis) for axis in ("tangential", "normal")}
+    jobs = [(axis, cfg, seed, str(out / f"walk-{axis}"), log_every) for axis, cfg in configs.items()]
+    # the two walks run beside the experiments and the studies in a process of their own, unless the run is
+    # serial (workers == 0): then after the studies, here
+    walker = None if workers == 0 else _Walker(jobs)
+    exp, studies = {}, {}
+    try:
+        for tag, cfg in (("rns", ExperimentConfig()), ("no-rns", ExperimentConfig().with_control(controller="no-rns"))):
             t = time.perf_counter()
-            studies[axis] = run_study(cfg, runs=runs, seed=seed, out=out / f"montecarlo-{axis}", workers=workers,
-                                      scheduler=address, scheduler_timeout=scheduler_timeout, progress=progress)
-            timings[f"montecarlo-{axis}"] = time.perf_counter() - t
-            log(f"montecarlo {axis}: {studies[axis].outcomes()}")
-            t = time.perf_counter()
-            walks[axis] = walk(cfg, seed=seed, run=0)
-            walks[axis].write(out / f"walk-{axis}", log_every=log_every)
-            timings[f"walk-{axis}"] = time.perf_counter() - t
+            exp[tag] = run_experiment(cfg)
+            exp[tag].write(out / f"experiment-{tag}", log_every=log_every)
+            timings[f"experiment-{tag}"] = time.perf_counter() - t
+            log(f"experiment {tag}: {exp[tag].outcome.value}, peak tangential "
+                f"{exp[tag].peak_reaction()['tangential']:.3e} N")
+        plotting.experiment_comparison(exp["no-rns"], exp["rns"], out / "experiment-comparison.png")
+        with shared_cluster(workers, scheduler) as address:  # both studies on one cluster: it starts once
+            for axis, cfg in configs.items():
+                t = time.perf_counter()
+                studies[axis] = run_study(cfg, runs=runs, seed=seed, out=out / f"montecarlo-{axis}",
+                                          workers=workers, scheduler=address, scheduler_timeout=scheduler_timeout,
+                                          progress=progress)
+                timings[f"montecarlo-{axis}"] = time.perf_counter() - t
+                log(f"montecarlo {axis}: {studies[axis].outcomes()}")
+        walks = walker.results() if walker is not None else _walks(jobs)
+    finally:
+        if walker is not None:
+            walker.stop()
+    for axis, (_, seconds) in walks.items():
+        timings[f"walk-{axis}"] = seconds
+    walks = {axis: record for axis, (record, _) in walks.items()}
     plotting.study_outcomes({a: s.outcomes() for a, s in studies.items()}, PAPER_COUNTS, out / "outcomes.png")
     timings["total"] = time.perf_counter() - t0
     sections = paper_sections(exp, studies, walks, timings, runs)
@@ -81,12 +90,71 @@ def run_paper(out: str | Path = "out/paper", *, runs: int = 50, cycles: int = 8,
     data = {
         "experiment": {k: v.summary() for k, v in exp.items()},
         "montecarlo": {k: v.summary() for k, v in studies.items()},
-        "walks": {k: v.record() for k, v in walks.items()},
+        "walks": walks,
         "timings_s": timings,
     }
     (out / "paper.json").write_text(json.dumps(data, indent=2, default=str) + "\n", encoding="utf-8")
     _write_reports(out, sections, data, studies)
     return data
+
+
+def _walks(jobs) -> dict[str, tuple[dict, float]]:
+    """The paper's walks: for each ``(axis, config, seed, folder, log_every)``, the walk on terrain 0 of the study,
+    written into ``folder`` (its figures, animation and samples); ``{axis: (its record, seconds)}``."""
+    done = {}
+    for axis, cfg, seed, folder, log_every in jobs:
+        t = time.perf_counter()
+        result = walk(cfg, seed=seed, run=0)
+        result.write(folder, log_every=log_every)
+        done[axis] = (result.record(), time.perf_counter() - t)
+    return done
+
+
+def _walks_to(jobs, conn) -> None:
+    """:func:`_walks` in :class:`_Walker`'s process: its answer, or the exception it raised, sent on ``conn``."""
+    try:
+        answer = _walks(jobs)
+    except BaseException as exc:  # noqa: BLE001 - re-raised in the parent (_Walker.results)
+        answer = exc
+    conn.send(answer)
+    conn.close()
+
+
+class _Walker:
+    """:func:`_walks` in a process of its own (spawned: nothing of this one's state is shared), started before the
+    studies and collected after them.
+
+    The walks are one core's work (about 14 s in a full run, most of it their figures, animation and CSV) that
+    would otherwise wait for the studies and then leave the cluster's workers idle; beside the studies they take
+    the time the studies leave between runs and their share of the cores. Their results are the same to the bit
+    (the same code on the same inputs).
+    """
+
+    def __init__(self, jobs):
+        ctx = multiprocessing.get_context("spawn")
+        self._recv, send = ctx.Pipe(duplex=False)
+        self._proc = ctx.Process(target=_walks_to, args=(jobs, send), name="reactionless-paper-walks", daemon=True)
+        self._proc.start()
+        send.close()  # the child holds the only sending end: its exit ends recv() with EOFError
+
+    def results(self) -> dict[str, tuple[dict, float]]:
+        try:
+            answer = self._recv.recv()
+        except EOFError:
+            self._proc.join()
+            raise RuntimeError(f"the paper's walks: their process ended without an answer (exit code "
+                               f"{self._proc.exitcode})") from None
+        self._proc.join()
+        if isinstance(answer, BaseException):
+            raise answer
+        return answer
+
+    def stop(self) -> None:
+        """End the process if it still runs (an error or an interrupt in the studies)."""
+        if self._proc.is_alive():
+            self._proc.terminate()
+        self._proc.join()
+        self._recv.close()
 
 
 def _write_reports(out: Path, sections: list[dict], data: dict, studies: dict) -> None:
@@ -154,7 +222,7 @@ def paper_sections(exp, studies, walks, timings, runs) -> list[dict]:
                                           "tangential diverges, normal mostly completes. Test:",
                                  "figures": [("outcomes.png", "outcomes")]}]})
     for axis, (fa, fb, fc) in (("tangential", (8, 9, 10)), ("normal", (11, 12, 13))):
-        rec = walks[axis].record()
+        rec = walks[axis]
         sections.append({
             "title": f"One walk, axis {axis} (paper Figs. {fa}-{fc}), terrain 0: {rec['outcome']} after "
                      f"{rec['steps_completed']} of {rec['steps_planned']} steps, min w {rec['min_w']:.3g}",
@@ -168,7 +236,9 @@ def paper_sections(exp, studies, walks, timings, runs) -> list[dict]:
                 {"claim": "", "figures": [(f"walk-{axis}/walk.gif", "animation")]},
             ]})
     sections.append({"title": "Wall time", "level": 2,
-                     "blocks": [{"table": [["part", "s"]] + [[k, f"{v:.1f}"] for k, v in timings.items()]}]})
+                     "blocks": [{"text": "The walks run in a process of their own beside the experiments and the "
+                                         "studies (unless the run is serial): their times overlap theirs."},
+                                {"table": [["part", "s"]] + [[k, f"{v:.1f}"] for k, v in timings.items()]}]})
     return sections
 
 
