@@ -165,40 +165,96 @@ def _short_walks(tmp_path, axes=("tangential", "normal")):
 
 def test_paper_walks_in_their_own_process_equal_the_walks_run_here(tmp_path):
     """``paper._Walker`` runs the paper's walks in a spawned process beside the studies: the records and every
-    file it writes are those of the same walks run in this process (``paper._walks``), to the byte."""
-    here = paper._walks(_short_walks(tmp_path / "here"))
-    walker = paper._Walker(_short_walks(tmp_path / "there"))
+    file it writes are those of the same walks run in this process (``paper._walks``), to the byte (images: the
+    same pixels)."""
+    walker = paper._Walker(_short_walks(tmp_path / "there"))  # started first: both run at once
     try:
+        here = paper._walks(_short_walks(tmp_path / "here"))
         there = walker.results()
     finally:
         walker.stop()
-    assert not walker._proc.is_alive() and walker._proc.exitcode == 0
+    assert walker.exitcode == 0
     assert set(here) == set(there) == {"tangential", "normal"}
+    files = sorted(p.relative_to(tmp_path / "here") for p in (tmp_path / "here").rglob("*") if p.is_file())
     for axis in here:
         assert here[axis][0] == there[axis][0]  # the records
         assert there[axis][1] > 0.0  # its own time
-        files = sorted(p.relative_to(tmp_path / "here") for p in (tmp_path / "here").rglob("*") if p.is_file())
         assert Path(f"walk-{axis}/timeseries.csv") in files and Path(f"walk-{axis}/walk.gif") in files
+    assert files == sorted(p.relative_to(tmp_path / "there") for p in (tmp_path / "there").rglob("*") if p.is_file())
     for rel in files:
-        if rel.suffix in (".csv", ".json"):  # (images: the same pixels; their metadata may differ)
-            assert (tmp_path / "here" / rel).read_bytes() == (tmp_path / "there" / rel).read_bytes(), rel
+        a, b = tmp_path / "here" / rel, tmp_path / "there" / rel
+        if rel.suffix == ".png":  # (their metadata may differ)
+            assert np.array_equal(np.asarray(Image.open(a)), np.asarray(Image.open(b))), rel
+        elif rel.suffix in (".csv", ".json"):
+            assert a.read_bytes() == b.read_bytes(), rel
 
 
-def test_paper_walker_raises_what_its_walks_raised_and_stops_at_once(tmp_path):
-    """An error in the walks' process comes back as the same exception, with its message; ``stop`` ends a
-    process still walking (an error or an interrupt in the studies) instead of waiting for it."""
+class _Unpicklable(Exception):
+    """An exception that cannot be pickled, whatever pickling support is installed (Dask's tblib makes an
+    exception with its own ``__init__`` rebuildable): it holds a lock."""
+
+    def __init__(self, message):
+        super().__init__(message)
+        import threading
+
+        self.lock = threading.Lock()
+
+
+def _raise_unpicklable(*args, **kwargs):
+    raise _Unpicklable("walk: cannot be rebuilt")
+
+
+def test_paper_walker_raises_what_its_walks_raised_and_stops_at_once(tmp_path, monkeypatch):
+    """An error in the walks' process comes back as the same exception, with its message and the child's
+    traceback as a note; one that would not arrive whole comes back as a RuntimeError with its words. ``stop``
+    ends a process still walking (an error or an interrupt in the studies) instead of waiting for it."""
     bad = [("normal", WalkConfig(robot="no-such-robot"), 0, str(tmp_path / "bad"), 1)]
     walker = paper._Walker(bad)
     try:
-        with pytest.raises(ConfigError, match="no-such-robot"):
+        with pytest.raises(ConfigError, match="no-such-robot") as info:
             walker.results()
     finally:
         walker.stop()
+    assert any("walks' process" in note and "Traceback" in note for note in info.value.__notes__)
+    with pytest.raises(RuntimeError, match="_Unpicklable: walk: cannot be rebuilt"):
+        # in this process: the child's answer for an exception that does not unpickle (``_walks_to`` directly)
+        import multiprocessing
+
+        recv, send = multiprocessing.Pipe(duplex=False)
+        monkeypatch.setattr(paper, "_walks", _raise_unpicklable)
+        paper._walks_to([], send)
+        kind, exc, tb = recv.recv()
+        assert kind == "error" and "_raise_unpicklable" in tb
+        raise exc
     long = [("normal", WalkConfig().with_control(axis="normal"), 0, str(tmp_path / "long"), 1)]  # a full walk
     walker = paper._Walker(long)
     walker.stop()
-    assert not walker._proc.is_alive() and walker._proc.exitcode != 0
+    walker.stop()  # a second stop does nothing
+    assert walker.exitcode not in (None, 0)
     assert not (tmp_path / "long" / "walk.gif").exists()
+
+
+def test_paper_stops_its_walker_when_a_study_fails(tmp_path, monkeypatch):
+    """A parallel paper walks in a ``_Walker``; when a study raises, the walker is stopped before the error
+    leaves ``run_paper``."""
+    monkeypatch.setattr(paper, "ExperimentConfig", lambda: ExperimentConfig(control_time=1.0, measure_time=1.5))
+    monkeypatch.setattr(paper, "WalkConfig", lambda cycles: WalkConfig(cycles=cycles, step_time=1.0, settle_time=0.5))
+    walkers = []
+
+    class Recorded(paper._Walker):
+        def __init__(self, jobs):
+            super().__init__(jobs)
+            walkers.append(self)
+
+    def failing_study(cfg, **kwargs):
+        raise ConfigError("the study failed")
+
+    monkeypatch.setattr(paper, "_Walker", Recorded)
+    monkeypatch.setattr(paper, "run_study", failing_study)
+    with pytest.raises(ConfigError, match="the study failed"):
+        paper.run_paper(tmp_path / "p", runs=1, cycles=1, workers=2, scheduler="tcp://unused:8786", progress=False,
+                        log=lambda *a: None)
+    assert len(walkers) == 1 and walkers[0].exitcode is not None
 
 
 def test_serial_paper_walks_here_without_a_process(tmp_path, monkeypatch):
@@ -240,8 +296,19 @@ def test_paper_writes_a_report_with_every_figure_beside_its_claim(tmp_path, monk
         return real_study(cfg, workers=0, **kwargs)
 
     monkeypatch.setattr(paper, "run_study", serial_study)
+    walkers = []
+
+    class Recorded(paper._Walker):  # a parallel paper walks in a process of its own
+        def __init__(self, jobs):
+            super().__init__(jobs)
+            walkers.append(self)
+
+    monkeypatch.setattr(paper, "_Walker", Recorded)
     out = tmp_path / "paper"
     data = paper.run_paper(out, runs=2, cycles=1, workers=2, progress=False, log=lambda *a: None)
+    assert len(walkers) == 1 and walkers[0].exitcode == 0
+    assert list(data["timings_s"]) == ["experiment-rns", "experiment-no-rns", "montecarlo-tangential",
+                                       "montecarlo-normal", "walk-tangential", "walk-normal", "total"]
     assert made == [2, "closed"]
     assert asked == [("tangential", 2, Cluster.scheduler_address), ("normal", 2, Cluster.scheduler_address)]
     page, images = check_page(out / "report.html")

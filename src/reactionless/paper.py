@@ -30,7 +30,7 @@ from typing import Any
 from .checks import check_seed, check_whole
 from .experiment import ExperimentConfig, run_experiment
 from .gait import WalkConfig, walk
-from .study import run_study, shared_cluster
+from .study import check_workers, run_study, shared_cluster
 
 __all__ = ["run_paper", "paper_sections"]
 
@@ -47,6 +47,7 @@ def run_paper(out: str | Path = "out/paper", *, runs: int = 50, cycles: int = 8,
     """
     check_seed(seed, "seed")
     check_whole(log_every, "log_every", minimum=1)
+    check_workers(workers)  # before anything starts
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     from . import plotting
@@ -76,13 +77,13 @@ def run_paper(out: str | Path = "out/paper", *, runs: int = 50, cycles: int = 8,
                                           progress=progress)
                 timings[f"montecarlo-{axis}"] = time.perf_counter() - t
                 log(f"montecarlo {axis}: {studies[axis].outcomes()}")
-        walks = walker.results() if walker is not None else _walks(jobs)
+        walked = walker.results() if walker is not None else _walks(jobs)
     finally:
         if walker is not None:
             walker.stop()
-    for axis, (_, seconds) in walks.items():
+    for axis, (_, seconds) in walked.items():
         timings[f"walk-{axis}"] = seconds
-    walks = {axis: record for axis, (record, _) in walks.items()}
+    walks = {axis: record for axis, (record, _) in walked.items()}  # each walk's record
     plotting.study_outcomes({a: s.outcomes() for a, s in studies.items()}, PAPER_COUNTS, out / "outcomes.png")
     timings["total"] = time.perf_counter() - t0
     sections = paper_sections(exp, studies, walks, timings, runs)
@@ -111,12 +112,29 @@ def _walks(jobs) -> dict[str, tuple[dict, float]]:
 
 
 def _walks_to(jobs, conn) -> None:
-    """:func:`_walks` in :class:`_Walker`'s process: its answer, or the exception it raised, sent on ``conn``."""
+    """:func:`_walks` in :class:`_Walker`'s process: ``("ok", answer)`` sent on ``conn``, or ``("error", exception,
+    its traceback)`` (an exception that would not arrive whole: a RuntimeError with its message)."""
+    import os
+    import pickle
+    import threading
+    import traceback
+
+    from ._memory import keep_freed_memory
+
+    parent = multiprocessing.parent_process()
+    if parent is not None:  # a parent killed outright (no stop()) ends this process too
+        threading.Thread(target=lambda: (parent.join(), os._exit(1)), daemon=True).start()
+    keep_freed_memory()  # as the CLI's own process does (reactionless._memory)
     try:
-        answer = _walks(jobs)
+        message = ("ok", _walks(jobs))
     except BaseException as exc:  # noqa: BLE001 - re-raised in the parent (_Walker.results)
-        answer = exc
-    conn.send(answer)
+        tb = traceback.format_exc()
+        try:
+            pickle.loads(pickle.dumps(exc))
+        except Exception:  # noqa: BLE001 - it would not arrive whole: its words do
+            exc = RuntimeError(f"{type(exc).__name__}: {exc}")
+        message = ("error", exc, tb)
+    conn.send(message)
     conn.close()
 
 
@@ -127,34 +145,55 @@ class _Walker:
     The walks are one core's work (about 14 s in a full run, most of it their figures, animation and CSV) that
     would otherwise wait for the studies and then leave the cluster's workers idle; beside the studies they take
     the time the studies leave between runs and their share of the cores. Their results are the same to the bit
-    (the same code on the same inputs).
+    (the same code on the same inputs). The process ignores Ctrl-C (this one stops it, :meth:`stop`) and ends when
+    this one does. As with Dask's local cluster, a script that calls :func:`run_paper` must guard its entry point
+    (``if __name__ == "__main__":``): the new interpreter imports the script's module.
     """
 
     def __init__(self, jobs):
+        import signal
+        import threading
+
         ctx = multiprocessing.get_context("spawn")
         self._recv, send = ctx.Pipe(duplex=False)
         self._proc = ctx.Process(target=_walks_to, args=(jobs, send), name="reactionless-paper-walks", daemon=True)
-        self._proc.start()
+        # started with SIGINT ignored, which the new interpreter keeps: a Ctrl-C reaches this process only
+        main = threading.current_thread() is threading.main_thread()
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+        try:
+            self._proc.start()
+        finally:
+            if main:
+                signal.signal(signal.SIGINT, old)
         send.close()  # the child holds the only sending end: its exit ends recv() with EOFError
+        self.exitcode: int | None = None  # set by stop()
 
     def results(self) -> dict[str, tuple[dict, float]]:
+        """The walks' ``{axis: (record, seconds)}``; the exception they raised, raised here (with their
+        traceback as its note)."""
         try:
-            answer = self._recv.recv()
+            message = self._recv.recv()
         except EOFError:
             self._proc.join()
             raise RuntimeError(f"the paper's walks: their process ended without an answer (exit code "
                                f"{self._proc.exitcode})") from None
         self._proc.join()
-        if isinstance(answer, BaseException):
-            raise answer
-        return answer
+        if message[0] == "error":
+            _, exc, tb = message
+            exc.add_note(f"in the paper's walks' process:\n{tb}")
+            raise exc
+        return message[1]
 
     def stop(self) -> None:
-        """End the process if it still runs (an error or an interrupt in the studies)."""
+        """End the process if it still runs (an error or an interrupt in the studies); ``exitcode`` its code."""
+        if self.exitcode is not None:
+            return
         if self._proc.is_alive():
             self._proc.terminate()
         self._proc.join()
+        self.exitcode = self._proc.exitcode
         self._recv.close()
+        self._proc.close()
 
 
 def _write_reports(out: Path, sections: list[dict], data: dict, studies: dict) -> None:
@@ -180,7 +219,8 @@ def paper_sections(exp, studies, walks, timings, runs) -> list[dict]:
     A section is ``{"title", "level", "blocks"}`` (the first one, level 1, is the page's title and preamble). A
     block is ``{"text": str}`` (a paragraph; Markdown's inline code allowed), ``{"table": [header, *rows]}``,
     or ``{"claim": str, "figures": [(path, caption), ...]}``: the figures, relative to the output folder, that
-    test the claim.
+    test the claim. ``exp``: the experiments' results by tag; ``studies``: the studies' by axis; ``walks``: each
+    axis's walk record (:meth:`~reactionless.gait.WalkResult.record`); ``timings``: seconds by part.
     """
     rns, base = exp["rns"], exp["no-rns"]
     pr, pb = rns.peak_reaction(), base.peak_reaction()

@@ -34,7 +34,7 @@ from .errors import ConfigError
 from .gait import WalkConfig, walk
 from .robot import resolve_robot
 
-__all__ = ["StudyResult", "run_study", "run_one", "shared_cluster", "study_key"]
+__all__ = ["StudyResult", "check_workers", "run_study", "run_one", "shared_cluster", "study_key"]
 
 
 def run_one(config: WalkConfig, seed: int, run: int) -> dict[str, Any]:
@@ -179,7 +179,7 @@ def run_study(
     """
     if not isinstance(runs, int) or runs < 1:
         raise ConfigError(f"runs: must be a whole number >= 1, got {runs!r}")
-    _check_workers(workers)
+    check_workers(workers)
     check_seed(seed, "seed")
     check_number(scheduler_timeout, "scheduler_timeout", positive=True)
     _check_walkable(config)
@@ -236,7 +236,8 @@ def _connect(Client, address: str, timeout: float):
         raise ConfigError(f"scheduler {address}: no Dask scheduler answered within {timeout:g} s") from None
 
 
-def _check_workers(workers) -> None:
+def check_workers(workers) -> None:
+    """Refuse (a ConfigError) a ``workers`` that is neither None (one per CPU) nor a whole number >= 0."""
     if workers is not None and (not isinstance(workers, int) or workers < 0):
         raise ConfigError(f"workers: must be a whole number >= 0, got {workers!r}")
 
@@ -266,7 +267,7 @@ def shared_cluster(workers: int | None = None, scheduler: str | None = None):
     """The scheduler address that several studies share (``reactionless paper``): ``scheduler`` itself, None
     for serial runs (``workers == 0``), else that of a ``LocalCluster`` started once for all of them and closed
     at the end (a cluster takes seconds to start and to stop)."""
-    _check_workers(workers)
+    check_workers(workers)
     if scheduler is not None or workers == 0:
         yield scheduler
         return
