@@ -157,10 +157,33 @@ def test_montecarlo_writes_a_report_with_a_row_per_run(tmp_path, capsys):
     assert "runs 0, 2 link to their walk's figures" in " ".join(" ".join(page.text).split())
 
 
+_SHORT_SWING = {"step_time": 1.0, "settle_time": 0.5}  # the paper tests' walks: 1 s swings
+
+
 def _short_walks(tmp_path, axes=("tangential", "normal")):
     """The paper's walk jobs on short settings (one cycle of 1 s swings), each into its own folder."""
-    cfg = WalkConfig(cycles=1, step_time=1.0, settle_time=0.5)
+    cfg = WalkConfig(cycles=1, **_SHORT_SWING)
     return [(axis, cfg.with_control(axis=axis), 0, str(tmp_path / f"walk-{axis}"), 1) for axis in axes]
+
+
+def _short_paper(monkeypatch, control_time=1.0):
+    """``run_paper`` on short experiments (``control_time``, then 0.5 s more) and short walks (``_SHORT_SWING``)."""
+    monkeypatch.setattr(paper, "ExperimentConfig",
+                        lambda: ExperimentConfig(control_time=control_time, measure_time=control_time + 0.5))
+    monkeypatch.setattr(paper, "WalkConfig", lambda cycles: WalkConfig(cycles=cycles, **_SHORT_SWING))
+
+
+def _recorded_walkers(monkeypatch) -> list:
+    """The ``paper._Walker`` objects that ``run_paper`` makes from now on, in a list (they run as ever)."""
+    walkers = []
+
+    class Recorded(paper._Walker):
+        def __init__(self, jobs):
+            super().__init__(jobs)
+            walkers.append(self)
+
+    monkeypatch.setattr(paper, "_Walker", Recorded)
+    return walkers
 
 
 def test_paper_walks_in_their_own_process_equal_the_walks_run_here(tmp_path):
@@ -237,19 +260,12 @@ def test_paper_walker_raises_what_its_walks_raised_and_stops_at_once(tmp_path, m
 def test_paper_stops_its_walker_when_a_study_fails(tmp_path, monkeypatch):
     """A parallel paper walks in a ``_Walker``; when a study raises, the walker is stopped before the error
     leaves ``run_paper``."""
-    monkeypatch.setattr(paper, "ExperimentConfig", lambda: ExperimentConfig(control_time=1.0, measure_time=1.5))
-    monkeypatch.setattr(paper, "WalkConfig", lambda cycles: WalkConfig(cycles=cycles, step_time=1.0, settle_time=0.5))
-    walkers = []
-
-    class Recorded(paper._Walker):
-        def __init__(self, jobs):
-            super().__init__(jobs)
-            walkers.append(self)
+    _short_paper(monkeypatch)
+    walkers = _recorded_walkers(monkeypatch)
 
     def failing_study(cfg, **kwargs):
         raise ConfigError("the study failed")
 
-    monkeypatch.setattr(paper, "_Walker", Recorded)
     monkeypatch.setattr(paper, "run_study", failing_study)
     with pytest.raises(ConfigError, match="the study failed"):
         paper.run_paper(tmp_path / "p", runs=1, cycles=1, workers=2, scheduler="tcp://unused:8786", progress=False,
@@ -259,8 +275,7 @@ def test_paper_stops_its_walker_when_a_study_fails(tmp_path, monkeypatch):
 
 def test_serial_paper_walks_here_without_a_process(tmp_path, monkeypatch):
     """``workers=0`` (serial) runs the paper's walks in this process, after the studies: no walker is started."""
-    monkeypatch.setattr(paper, "ExperimentConfig", lambda: ExperimentConfig(control_time=1.0, measure_time=1.5))
-    monkeypatch.setattr(paper, "WalkConfig", lambda cycles: WalkConfig(cycles=cycles, step_time=1.0, settle_time=0.5))
+    _short_paper(monkeypatch)
 
     def no_walker(jobs):
         raise AssertionError("a serial paper started a walker process")
@@ -276,8 +291,7 @@ def test_paper_writes_a_report_with_every_figure_beside_its_claim(tmp_path, monk
     """``run_paper`` on short experiments and walks (2 terrains of 1 cycle): its report shows every figure that
     ``index.md`` does (both come from ``paper_sections``), each walk and study has its own report, and run 0 of
     each study links to the walk of its terrain."""
-    monkeypatch.setattr(paper, "ExperimentConfig", lambda: ExperimentConfig(control_time=2.0, measure_time=2.5))
-    monkeypatch.setattr(paper, "WalkConfig", lambda cycles: WalkConfig(cycles=cycles, step_time=1.0, settle_time=0.5))
+    _short_paper(monkeypatch, control_time=2.0)
     # both studies on one cluster (study.shared_cluster), started as ``workers`` asks and closed at the end: a
     # stand-in cluster, and the studies themselves run serially here
     made, asked = [], []
@@ -296,14 +310,7 @@ def test_paper_writes_a_report_with_every_figure_beside_its_claim(tmp_path, monk
         return real_study(cfg, workers=0, **kwargs)
 
     monkeypatch.setattr(paper, "run_study", serial_study)
-    walkers = []
-
-    class Recorded(paper._Walker):  # a parallel paper walks in a process of its own
-        def __init__(self, jobs):
-            super().__init__(jobs)
-            walkers.append(self)
-
-    monkeypatch.setattr(paper, "_Walker", Recorded)
+    walkers = _recorded_walkers(monkeypatch)  # a parallel paper walks in a process of its own
     out = tmp_path / "paper"
     data = paper.run_paper(out, runs=2, cycles=1, workers=2, progress=False, log=lambda *a: None)
     assert len(walkers) == 1 and walkers[0].exitcode == 0
