@@ -128,8 +128,10 @@ class FlexibleJoints:
           ``1 / H_ii``). The accuracy bound alone then gave too few steps, and
           RK4 diverged within the first control period.
 
-        (On the spring grip the root's own compliance is left out of both; the
-        grip's mode is far slower than the joints'.)
+        (On the spring grip the caller passes ``H*`` (eq. 3), the joints' inertia
+        with the root free: the grip's modes are far slower than the joints', so
+        within their period the root moves freely. Those slower modes are checked
+        apart, by :func:`reactionless.sim.phase.check_spring_step`.)
         """
         if self.substeps is not None:
             return self.substeps

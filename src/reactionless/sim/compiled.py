@@ -34,8 +34,8 @@ from ..qp import GripQP, grip_bounds, proxqp_failure
 from ..reaction import RigidGrip, SpringDamperGrip
 from ..records import Outcome, SpatialResult, SpatialSeries
 from ..simulation import failure_verdict, nonfinite_verdict, posture_verdict, rate_verdict
-from .phase import (SpatialPhase, grip_constants, initial_state, motor_state, root_jacobian, selection, spring_gains,
-                    welded_model)
+from .phase import (SpatialPhase, check_spring_step, grip_constants, initial_state, motor_state, root_jacobian,
+                    selection, spring_gains, welded_model)
 
 __all__ = ["model_spec", "engine_for", "supports", "simulate_compiled"]
 
@@ -146,6 +146,7 @@ def engine_for(phase: SpatialPhase, *, generate: bool = True):
         spec.grip_limited = True
         spec.grip_limits = np.array([glim.tangential, glim.pull_out, glim.moment], dtype=float)
     motors = motor_state(phase)
+    check_spring_step(phase, 1 if motors is None else motors[5])  # the Python loop's own gate
     if motors is not None:  # flexible joints: the same checked values as the Python loop's
         spec.flexible, spec.motor_sensing = True, phase.flexible.sensing == "motor"
         spec.fk, spec.fd, spec.fB, spec.theta0, spec.thetad0, spec.substeps = motors

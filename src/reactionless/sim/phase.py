@@ -46,7 +46,7 @@ from ..records import Outcome, SpatialResult, SpatialSeries
 from ..qp import GripContext, GripQP, spring_force_gain, spring_step_peak
 from ..simulation import SimSettings, check_phase_times, failure_verdict, nonfinite_verdict, posture_verdict, rate_verdict, rk4_step
 
-__all__ = ["selection", "root_jacobian", "welded_model", "initial_state", "motor_state", "flexible_rates", "spring_gains", "grip_constants", "SpatialPhase", "PoseReach", "SpatialSeries", "SpatialResult", "simulate_spatial_phase", "TASKS", "PlanarSwing",
+__all__ = ["selection", "root_jacobian", "welded_model", "initial_state", "motor_state", "check_spring_step", "spring_modes", "rk4_gain", "flexible_rates", "spring_gains", "grip_constants", "SpatialPhase", "PoseReach", "SpatialSeries", "SpatialResult", "simulate_spatial_phase", "TASKS", "PlanarSwing",
            "planar_surface"]
 
 #: Tip tasks: rows of the 6-D tip twist (v_x, v_y, v_z, w_x, w_y, w_z) that the law drives.
@@ -300,8 +300,76 @@ def motor_state(phase: SpatialPhase) -> tuple[np.ndarray, np.ndarray, np.ndarray
     if theta.shape != (n,) or thetad.shape != (n,) or not (np.all(np.isfinite(theta)) and np.all(np.isfinite(thetad))):
         raise SimulationError(f"initial state: expected finite theta0, thetad0 of size {n}")
     q = np.concatenate([np.asarray(phase.x_s, dtype=float), np.asarray(phase.phi0, dtype=float)])
-    H = R.compute_terms(model, model.create_data(), q, np.zeros(model.nv), phase.tip).H_m
+    terms = R.compute_terms(model, model.create_data(), q, np.zeros(model.nv), phase.tip)
+    # the inertia the joints' springs see within a step: the links' with the root held rigidly, or on the spring
+    # grip, with the root free (H*, eq. 3: the joints' modes are far faster than the grip's)
+    H = terms.H_star() if isinstance(phase.grip, SpringDamperGrip) else terms.H_m
     return k, d, B, theta, thetad, flex.steps(phase.settings.dt, H)
+
+
+def rk4_gain(z) -> np.ndarray:
+    """``|R(z)|``, classical RK4's amplification of the mode ``y' = lambda y`` over a step ``h`` (``z = lambda h``)."""
+    z = np.asarray(z)
+    return np.abs(1.0 + z * (1.0 + z * (0.5 + z * (1.0 / 6.0 + z / 24.0))))
+
+
+def _spring_system(phase: SpatialPhase) -> np.ndarray:
+    """The first-order system ``Z`` (2 nx, 2 nx) of :func:`spring_modes`."""
+    model = phase.model
+    nx = model.nx
+    q = np.concatenate([np.asarray(phase.x_s, dtype=float), np.asarray(phase.phi0, dtype=float)])
+    # Pinocchio's joint order is a signed permutation of ours (RootedModel.transform), which leaves the root's
+    # block of H^-1 as it is; crba fills the upper triangle
+    M = pin.crba(model.model, model.create_data(), model.to_pinocchio(q))
+    A = np.linalg.inv(np.triu(M) + np.triu(M, 1).T)[:nx, :nx]
+    kp, kc = spring_gains(phase.grip, nx)
+    Z = np.zeros((2 * nx, 2 * nx))
+    Z[:nx, nx:] = np.eye(nx)
+    Z[nx:, :nx], Z[nx:, nx:] = -A * kp[None, :], -A * kc[None, :]
+    return Z
+
+
+def spring_modes(phase: SpatialPhase) -> np.ndarray:
+    """The eigenvalues [1/s] of the spring grip's modes at the phase's start, the joints free.
+
+    Within a step the joints' torques are held, so the root moves on the spring-damper
+    (``k_p``, ``k_c``, :func:`spring_gains`) with the inverse inertia the whole tree gives it,
+    ``A = (H^-1)_ss``: ``xdd_s = -A (k_p dx_s + k_c xd_s)``, as a first-order system. A
+    gripper's virtual inertia (the paper's 1000 kg, 1e9 kg m^2) keeps them slow; a light
+    gripper on a stiff damper makes them fast.
+    """
+    return np.linalg.eigvals(_spring_system(phase))
+
+
+def check_spring_step(phase: SpatialPhase, substeps: int = 1) -> None:
+    """Refuse a spring grip that RK4 cannot integrate at the plant's step ``dt / substeps``.
+
+    RK4 is unstable on a mode whose ``|R(lambda h)|`` (:func:`rk4_gain`) exceeds 1: the state
+    grows by that factor every step, and the run would end in a divergence that says nothing of
+    its cause. Each of :func:`spring_modes` must pass; the message gives the longest step that
+    would (on the negative real axis ``|lambda| h <= 2.785``). A rigid grip has no such mode.
+    """
+    if not isinstance(phase.grip, SpringDamperGrip):
+        return
+    Z = _spring_system(phase)
+    h = phase.settings.dt / substeps
+    # a damped spring's modes lie in the closed left half-plane (its energy never grows), and RK4's region holds
+    # the left half-disc of radius 2.6: a bound on |lambda| (the largest row sum of |Z|) settles most phases at once
+    if h * np.abs(Z).sum(axis=1).max() <= 2.6:
+        return
+    lam = np.linalg.eigvals(Z)
+    if np.all(rk4_gain(lam * h) <= 1.0 + 1e-9):
+        return
+    lo, hi = 0.0, h  # the longest stable step, by bisection (RK4's region meets each ray once in the left half-plane)
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if np.all(rk4_gain(lam * mid) <= 1.0 + 1e-9) else (lo, mid)
+    step = f"dt = {phase.settings.dt:g} s" + (f" / {substeps} substeps" if substeps > 1 else "")
+    raise ConfigError(
+        f"simulation.dt: the spring grip's fastest mode (|lambda| = {np.abs(lam).max():.3g} 1/s with the joints "
+        f"free, the gripper's inertia on k_p and k_c) makes RK4 unstable at {step}; it needs a step of at most "
+        f"{lo:.3g} s. Lower simulation.dt, give the gripper more inertia ([grip] mass and inertia), or soften "
+        f"grip.kc and grip.kp")
 
 
 def flexible_rates(link_accel, k: np.ndarray, d: np.ndarray, B: np.ndarray, nq: int, y: np.ndarray,
@@ -326,6 +394,7 @@ def _simulate(phase: SpatialPhase) -> SpatialResult:
     model = phase.model
     x_s, xd_s, anchor, phi, phid = initial_state(phase)
     motors = motor_state(phase)
+    check_spring_step(phase, 1 if motors is None else motors[5])
     flexible = motors is not None
     n, nx, nv = model.n, model.nx, model.nv
     spring = isinstance(phase.grip, SpringDamperGrip)
