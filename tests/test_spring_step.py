@@ -1,4 +1,4 @@
-"""The spring grip's step: RK4's stability on the grip's modes is checked before a run, by both loops.
+"""The spring grip's step: RK4's stability on the grip's modes is checked before a run, by both loops and the crawl.
 
 A gripper held on the spring-damper (eq. 24) with its real inertia instead of the paper's virtual one
 (1000 kg, 1e9 kg m^2) has a mode far faster than the default step can integrate; the run used to end in a
@@ -25,8 +25,8 @@ from reactionless.reaction import RigidGrip
 from reactionless.sim import simulate
 from reactionless.sim import compiled as sim_compiled
 from reactionless.sim import phase as sim_phase
-from reactionless.sim.phase import check_spring_step, motor_state, rk4_gain, spring_modes, spring_gains
-from reactionless.simulation import rk4_step
+from reactionless.sim.phase import check_spring_step, motor_state, spring_modes, spring_gains
+from reactionless.simulation import RK4_DISC, floor_digits, rk4_gain, rk4_longest_step, rk4_step
 from planar_engines import needs_engine
 from test_cli_fuzz import assert_clean_failure, call
 
@@ -68,12 +68,13 @@ def test_rk4_gain_is_one_at_rk4s_stability_limits():
     assert rk4_gain(-0.99 * RK4_REAL_LIMIT) < 1.0 < rk4_gain(-1.01 * RK4_REAL_LIMIT)
 
 
-def test_rk4s_region_holds_the_left_half_disc_of_radius_2_6():
-    # what the check's first, cheap bound relies on; at 2.65 the boundary is crossed
+def test_rk4s_region_holds_the_left_half_disc_the_cheap_bound_relies_on():
+    # the boundary comes nearest the origin at 2.616, at 0.68 pi: the half-disc of RK4_DISC holds, 2.65 does not
     angle = np.linspace(0.5 * np.pi, 1.5 * np.pi, 2001)
-    disc = np.linspace(0.0, 2.6, 261)[:, None] * np.exp(1j * angle)[None, :]
+    disc = np.linspace(0.0, RK4_DISC, 261)[:, None] * np.exp(1j * angle)[None, :]
     assert rk4_gain(disc).max() <= 1.0 + 1e-12
     assert rk4_gain(2.65 * np.exp(1j * angle)).max() > 1.0
+    assert rk4_gain(2.62 * np.exp(0.68j * np.pi)) > 1.0
 
 
 def test_spring_modes_are_the_whole_linearised_plants(tmp_path):
@@ -98,6 +99,24 @@ def test_spring_modes_are_the_whole_linearised_plants(tmp_path):
     assert np.abs(got).max() * phase.settings.dt > 50.0
 
 
+def test_spring_modes_in_space_take_the_root_block_of_the_canonical_inverse_inertia():
+    # the dual arm's joints are a signed permutation of Pinocchio's: the modes from crba in Pinocchio's order
+    # against those from compute_terms' H in ours (the permutation applied, T^T M T)
+    from reactionless.bench import general_case
+    from reactionless.reaction import SpringDamperGrip
+
+    phase = dataclasses.replace(general_case("spatial-dual-arm"), grip=SpringDamperGrip(kp=3000.0, kc=700.0))
+    m = phase.model
+    assert not np.array_equal(m.order, np.arange(m.n)) or np.any(m.sign < 0)  # the permutation is not the identity
+    nx = m.nx
+    H = R.compute_terms(m, m.create_data(), np.concatenate([phase.x_s, phase.phi0]), np.zeros(m.nv), phase.tip).H
+    A = np.linalg.inv(H)[:nx, :nx]
+    kp, kc = spring_gains(phase.grip, nx)
+    Z = np.block([[np.zeros((nx, nx)), np.eye(nx)], [-A @ np.diag(kp), -A @ np.diag(kc)]])
+    np.testing.assert_allclose(np.sort_complex(spring_modes(phase)), np.sort_complex(np.linalg.eigvals(Z)),
+                               rtol=1e-9, atol=1e-12)
+
+
 def _named_limit(message: str) -> float:
     found = re.search(r"at most ([0-9.e+-]+) s", message)
     assert found, message
@@ -109,19 +128,20 @@ def _named_limit(message: str) -> float:
 def test_a_light_gripper_on_the_spring_grip_is_refused_with_the_step_it_needs(tmp_path, engine):
     phase = _phase(_light_robot(tmp_path))
     with pytest.raises(ConfigError, match=r"simulation\.dt: the spring grip's fastest mode .* RK4 unstable at "
-                                          r"dt = 0\.001 s; it needs a step of at most") as err:
+                                          r"dt = 0\.001 s; it needs simulation\.dt of at most") as err:
         simulate(phase, engine)
     h_max = _named_limit(str(err.value))
     # the limit is RK4's on the fastest mode: on its real axis, 2.785 / |lambda|
     lam = np.abs(spring_modes(phase)).max()
     assert h_max == pytest.approx(RK4_REAL_LIMIT / lam, rel=5e-3)  # the message's three digits
-    # below the limit the check passes, just above it not, and the default step cut into enough substeps passes
-    check_spring_step(_with_dt(phase, 0.9 * h_max, 0.001))
+    # the step it names passes (rounded down), just above the limit does not, and the default step cut into
+    # enough substeps passes
+    check_spring_step(_with_dt(phase, h_max, 0.001))
     with pytest.raises(ConfigError, match="simulation.dt"):
         check_spring_step(_with_dt(phase, 1.05 * h_max, 0.001))
     n = int(np.ceil(phase.settings.dt / h_max)) + 1
     check_spring_step(phase, substeps=n)
-    with pytest.raises(ConfigError, match=f"dt = 0.001 s / {n // 2} substeps"):
+    with pytest.raises(ConfigError, match=f"dt / substeps = 0.001 s / {n // 2}; it needs a plant step of at most"):
         check_spring_step(phase, substeps=n // 2)
     # a rigid grip has no such mode
     check_spring_step(dataclasses.replace(phase, grip=RigidGrip()))
@@ -144,14 +164,19 @@ def test_the_step_the_check_names_is_where_the_engine_stops_being_stable(tmp_pat
 
 def test_the_presets_spring_grips_are_deep_inside_rk4s_region():
     # the paper's virtual gripping inertia keeps the grip's modes slow: |lambda| dt about 2e-3 (the experiment on
-    # air-floating, a walk's swing on planar-6dof)
+    # air-floating, a walk's swing on planar-6dof, the spatial presets' swings on the spring grip)
     from reactionless.bench import walk_swing_case
     from reactionless.sim.planar import PlanarModels, planar_phase
+
+    from reactionless.bench import general_case
+    from reactionless.reaction import SpringDamperGrip
 
     chain, kw = walk_swing_case()
     swing = planar_phase(PlanarModels(chain.robot), chain, duration=1.0, **kw)
     assert swing.grip.name == "spring"
-    for phase in (_phase("air-floating"), swing):
+    spatial = [dataclasses.replace(general_case(name), grip=SpringDamperGrip())
+               for name in ("spatial-dual-arm", "quadruped-hubrobo")]
+    for phase in (_phase("air-floating"), swing, *spatial):
         check_spring_step(phase)
         assert np.abs(spring_modes(phase)).max() * phase.settings.dt < 0.01
 
@@ -172,6 +197,9 @@ def test_flexible_joints_on_the_spring_grip_count_their_steps_with_the_root_free
         pytest.fail("no stiffness found where the root's freedom changes the count")
     phase = dataclasses.replace(base, flexible=joints)
     assert motor_state(phase)[5] == joints.steps(dt, T.H_star()) > joints.steps(dt, T.H_m)
+    # H*'s inverse is the joints' block of the whole tree's inverse inertia (the root free)
+    nx = m.nx
+    np.testing.assert_allclose(np.linalg.inv(T.H_star()), np.linalg.inv(T.H)[nx:, nx:], rtol=1e-9, atol=1e-12)
     # held rigidly, the root does not move: the links' own H_m
     rigid = dataclasses.replace(phase, grip=RigidGrip())
     assert motor_state(rigid)[5] == joints.steps(dt, T.H_m)
@@ -190,8 +218,9 @@ def test_the_cli_refuses_a_light_gripper_on_the_spring_grip_in_one_line(tmp_path
 def test_the_python_loop_and_the_engine_check_the_same_phase(monkeypatch, tmp_path):
     # one gate, called by both loops with the plant's step
     seen = []
-    monkeypatch.setattr(sim_phase, "check_spring_step", lambda phase, substeps=1: seen.append(("ref", substeps)))
-    monkeypatch.setattr(sim_compiled, "check_spring_step", lambda phase, substeps=1: seen.append(("fast", substeps)))
+    monkeypatch.setattr(sim_phase, "check_spring_step", lambda phase, substeps=1: seen.append(("ref", phase, substeps)))
+    monkeypatch.setattr(sim_compiled, "check_spring_step",
+                        lambda phase, substeps=1: seen.append(("fast", phase, substeps)))
     rigid_joints = _with_dt(_phase(), 1e-3, 0.002)
     flexible = dataclasses.replace(rigid_joints, flexible=FlexibleConfig(enabled=True).joints())
     n = motor_state(flexible)[5]
@@ -201,4 +230,96 @@ def test_the_python_loop_and_the_engine_check_the_same_phase(monkeypatch, tmp_pa
         simulate(rigid_joints, engine)
         simulate(flexible, engine)
     want = {"reference": "ref", "fast": "fast"}
-    assert seen == [x for e in engines for x in ((want[e], 1), (want[e], n))]
+    assert seen == [x for e in engines for x in ((want[e], rigid_joints, 1), (want[e], flexible, n))]
+
+
+def test_rk4_longest_step_passes_zero_modes_and_finds_the_real_axis_limit():
+    # a free body's zero modes come out of an eigensolver as round-off, and pass
+    assert rk4_longest_step(np.array([1e-9 + 1e-10j, -1.0]), 1e-3) is None
+    assert rk4_longest_step(np.array([5e-4, -1.0]), 1e-3) is None  # |R| = 1 + 5e-7, a zero mode's round-off
+    assert rk4_longest_step(np.array([5e-2, -1.0]), 1e-3) is not None  # a mode that grows
+    assert rk4_longest_step(np.array([-1000.0]), 1e-3) is None
+    assert rk4_longest_step(np.array([-1000.0]), 3e-3) == pytest.approx(RK4_REAL_LIMIT / 1000.0, rel=1e-12)
+    # a bound inside the half-disc answers without the modes (never asked for)
+    assert rk4_longest_step(lambda: pytest.fail("modes asked for"), 1e-3, bound=2000.0) is None
+    # an underdamped mode where the region is narrowest, just outside it: the bound (its own |lambda|) must not pass it
+    lam = np.array([2.7e3 * np.exp(0.68j * np.pi)])
+    assert rk4_longest_step(lam, 1e-3, bound=2.7e3) is not None
+
+
+def test_floor_digits_rounds_a_limit_down():
+    assert floor_digits(1.6576384826816467e-06) == pytest.approx(1.65e-6, rel=1e-12)
+    assert floor_digits(3.6729e-4) == pytest.approx(3.67e-4, rel=1e-12)
+    assert floor_digits(2.0) == pytest.approx(2.0, rel=1e-12)
+    assert floor_digits(0.0999999999) == pytest.approx(0.0999, rel=1e-12)
+
+
+# ----------------------------------------------------------------------------- the crawl's plant (four grips)
+
+def _crawl_plant(virtual_mass=None, gravity=(0.0, 0.0, 0.0), **spring):
+    from reactionless.crawl import CrawlConfig, CrawlPlant, crawl_start
+    from reactionless.reaction import SpringDamperGrip
+
+    tree, fm, _, _, base, phi, anchors = crawl_start(CrawlConfig(cycles=1), seed=0)
+    grips = {g: anchors[g] for g in ("a", "c", "d")}  # b swings
+    mass = tree.grip_mass if virtual_mass is None else virtual_mass
+    return CrawlPlant(fm, grips, SpringDamperGrip(**spring), np.array(gravity), mass), fm.configuration(base, phi), tree
+
+
+def test_the_crawl_plants_spring_system_is_its_linearisation():
+    # the analytic Z against central differences of the plant's own ABA (springs at rest at the anchors, no
+    # weight, v = 0: nothing but the springs is linear in (dq, v))
+    import pinocchio as pin
+
+    plant, q, tree = _crawl_plant(virtual_mass=5.0, kp=3000.0, kc=500.0)  # k_p and k_c apart
+    nv = plant.model.nv
+    tau = np.zeros(tree.n_joints)
+    Z = plant.spring_system(q)
+    eps = 1e-6
+    D = np.zeros((nv, 2 * nv))
+    for i in range(nv):
+        e = np.zeros(nv)
+        e[i] = eps
+        D[:, i] = (plant.acceleration(pin.integrate(plant.model, q, e), np.zeros(nv), tau)
+                   - plant.acceleration(pin.integrate(plant.model, q, -e), np.zeros(nv), tau)) / (2 * eps)
+        D[:, nv + i] = (plant.acceleration(q, e, tau) - plant.acceleration(q, -e, tau)) / (2 * eps)
+    scale = np.abs(Z[nv:]).max()
+    np.testing.assert_allclose(Z[nv:], D, atol=1e-6 * scale)
+    np.testing.assert_array_equal(Z[:nv], np.hstack([np.zeros((nv, nv)), np.eye(nv)]))
+
+
+def test_the_crawl_refuses_grippers_too_light_for_its_step_and_the_limit_is_the_plants():
+    plant, q, tree = _crawl_plant(virtual_mass=0.02)
+    with pytest.raises(ConfigError, match=r"simulation\.dt: the grips' fastest mode .* virtual mass 0\.02 kg .*"
+                                          r"at dt = 0\.001 s; it needs simulation\.dt of at most") as err:
+        plant.check_step(q, 1e-3)
+    h_max = _named_limit(str(err.value))
+    plant.check_step(q, h_max)
+    with pytest.raises(ConfigError, match="simulation.dt"):
+        plant.check_step(q, 1.05 * h_max)
+    # the plant itself, stepped from a small push with the torques at zero: bounded inside, growing beyond
+    nv = plant.model.nv
+    v0 = np.full(nv, 1e-6)
+    tau = np.zeros(tree.n_joints)
+    for factor, grows in ((0.8, False), (1.3, True)):
+        x, v = q.copy(), v0.copy()
+        for _ in range(400):
+            x, v = plant.step(x, v, tau, factor * h_max)
+        assert (not np.all(np.isfinite(v)) or np.abs(v).max() > 1.0) == grows, factor
+    # the preset's virtual mass (1000 kg) is far inside
+    heavy, q, _ = _crawl_plant()
+    heavy.check_step(q, 1e-3)
+
+
+def test_the_crawl_checks_each_swings_plant(monkeypatch):
+    import reactionless.crawl as crawl_mod
+
+    real_start = crawl_mod.crawl_start
+
+    def light_start(*args, **kwargs):
+        tree, *rest = real_start(*args, **kwargs)
+        return (dataclasses.replace(tree, grip_mass=0.02), *rest)
+
+    monkeypatch.setattr(crawl_mod, "crawl_start", light_start)
+    with pytest.raises(ConfigError, match="virtual mass 0.02 kg"):
+        crawl_mod.crawl(crawl_mod.CrawlConfig(cycles=1, step_time=0.2, settle_time=0.05), seed=0)

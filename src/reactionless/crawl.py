@@ -102,7 +102,8 @@ from .model.tree import RobotTree, limits_inside
 from .qp import QPProblem, grip_bounds, spring_force_gain
 from .reaction import GripLimits, SpringDamperGrip, grip_peaks
 from .records import Outcome, write_summary
-from .simulation import SimSettings, failure_verdict, nonfinite_verdict, posture_verdict, rate_verdict
+from .simulation import (SimSettings, failure_verdict, floor_digits, nonfinite_verdict, posture_verdict, rate_verdict,
+                         rk4_longest_step)
 from .spatial_walk import PLACE_CLEARANCE_DEG, plan_step
 
 __all__ = ["CrawlConfig", "CrawlResult", "CrawlSeries", "CrawlPlant", "CrawlLaw", "crawl", "crawl_start",
@@ -250,6 +251,42 @@ class CrawlPlant:
         u = self._u
         u[6:] = np.asarray(tau, dtype=float)[self.fm.order]
         return pin.aba(self.model, data, q, v, u, fext)
+
+    def spring_system(self, q: np.ndarray) -> np.ndarray:
+        """The linear first-order system ``Z`` (2 nv, 2 nv) of the grips' springs at ``q``, the torques held.
+
+        Each gripping gripper's point is pulled by ``k_p`` and ``k_c`` along the three world axes: with
+        ``G = sum_g J_g^T J_g`` (``J_g`` its point's linear Jacobian), ``vd = -H^-1 (k_p G dq + k_c G v)``
+        (``H`` the plant's inertia, the virtual masses on), at the grips' anchors.
+        """
+        model, data = self.model, self.data
+        H = pin.crba(model, data, q)
+        H = np.triu(H) + np.triu(H, 1).T
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        G = np.zeros((model.nv, model.nv))
+        for fid, _, _ in self._frames.values():
+            J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
+            G += J.T @ J
+        HiG = np.linalg.solve(H, G)
+        nv = model.nv
+        Z = np.zeros((2 * nv, 2 * nv))
+        Z[:nv, nv:] = np.eye(nv)
+        Z[nv:, :nv], Z[nv:, nv:] = -self.kp * HiG, -self.kc * HiG
+        return Z
+
+    def check_step(self, q: np.ndarray, dt: float) -> None:
+        """Refuse a step ``dt`` at which RK4 is unstable on the grips' modes at ``q`` (:meth:`spring_system`), as
+        :func:`reactionless.sim.phase.check_spring_step` does for one grip."""
+        Z = self.spring_system(q)
+        longest = rk4_longest_step(lambda: np.linalg.eigvals(Z), dt, bound=np.abs(Z).sum(axis=1).max())
+        if longest is None:
+            return
+        raise ConfigError(
+            f"simulation.dt: the grips' fastest mode (|lambda| = {np.abs(np.linalg.eigvals(Z)).max():.3g} 1/s, the "
+            f"grippers' virtual mass {self.virtual_mass:g} kg on k_p and k_c) makes RK4 unstable at dt = {dt:g} s; "
+            f"it needs simulation.dt of at most {floor_digits(longest):.3g} s, or more virtual mass in the grippers "
+            f"(the robot file's [grip] mass), or a softer grip.kc and grip.kp")
 
     def step(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """One RK4 step on the configuration manifold, ``tau`` held over it."""
@@ -659,6 +696,7 @@ def crawl(config: CrawlConfig | None = None, *, seed: int = 0, run: int | None =
             base_next = base_p + np.array([cfg.stride / len(order), 0.0, 0.0])
             base_next[2] = float(np.mean([p[2] for p in after])) + offset
             plant = CrawlPlant(fm, grips, spring, gravity, tree.grip_mass)
+            plant.check_step(q, dt)
             surfaces = [surface_frame(terrain.normal(*grips[g][:2])) for g in supports]
             cols = [names.index(g) for g in supports]
             k = len(names)

@@ -34,7 +34,7 @@ from .errors import ConfigError, SimulationError
 from .reaction import GripLimits, RigidGrip, SpringDamperGrip
 from .records import Outcome, PhaseResult, TimeSeries
 
-__all__ = ["Outcome", "SimSettings", "Reach", "TimeSeries", "PhaseResult", "simulate_phase", "rk4_step", "failure_verdict", "rate_verdict",
+__all__ = ["Outcome", "SimSettings", "Reach", "TimeSeries", "PhaseResult", "simulate_phase", "rk4_step", "rk4_gain", "rk4_longest_step", "floor_digits", "failure_verdict", "rate_verdict",
            "posture_verdict", "nonfinite_verdict", "check_phase_times"]
 
 
@@ -109,6 +109,48 @@ def rk4_step(f: Callable[[np.ndarray], np.ndarray], y: np.ndarray, dt: float) ->
     k3 = f(y + 0.5 * dt * k2)
     k4 = f(y + dt * k3)
     return y + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def rk4_gain(z) -> np.ndarray:
+    """``|R(z)|``, classical RK4's amplification of the mode ``y' = lambda y`` over a step ``h`` (``z = lambda h``)."""
+    z = np.asarray(z)
+    return np.abs(1.0 + z * (1.0 + z * (0.5 + z * (1.0 / 6.0 + z / 24.0))))
+
+
+#: RK4's region holds the left half-disc of this radius: its boundary comes nearest the origin at 2.616, at an
+#: angle of 0.68 pi (2.785 on the negative real axis, 2.83 on the imaginary one)
+RK4_DISC = 2.6
+
+
+def floor_digits(x: float, digits: int = 3) -> float:
+    """``x > 0`` rounded down to ``digits`` significant digits (a limit that, printed, still holds)."""
+    unit = 10.0 ** (math.floor(math.log10(x)) - digits + 1)
+    return math.floor(x / unit * (1.0 + 1e-12)) * unit
+
+
+def rk4_longest_step(modes, h: float, bound: float | None = None) -> float | None:
+    """None if RK4 at step ``h`` is stable on every one of ``modes`` (eigenvalues [1/s] with real parts <= 0,
+    a damped linear system's), else the longest step that is, by bisection.
+
+    ``bound`` (an upper bound on ``|lambda|``, e.g. a norm of the system's matrix) settles the question without
+    the modes when ``bound h`` is inside RK4's half-disc; ``modes`` may then be a callable giving them.
+    Modes with ``|lambda h| < 1e-6`` pass: a system's zero modes come out of an eigensolver as round-off.
+    """
+    if bound is not None and bound * h <= RK4_DISC:
+        return None
+    lam = np.asarray(modes() if callable(modes) else modes)
+
+    def stable(step: float) -> bool:
+        z = lam * step
+        return bool(np.all((rk4_gain(z) <= 1.0 + 1e-9) | (np.abs(z) < 1e-6)))
+
+    if stable(h):
+        return None
+    lo, hi = 0.0, h  # RK4's region meets each ray from the origin into the left half-plane once
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    return lo
 
 
 class _RigidPlant:

@@ -44,9 +44,10 @@ from ..model import rooted as R
 from ..reaction import RigidGrip, SpringDamperGrip
 from ..records import Outcome, SpatialResult, SpatialSeries
 from ..qp import GripContext, GripQP, spring_force_gain, spring_step_peak
-from ..simulation import SimSettings, check_phase_times, failure_verdict, nonfinite_verdict, posture_verdict, rate_verdict, rk4_step
+from ..simulation import (SimSettings, check_phase_times, failure_verdict, nonfinite_verdict, posture_verdict,
+                          rate_verdict, floor_digits, rk4_longest_step, rk4_step)
 
-__all__ = ["selection", "root_jacobian", "welded_model", "initial_state", "motor_state", "check_spring_step", "spring_modes", "rk4_gain", "flexible_rates", "spring_gains", "grip_constants", "SpatialPhase", "PoseReach", "SpatialSeries", "SpatialResult", "simulate_spatial_phase", "TASKS", "PlanarSwing",
+__all__ = ["selection", "root_jacobian", "welded_model", "initial_state", "motor_state", "check_spring_step", "spring_modes", "flexible_rates", "spring_gains", "grip_constants", "SpatialPhase", "PoseReach", "SpatialSeries", "SpatialResult", "simulate_spatial_phase", "TASKS", "PlanarSwing",
            "planar_surface"]
 
 #: Tip tasks: rows of the 6-D tip twist (v_x, v_y, v_z, w_x, w_y, w_z) that the law drives.
@@ -307,12 +308,6 @@ def motor_state(phase: SpatialPhase) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return k, d, B, theta, thetad, flex.steps(phase.settings.dt, H)
 
 
-def rk4_gain(z) -> np.ndarray:
-    """``|R(z)|``, classical RK4's amplification of the mode ``y' = lambda y`` over a step ``h`` (``z = lambda h``)."""
-    z = np.asarray(z)
-    return np.abs(1.0 + z * (1.0 + z * (0.5 + z * (1.0 / 6.0 + z / 24.0))))
-
-
 def _spring_system(phase: SpatialPhase) -> np.ndarray:
     """The first-order system ``Z`` (2 nx, 2 nx) of :func:`spring_modes`."""
     model = phase.model
@@ -344,32 +339,39 @@ def spring_modes(phase: SpatialPhase) -> np.ndarray:
 def check_spring_step(phase: SpatialPhase, substeps: int = 1) -> None:
     """Refuse a spring grip that RK4 cannot integrate at the plant's step ``dt / substeps``.
 
-    RK4 is unstable on a mode whose ``|R(lambda h)|`` (:func:`rk4_gain`) exceeds 1: the state
+    RK4 is unstable on a mode whose ``|R(lambda h)|`` (:func:`~reactionless.simulation.rk4_gain`) exceeds 1: the state
     grows by that factor every step, and the run would end in a divergence that says nothing of
     its cause. Each of :func:`spring_modes` must pass; the message gives the longest step that
-    would (on the negative real axis ``|lambda| h <= 2.785``). A rigid grip has no such mode.
+    would (on the negative real axis ``|lambda| h <= 2.785``), rounded down. A rigid grip has no
+    such mode.
+
+    What it leaves out: the modes are the phase's start's (the posture changes the inertia a
+    little over a swing); with flexible joints the grip's modes and the joints'
+    (:meth:`~reactionless.flexible.FlexibleJoints.steps`) are checked apart, and the rotors'
+    inertia, which slows the grip's mode, is left out (on the safe side). The check has no
+    margin: a step just inside passes.
     """
     if not isinstance(phase.grip, SpringDamperGrip):
         return
     Z = _spring_system(phase)
     h = phase.settings.dt / substeps
-    # a damped spring's modes lie in the closed left half-plane (its energy never grows), and RK4's region holds
-    # the left half-disc of radius 2.6: a bound on |lambda| (the largest row sum of |Z|) settles most phases at once
-    if h * np.abs(Z).sum(axis=1).max() <= 2.6:
+    # a damped spring's modes lie in the closed left half-plane (its energy never grows): a bound on |lambda|, the
+    # largest row sum of |Z|, inside RK4's half-disc settles most phases without them
+    longest = rk4_longest_step(lambda: np.linalg.eigvals(Z), h, bound=np.abs(Z).sum(axis=1).max())
+    if longest is None:
         return
-    lam = np.linalg.eigvals(Z)
-    if np.all(rk4_gain(lam * h) <= 1.0 + 1e-9):
-        return
-    lo, hi = 0.0, h  # the longest stable step, by bisection (RK4's region meets each ray once in the left half-plane)
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if np.all(rk4_gain(lam * mid) <= 1.0 + 1e-9) else (lo, mid)
-    step = f"dt = {phase.settings.dt:g} s" + (f" / {substeps} substeps" if substeps > 1 else "")
+    fastest = np.abs(np.linalg.eigvals(Z)).max()
+    if substeps > 1:
+        step, need = (f"its plant step dt / substeps = {phase.settings.dt:g} s / {substeps}",
+                      f"a plant step of at most {floor_digits(longest):.3g} s (lower simulation.dt or raise "
+                      f"flexible.substeps)")
+    else:
+        step, need = (f"dt = {phase.settings.dt:g} s",
+                      f"simulation.dt of at most {floor_digits(longest):.3g} s")
     raise ConfigError(
-        f"simulation.dt: the spring grip's fastest mode (|lambda| = {np.abs(lam).max():.3g} 1/s with the joints "
-        f"free, the gripper's inertia on k_p and k_c) makes RK4 unstable at {step}; it needs a step of at most "
-        f"{lo:.3g} s. Lower simulation.dt, give the gripper more inertia ([grip] mass and inertia), or soften "
-        f"grip.kc and grip.kp")
+        f"simulation.dt: the spring grip's fastest mode (|lambda| = {fastest:.3g} 1/s with the joints free, the "
+        f"gripper's inertia on k_p and k_c) makes RK4 unstable at {step}; it needs {need}, or more inertia in the "
+        f"gripper (the robot file's [grip] mass and inertia), or a softer grip.kc and grip.kp")
 
 
 def flexible_rates(link_accel, k: np.ndarray, d: np.ndarray, B: np.ndarray, nq: int, y: np.ndarray,
