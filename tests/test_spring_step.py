@@ -323,3 +323,38 @@ def test_the_crawl_checks_each_swings_plant(monkeypatch):
     monkeypatch.setattr(crawl_mod, "crawl_start", light_start)
     with pytest.raises(ConfigError, match="virtual mass 0.02 kg"):
         crawl_mod.crawl(crawl_mod.CrawlConfig(cycles=1, step_time=0.2, settle_time=0.05), seed=0)
+
+
+# ----------------------------------------------------------------------------- a study on Dask workers
+
+def _light_walker(tmp_path):
+    """planar-6dof with its gripper's own inertia as its gripping one (the walk's default grip is the spring)."""
+    text = (resources.files("reactionless") / "presets" / "planar-6dof.toml").read_text()
+    text = text.replace("[grip]\nmass = 1000.0\ninertia = 1.0e9", "[grip]\nmass = 0.35\ninertia = 0.00085437")
+    assert "[grip]\nmass = 0.35\n" in text
+    path = tmp_path / "light-walker.toml"
+    path.write_text(text)
+    return path
+
+
+def test_a_study_on_workers_stops_at_the_refusal_in_one_line(tmp_path):
+    # found in a worker, at a walk's first swing: the command line prints the refusal alone (no worker log)
+    out = tmp_path / "study"
+    code, stdout, err = call(["montecarlo", "--robot", str(_light_walker(tmp_path)), "--runs", "2", "--workers", "2",
+                              "--cycles", "1", "--out", str(out), "--no-progress"])
+    assert_clean_failure(code, err, "montecarlo")
+    assert "simulation.dt: the spring grip's fastest mode" in err
+    assert not (out / "runs").exists() or not any((out / "runs").iterdir())  # no run was finished
+
+
+def test_a_workers_own_errors_come_back_as_values_and_bugs_as_raised(monkeypatch):
+    from reactionless import study
+
+    monkeypatch.setattr(study, "run_one", lambda config, seed, run: (_ for _ in ()).throw(ConfigError("refused")))
+    back = study._run_in_worker(None, 0, 0)
+    assert isinstance(back, study._Refused) and str(back.error) == "refused"
+    monkeypatch.setattr(study, "run_one", lambda config, seed, run: 1 / 0)
+    with pytest.raises(ZeroDivisionError):
+        study._run_in_worker(None, 0, 0)
+    monkeypatch.setattr(study, "run_one", lambda config, seed, run: {"run": run})
+    assert study._run_in_worker(None, 0, 3) == {"run": 3}

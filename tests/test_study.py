@@ -404,11 +404,27 @@ def fake_dask(monkeypatch):
     return _FakeCluster.made, _FakeClient.made
 
 
+def test_a_runs_own_error_in_a_worker_stops_the_study_and_keeps_the_finished_runs(tmp_path, fake_dask, monkeypatch):
+    """A ConfigError raised in run 1's worker comes back as a value and is raised by the client; run 2, finished
+    before it (runs finish in reverse), is kept on disk, and run 0, after it, is not saved."""
+    def row_or_refuse(config, seed, run):
+        if run == 1:
+            raise ConfigError("simulation.dt: refused at run 1")
+        return _fake_row(config, seed, run)
+
+    monkeypatch.setattr(study, "run_one", row_or_refuse)
+    with pytest.raises(ConfigError, match="refused at run 1"):
+        run_study(TINY, runs=3, seed=2, out=tmp_path / "s", workers=2, progress=False)
+    assert sorted(p.name for p in (tmp_path / "s" / "runs").iterdir()) == ["run_0002.json"]
+    assert _FakeClient.made[0].closed and _FakeCluster.made[0].closed
+
+
 @pytest.mark.parametrize("workers, n", [(None, 5), (1, 1), (3, 3)])
 def test_dask_path_starts_a_local_cluster_of_single_threaded_processes(tmp_path, fake_dask, workers, n):
     """``workers=N`` (default: the CPU count) starts a LocalCluster of N single-threaded worker processes.
 
-    Every missing run is submitted once as ``run_one(config, seed, i)`` under
+    Every missing run is submitted once as ``_run_in_worker(config, seed, i)``
+    (``run_one``, its own errors returned as values) under
     the key ``walk-<study key>-<i>``, not pure; rows come back in run order
     although they finish in reverse; the callback sees them as they finish;
     client and cluster are closed.
@@ -422,7 +438,7 @@ def test_dask_path_starts_a_local_cluster_of_single_threaded_processes(tmp_path,
     assert clusters[0].kwargs == {"n_workers": n, "threads_per_worker": 1, "processes": True,
                                   "dashboard_address": ":0", "silence_logs": 40}
     assert clients[0].address is clusters[0]
-    assert clients[0].submitted == [(_fake_row, (TINY, 2, i), f"walk-{key}-{i}", False) for i in range(3)]
+    assert clients[0].submitted == [(study._run_in_worker, (TINY, 2, i), f"walk-{key}-{i}", False) for i in range(3)]
     assert all(pure is False for *_, pure in clients[0].submitted)
     assert seen == [2, 1, 0]
     assert res.rows == [_fake_row(TINY, 2, i) for i in range(3)] and res.computed == 3

@@ -275,18 +275,18 @@ class CrawlPlant:
         Z[nv:, :nv], Z[nv:, nv:] = -self.kp * HiG, -self.kc * HiG
         return Z
 
-    def check_step(self, q: np.ndarray, dt: float) -> None:
-        """Refuse a step ``dt`` at which RK4 is unstable on the grips' modes at ``q`` (:meth:`spring_system`), as
-        :func:`reactionless.sim.phase.check_spring_step` does for one grip."""
+    def check_step(self, q: np.ndarray, dt: float, t: float = 0.0) -> None:
+        """Refuse a step ``dt`` at which RK4 is unstable on the grips' modes at ``q`` (:meth:`spring_system`, the
+        swing starting at time ``t``), as :func:`reactionless.sim.phase.check_spring_step` does for one grip."""
         Z = self.spring_system(q)
         longest = rk4_longest_step(lambda: np.linalg.eigvals(Z), dt, bound=np.abs(Z).sum(axis=1).max())
         if longest is None:
             return
         raise ConfigError(
-            f"simulation.dt: the grips' fastest mode (|lambda| = {np.abs(np.linalg.eigvals(Z)).max():.3g} 1/s, the "
-            f"grippers' virtual mass {self.virtual_mass:g} kg on k_p and k_c) makes RK4 unstable at dt = {dt:g} s; "
-            f"it needs simulation.dt of at most {floor_digits(longest):.3g} s, or more virtual mass in the grippers "
-            f"(the robot file's [grip] mass), or a softer grip.kc and grip.kp")
+            f"simulation.dt: the grips' fastest mode (|lambda| = {np.abs(np.linalg.eigvals(Z)).max():.3g} 1/s at "
+            f"t = {t:g} s, the grippers' virtual mass {self.virtual_mass:g} kg on k_p and k_c) makes RK4 unstable at "
+            f"dt = {dt:g} s; it needs simulation.dt of at most {floor_digits(longest):.3g} s, or more virtual mass in "
+            f"the grippers (the robot file's [grip] mass), or a softer grip.kc and grip.kp")
 
     def step(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """One RK4 step on the configuration manifold, ``tau`` held over it."""
@@ -696,7 +696,7 @@ def crawl(config: CrawlConfig | None = None, *, seed: int = 0, run: int | None =
             base_next = base_p + np.array([cfg.stride / len(order), 0.0, 0.0])
             base_next[2] = float(np.mean([p[2] for p in after])) + offset
             plant = CrawlPlant(fm, grips, spring, gravity, tree.grip_mass)
-            plant.check_step(q, dt)
+            plant.check_step(q, dt, t)
             surfaces = [surface_frame(terrain.normal(*grips[g][:2])) for g in supports]
             cols = [names.index(g) for g in supports]
             k = len(names)

@@ -312,6 +312,13 @@ def walk(config: WalkConfig | None = None, *, seed: int = 0, run: int | None = N
     WalkResult
         Never raises for a run that goes wrong: a swing with no feasible
         ellipse ends the walk as ``target_not_reached`` with the reason.
+
+    Raises
+    ------
+    ConfigError
+        A spring grip whose modes RK4 cannot integrate at ``simulation.dt``
+        (:func:`reactionless.sim.phase.check_spring_step`), at the first swing
+        where they are found: a configuration to change, not an outcome.
     """
     with single_threaded():
         cfg = config or WalkConfig()

@@ -30,7 +30,7 @@ from typing import Any, Callable, Iterable
 from ._memory import WORKER_ENVIRONMENT
 from .checks import check_number, check_seed
 from .config import initial_joints, to_dict
-from .errors import ConfigError
+from .errors import ConfigError, ReactionlessError
 from .gait import WalkConfig, walk
 from .robot import resolve_robot
 
@@ -47,6 +47,27 @@ def run_one(config: WalkConfig, seed: int, run: int) -> dict[str, Any]:
     if isinstance(config, SpatialWalkConfig):
         return spatial_walk(config, seed=seed, run=run).record()
     return walk(config, seed=seed, run=run).record()
+
+
+@dataclass
+class _Refused:
+    """A run's own error (a :class:`~reactionless.errors.ReactionlessError`), sent back from a worker as a value."""
+
+    error: ReactionlessError
+
+
+def _run_in_worker(config: WalkConfig, seed: int, run: int):
+    """:func:`run_one` in a Dask worker, our own errors returned instead of raised.
+
+    A worker logs a task's exception ("Compute Failed", with its traceback) on the stderr the command line
+    shares. Returned, the error reaches the client as a value, which raises it: the study stops with its one
+    line (a spring grip that RK4 cannot integrate, found at a walk's swing: ``sim.phase.check_spring_step``).
+    Anything else (a bug) is raised in the worker, with Dask's log.
+    """
+    try:
+        return run_one(config, seed, run)
+    except ReactionlessError as exc:
+        return _Refused(exc)
 
 
 def _check_walkable(config: WalkConfig) -> None:
@@ -288,10 +309,13 @@ def _run_dask(config, seed, todo, finish, *, workers, scheduler, scheduler_timeo
         cluster = _local_cluster(workers)
         client = Client(cluster)
     try:
-        futures = {client.submit(run_one, config, seed, i, key=f"walk-{study_key(config, seed)}-{i}", pure=False): i
-                   for i in todo}
+        futures = {client.submit(_run_in_worker, config, seed, i, key=f"walk-{study_key(config, seed)}-{i}",
+                                 pure=False): i for i in todo}
         for fut in as_completed(futures):
-            finish(futures[fut], fut.result())
+            row = fut.result()
+            if isinstance(row, _Refused):
+                raise row.error
+            finish(futures[fut], row)
     finally:
         client.close()
         if cluster is not None:

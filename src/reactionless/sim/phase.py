@@ -44,8 +44,8 @@ from ..model import rooted as R
 from ..reaction import RigidGrip, SpringDamperGrip
 from ..records import Outcome, SpatialResult, SpatialSeries
 from ..qp import GripContext, GripQP, spring_force_gain, spring_step_peak
-from ..simulation import (SimSettings, check_phase_times, failure_verdict, nonfinite_verdict, posture_verdict,
-                          rate_verdict, floor_digits, rk4_longest_step, rk4_step)
+from ..simulation import (SimSettings, check_phase_times, failure_verdict, floor_digits, nonfinite_verdict,
+                          posture_verdict, rate_verdict, rk4_longest_step, rk4_step)
 
 __all__ = ["selection", "root_jacobian", "welded_model", "initial_state", "motor_state", "check_spring_step", "spring_modes", "flexible_rates", "spring_gains", "grip_constants", "SpatialPhase", "PoseReach", "SpatialSeries", "SpatialResult", "simulate_spatial_phase", "TASKS", "PlanarSwing",
            "planar_surface"]
@@ -369,9 +369,9 @@ def check_spring_step(phase: SpatialPhase, substeps: int = 1) -> None:
         step, need = (f"dt = {phase.settings.dt:g} s",
                       f"simulation.dt of at most {floor_digits(longest):.3g} s")
     raise ConfigError(
-        f"simulation.dt: the spring grip's fastest mode (|lambda| = {fastest:.3g} 1/s with the joints free, the "
-        f"gripper's inertia on k_p and k_c) makes RK4 unstable at {step}; it needs {need}, or more inertia in the "
-        f"gripper (the robot file's [grip] mass and inertia), or a softer grip.kc and grip.kp")
+        f"simulation.dt: the spring grip's fastest mode (|lambda| = {fastest:.3g} 1/s at t = {phase.t0:g} s, the "
+        f"joints free, the gripper's inertia on k_p and k_c) makes RK4 unstable at {step}; it needs {need}, or more "
+        f"inertia in the gripper (the robot file's [grip] mass and inertia), or a softer grip.kc and grip.kp")
 
 
 def flexible_rates(link_accel, k: np.ndarray, d: np.ndarray, B: np.ndarray, nq: int, y: np.ndarray,
