@@ -252,6 +252,13 @@ def test_floor_digits_rounds_a_limit_down():
     assert floor_digits(3.6729e-4) == pytest.approx(3.67e-4, rel=1e-12)
     assert floor_digits(2.0) == pytest.approx(2.0, rel=1e-12)
     assert floor_digits(0.0999999999) == pytest.approx(0.0999, rel=1e-12)
+    assert floor_digits(1e-3) == pytest.approx(1e-3, rel=1e-12)  # a power of ten stays
+    below = np.nextafter(1e-3, 0.0)
+    assert floor_digits(below) <= below  # never above what it is given
+    assert floor_digits(1.2399999999999e-3) == pytest.approx(1.23e-3, rel=1e-12)
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="floor_digits"):
+            floor_digits(bad)
 
 
 # ----------------------------------------------------------------------------- the crawl's plant (four grips)
@@ -286,6 +293,49 @@ def test_the_crawl_plants_spring_system_is_its_linearisation():
     scale = np.abs(Z[nv:]).max()
     np.testing.assert_allclose(Z[nv:], D, atol=1e-6 * scale)
     np.testing.assert_array_equal(Z[:nv], np.hstack([np.zeros((nv, nv)), np.eye(nv)]))
+    # the springs pull the three gripping grippers only (b swings)
+    assert set(plant.forces(q, np.zeros(nv))) == {"a", "c", "d"}
+
+
+def test_with_gravity_the_crawl_plants_fast_modes_are_still_the_springs():
+    # under gravity the plant's linearisation adds the real weight's terms (a slow unstable mode of the free
+    # joints, about 6 1/s); the fast modes, which decide the step, are the springs' (the virtual masses cancelled)
+    import pinocchio as pin
+
+    plant, q, tree = _crawl_plant(virtual_mass=0.05, gravity=(0.0, 0.0, -9.81), kp=3000.0, kc=500.0)
+    nv = plant.model.nv
+    tau = np.zeros(tree.n_joints)
+    eps = 1e-6
+    D = np.zeros((2 * nv, 2 * nv))
+    D[:nv, nv:] = np.eye(nv)
+    for i in range(nv):
+        e = np.zeros(nv)
+        e[i] = eps
+        D[nv:, i] = (plant.acceleration(pin.integrate(plant.model, q, e), np.zeros(nv), tau)
+                     - plant.acceleration(pin.integrate(plant.model, q, -e), np.zeros(nv), tau)) / (2 * eps)
+        D[nv:, nv + i] = (plant.acceleration(q, e, tau) - plant.acceleration(q, -e, tau)) / (2 * eps)
+    full = np.sort(np.abs(np.linalg.eigvals(D)))[::-1]
+    springs = np.sort(np.abs(np.linalg.eigvals(plant.spring_system(q))))[::-1]
+    np.testing.assert_allclose(full[:4], springs[:4], rtol=1e-4)
+    assert springs[0] > 1e3
+
+
+def test_the_crawls_mode_bound_holds_in_every_posture_and_spares_the_presets_the_modes(rng, monkeypatch):
+    # k_c / m + sqrt(k_p / m) against the modes of random postures: above them, and close for light masses, on a
+    # stiff damper (the modes decay, at about k_c / m) and on a soft one (they ring, at about sqrt(k_p / m))
+    for kc in (3000.0, 1.0):
+        plant, q0, tree = _crawl_plant(virtual_mass=0.05, kp=3000.0, kc=kc)
+        worst = 0.0
+        for _ in range(20):
+            q = q0.copy()
+            q[7:] += rng.uniform(-0.5, 0.5, q.size - 7)
+            worst = max(worst, np.abs(np.linalg.eigvals(plant.spring_system(q))).max())
+        assert worst <= plant.mode_bound() <= 2.0 * worst, kc
+    # the preset's 1000 kg: the bound settles it, the modes are never computed
+    heavy, q, _ = _crawl_plant()
+    monkeypatch.setattr(heavy, "spring_system", lambda q: pytest.fail("modes computed"))
+    heavy.check_step(q, 1e-3)
+    assert heavy.mode_bound() * 1e-3 < 0.01
 
 
 def test_the_crawl_refuses_grippers_too_light_for_its_step_and_the_limit_is_the_plants():
@@ -313,6 +363,22 @@ def test_the_crawl_refuses_grippers_too_light_for_its_step_and_the_limit_is_the_
 
 def test_the_crawl_checks_each_swings_plant(monkeypatch):
     import reactionless.crawl as crawl_mod
+
+    # every swing's plant is checked, at the swing's start
+    calls = []
+    real_check = crawl_mod.CrawlPlant.check_step
+
+    def counted(self, q, dt, t=0.0):
+        calls.append((len(self.grips), t))
+        return real_check(self, q, dt, t)
+
+    monkeypatch.setattr(crawl_mod.CrawlPlant, "check_step", counted)
+    result = crawl_mod.crawl(crawl_mod.CrawlConfig(cycles=1, step_time=0.6, settle_time=0.2), seed=0)  # 5 s
+    swings = len(result.steps)
+    assert result.outcome.value == "completed" and swings == 4 and len(calls) == swings
+    assert all(n == 3 for n, _ in calls)  # three grips hold while one swings
+    assert [t for _, t in calls] == pytest.approx([0.8 * k for k in range(swings)], abs=1e-9)
+    monkeypatch.setattr(crawl_mod.CrawlPlant, "check_step", real_check)
 
     real_start = crawl_mod.crawl_start
 
@@ -344,7 +410,6 @@ def test_a_study_on_workers_stops_at_the_refusal_in_one_line(tmp_path):
                               "--cycles", "1", "--out", str(out), "--no-progress"])
     assert_clean_failure(code, err, "montecarlo")
     assert "simulation.dt: the spring grip's fastest mode" in err
-    assert not (out / "runs").exists() or not any((out / "runs").iterdir())  # no run was finished
 
 
 def test_a_workers_own_errors_come_back_as_values_and_bugs_as_raised(monkeypatch):

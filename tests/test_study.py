@@ -361,9 +361,13 @@ class _FakeCluster:
 class _FakeFuture:
     def __init__(self, value):
         self.value = value
+        self.status = "finished"
 
     def result(self):
         return self.value
+
+    def done(self):
+        return True
 
 
 class _FakeClient:
@@ -380,6 +384,9 @@ class _FakeClient:
     def submit(self, fn, *args, key=None, pure=True):
         self.submitted.append((fn, args, key, pure))
         return _FakeFuture(fn(*args))
+
+    def cancel(self, futures):
+        self.cancelled = list(futures)
 
     def close(self):
         self.closed = True
@@ -406,16 +413,20 @@ def fake_dask(monkeypatch):
 
 def test_a_runs_own_error_in_a_worker_stops_the_study_and_keeps_the_finished_runs(tmp_path, fake_dask, monkeypatch):
     """A ConfigError raised in run 1's worker comes back as a value and is raised by the client; run 2, finished
-    before it (runs finish in reverse), is kept on disk, and run 0, after it, is not saved."""
+    before it (runs finish in reverse), and run 0, finished meanwhile, are kept on disk, each once."""
     def row_or_refuse(config, seed, run):
         if run == 1:
             raise ConfigError("simulation.dt: refused at run 1")
         return _fake_row(config, seed, run)
 
     monkeypatch.setattr(study, "run_one", row_or_refuse)
+    seen = []
     with pytest.raises(ConfigError, match="refused at run 1"):
-        run_study(TINY, runs=3, seed=2, out=tmp_path / "s", workers=2, progress=False)
-    assert sorted(p.name for p in (tmp_path / "s" / "runs").iterdir()) == ["run_0002.json"]
+        run_study(TINY, runs=3, seed=2, out=tmp_path / "s", workers=2, progress=False,
+                  on_result=lambda i, r: seen.append(i))
+    assert seen == [2, 0]
+    assert sorted(p.name for p in (tmp_path / "s" / "runs").iterdir()) == ["run_0000.json", "run_0002.json"]
+    assert _FakeClient.made[0].cancelled == []  # nothing was still running
     assert _FakeClient.made[0].closed and _FakeCluster.made[0].closed
 
 

@@ -102,8 +102,8 @@ from .model.tree import RobotTree, limits_inside
 from .qp import QPProblem, grip_bounds, spring_force_gain
 from .reaction import GripLimits, SpringDamperGrip, grip_peaks
 from .records import Outcome, write_summary
-from .simulation import (SimSettings, failure_verdict, floor_digits, nonfinite_verdict, posture_verdict, rate_verdict,
-                         rk4_longest_step)
+from .simulation import (RK4_DISC, SimSettings, failure_verdict, floor_digits, nonfinite_verdict, posture_verdict,
+                         rate_verdict, rk4_longest_step)
 from .spatial_walk import PLACE_CLEARANCE_DEG, plan_step
 
 __all__ = ["CrawlConfig", "CrawlResult", "CrawlSeries", "CrawlPlant", "CrawlLaw", "crawl", "crawl_start",
@@ -275,15 +275,30 @@ class CrawlPlant:
         Z[nv:, :nv], Z[nv:, nv:] = -self.kp * HiG, -self.kc * HiG
         return Z
 
+    def mode_bound(self) -> float:
+        """A bound [1/s] on every grip mode's ``|lambda|`` in every posture: ``k_c / m + sqrt(k_p / m)``.
+
+        The virtual masses ``m`` sit on the grip points, so ``H >= m G`` and the eigenvalues ``mu`` of
+        ``H^-1 G`` are at most ``1 / m``; each mode solves ``s^2 + k_c mu s + k_p mu = 0``, whose roots are at
+        most ``k_c mu + sqrt(k_p mu)`` in size.
+        """
+        return self.kc / self.virtual_mass + math.sqrt(self.kp / self.virtual_mass)
+
     def check_step(self, q: np.ndarray, dt: float, t: float = 0.0) -> None:
         """Refuse a step ``dt`` at which RK4 is unstable on the grips' modes at ``q`` (:meth:`spring_system`, the
-        swing starting at time ``t``), as :func:`reactionless.sim.phase.check_spring_step` does for one grip."""
+        swing starting at time ``t``), as :func:`reactionless.sim.phase.check_spring_step` does for one grip.
+
+        :meth:`mode_bound` inside RK4's half-disc settles it for every posture without the modes (the paper's
+        1000 kg: ``|lambda| dt <= 0.005``)."""
+        if self.mode_bound() * dt <= RK4_DISC:
+            return
         Z = self.spring_system(q)
-        longest = rk4_longest_step(lambda: np.linalg.eigvals(Z), dt, bound=np.abs(Z).sum(axis=1).max())
+        lam = np.linalg.eigvals(Z)
+        longest = rk4_longest_step(lam, dt)
         if longest is None:
             return
         raise ConfigError(
-            f"simulation.dt: the grips' fastest mode (|lambda| = {np.abs(np.linalg.eigvals(Z)).max():.3g} 1/s at "
+            f"simulation.dt: the grips' fastest mode (|lambda| = {np.abs(lam).max():.3g} 1/s at "
             f"t = {t:g} s, the grippers' virtual mass {self.virtual_mass:g} kg on k_p and k_c) makes RK4 unstable at "
             f"dt = {dt:g} s; it needs simulation.dt of at most {floor_digits(longest):.3g} s, or more virtual mass in "
             f"the grippers (the robot file's [grip] mass), or a softer grip.kc and grip.kp")

@@ -124,8 +124,10 @@ RK4_DISC = 2.6
 
 def floor_digits(x: float, digits: int = 3) -> float:
     """``x > 0`` rounded down to ``digits`` significant digits (a limit that, printed, still holds)."""
+    if not (math.isfinite(x) and x > 0.0):
+        raise ValueError(f"floor_digits: expected a finite number > 0, got {x!r}")
     unit = 10.0 ** (math.floor(math.log10(x)) - digits + 1)
-    return math.floor(x / unit * (1.0 + 1e-12)) * unit
+    return math.floor(x / unit) * unit
 
 
 def rk4_longest_step(modes, h: float, bound: float | None = None) -> float | None:

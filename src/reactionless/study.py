@@ -311,11 +311,20 @@ def _run_dask(config, seed, todo, finish, *, workers, scheduler, scheduler_timeo
     try:
         futures = {client.submit(_run_in_worker, config, seed, i, key=f"walk-{study_key(config, seed)}-{i}",
                                  pure=False): i for i in todo}
+        taken = set()
         for fut in as_completed(futures):
             row = fut.result()
             if isinstance(row, _Refused):
+                # keep the runs that have finished meanwhile, stop the rest, then stop with the run's own error
+                for other, i in futures.items():
+                    if other not in taken and other.done() and other.status == "finished":
+                        done_row = other.result()
+                        if not isinstance(done_row, _Refused):
+                            finish(i, done_row)
+                client.cancel([f for f in futures if not f.done()])
                 raise row.error
             finish(futures[fut], row)
+            taken.add(fut)
     finally:
         client.close()
         if cluster is not None:

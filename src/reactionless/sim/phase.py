@@ -357,10 +357,16 @@ def check_spring_step(phase: SpatialPhase, substeps: int = 1) -> None:
     h = phase.settings.dt / substeps
     # a damped spring's modes lie in the closed left half-plane (its energy never grows): a bound on |lambda|, the
     # largest row sum of |Z|, inside RK4's half-disc settles most phases without them
-    longest = rk4_longest_step(lambda: np.linalg.eigvals(Z), h, bound=np.abs(Z).sum(axis=1).max())
+    lam = []  # the modes, computed once if the bound does not settle it
+
+    def modes():
+        lam.append(np.linalg.eigvals(Z))
+        return lam[0]
+
+    longest = rk4_longest_step(modes, h, bound=np.abs(Z).sum(axis=1).max())
     if longest is None:
         return
-    fastest = np.abs(np.linalg.eigvals(Z)).max()
+    fastest = np.abs(lam[0]).max()
     if substeps > 1:
         step, need = (f"its plant step dt / substeps = {phase.settings.dt:g} s / {substeps}",
                       f"a plant step of at most {floor_digits(longest):.3g} s (lower simulation.dt or raise "
