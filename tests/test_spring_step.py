@@ -409,7 +409,7 @@ def test_a_study_on_workers_stops_at_the_refusal_in_one_line(tmp_path):
     code, stdout, err = call(["montecarlo", "--robot", str(_light_walker(tmp_path)), "--runs", "2", "--workers", "2",
                               "--cycles", "1", "--out", str(out), "--no-progress"])
     assert_clean_failure(code, err, "montecarlo")
-    assert "simulation.dt: the spring grip's fastest mode" in err
+    assert "simulation.dt: the spring grip's fastest mode" in err and err.endswith("(all 2 runs refused)\n")
 
 
 def test_a_workers_own_errors_come_back_as_values_and_bugs_as_raised(monkeypatch):

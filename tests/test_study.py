@@ -361,13 +361,9 @@ class _FakeCluster:
 class _FakeFuture:
     def __init__(self, value):
         self.value = value
-        self.status = "finished"
 
     def result(self):
         return self.value
-
-    def done(self):
-        return True
 
 
 class _FakeClient:
@@ -384,9 +380,6 @@ class _FakeClient:
     def submit(self, fn, *args, key=None, pure=True):
         self.submitted.append((fn, args, key, pure))
         return _FakeFuture(fn(*args))
-
-    def cancel(self, futures):
-        self.cancelled = list(futures)
 
     def close(self):
         self.closed = True
@@ -411,23 +404,32 @@ def fake_dask(monkeypatch):
     return _FakeCluster.made, _FakeClient.made
 
 
-def test_a_runs_own_error_in_a_worker_stops_the_study_and_keeps_the_finished_runs(tmp_path, fake_dask, monkeypatch):
-    """A ConfigError raised in run 1's worker comes back as a value and is raised by the client; run 2, finished
-    before it (runs finish in reverse), and run 0, finished meanwhile, are kept on disk, each once."""
+@pytest.mark.parametrize("workers", [0, 2])
+def test_a_runs_own_error_stops_the_study_once_the_other_runs_are_kept(tmp_path, fake_dask, monkeypatch, workers):
+    """A ConfigError raised by runs 1 and 3 (in a worker it comes back as a value): the other runs finish and are
+    kept on disk, each once, and then the study raises the first refusal, saying how many there were; serial
+    and on the cluster alike."""
     def row_or_refuse(config, seed, run):
-        if run == 1:
-            raise ConfigError("simulation.dt: refused at run 1")
+        if run in (1, 3):
+            raise ConfigError(f"simulation.dt: refused at run {run}")
         return _fake_row(config, seed, run)
 
     monkeypatch.setattr(study, "run_one", row_or_refuse)
     seen = []
-    with pytest.raises(ConfigError, match="refused at run 1"):
-        run_study(TINY, runs=3, seed=2, out=tmp_path / "s", workers=2, progress=False,
+    out = tmp_path / "s"
+    with pytest.raises(ConfigError, match=r"^simulation\.dt: refused at run 1 \(run 1: 2 of the 4 runs refused; "
+                                          rf"the other 2 finished, kept in {out}\)$"):
+        run_study(TINY, runs=4, seed=2, out=out, workers=workers, progress=False,
                   on_result=lambda i, r: seen.append(i))
-    assert seen == [2, 0]
-    assert sorted(p.name for p in (tmp_path / "s" / "runs").iterdir()) == ["run_0000.json", "run_0002.json"]
-    assert _FakeClient.made[0].cancelled == []  # nothing was still running
-    assert _FakeClient.made[0].closed and _FakeCluster.made[0].closed
+    assert sorted(seen) == [0, 2] and len(seen) == 2
+    assert sorted(p.name for p in (out / "runs").iterdir()) == ["run_0000.json", "run_0002.json"]
+    assert not (out / "runs.csv").exists()  # the study is not whole: no table
+    if workers:
+        assert _FakeClient.made[0].closed and _FakeCluster.made[0].closed
+    # run again with the runs fixed: the two kept are loaded, the two refused computed
+    monkeypatch.setattr(study, "run_one", _fake_row)
+    res = run_study(TINY, runs=4, seed=2, out=out, workers=workers, progress=False)
+    assert res.computed == 2 and res.rows == [_fake_row(TINY, 2, i) for i in range(4)]
 
 
 @pytest.mark.parametrize("workers, n", [(None, 5), (1, 1), (3, 3)])

@@ -60,9 +60,10 @@ def _run_in_worker(config: WalkConfig, seed: int, run: int):
     """:func:`run_one` in a Dask worker, our own errors returned instead of raised.
 
     A worker logs a task's exception ("Compute Failed", with its traceback) on the stderr the command line
-    shares. Returned, the error reaches the client as a value, which raises it: the study stops with its one
-    line (a spring grip that RK4 cannot integrate, found at a walk's swing: ``sim.phase.check_spring_step``).
-    Anything else (a bug) is raised in the worker, with Dask's log.
+    shares. Returned, the error reaches the client as a value (a spring grip that RK4 cannot integrate, found at
+    a walk's swing: ``sim.phase.check_spring_step``). The study runs the others to their end, as the serial loop
+    does, and then raises the first (:func:`run_study`): the cluster closes with its workers idle, and the
+    command line prints one line. Anything else (a bug) is raised in the worker, with Dask's log.
     """
     try:
         return run_one(config, seed, run)
@@ -197,6 +198,13 @@ def run_study(
         :class:`~reactionless.errors.ConfigError` naming the address.
     on_result : callable, optional
         Called as ``on_result(i, row)`` for each run computed here.
+
+    Raises
+    ------
+    ReactionlessError
+        A run's own error (for instance a spring grip that RK4 cannot integrate at ``simulation.dt``, found at
+        a walk's swing), after every other run has finished and been kept: the first such run's error, with
+        how many runs were refused. A bug in a run is raised as it happens.
     """
     if not isinstance(runs, int) or runs < 1:
         raise ConfigError(f"runs: must be a whole number >= 1, got {runs!r}")
@@ -225,17 +233,38 @@ def run_study(
             bar.update(1)
             bar.set_postfix_str(row["outcome"])
 
+    refused: list[tuple[int, ReactionlessError]] = []
+
+    def refuse(i: int, error: ReactionlessError) -> None:
+        refused.append((i, error))
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix_str("refused")
+
     try:
         if todo:
             if scheduler is None and workers == 0:
                 for i in todo:
-                    finish(i, run_one(config, seed, i))
+                    try:
+                        row = run_one(config, seed, i)
+                    except ReactionlessError as exc:
+                        refuse(i, exc)
+                    else:
+                        finish(i, row)
             else:
-                _run_dask(config, seed, todo, finish, workers=workers, scheduler=scheduler,
+                _run_dask(config, seed, todo, finish, refuse, workers=workers, scheduler=scheduler,
                           scheduler_timeout=scheduler_timeout)
     finally:
         if bar is not None:
             bar.close()
+    if refused:  # every other run has finished (and is kept): the first refusal, with how many there were
+        i, error = min(refused, key=lambda r: r[0])
+        if len(refused) == len(todo):
+            how = f"all {len(todo)} runs refused" if len(todo) > 1 else f"run {i}"
+        else:
+            how = (f"run {i}: {len(refused)} of the {len(todo)} runs refused; the other {len(todo) - len(refused)} "
+                   f"finished" + (f", kept in {out_path}" if out_path else ""))
+        raise type(error)(f"{error} ({how})") from None
     rows = [done[i] for i in range(runs)]
     result = StudyResult(config=config, seed=seed, rows=rows, wall_s=time.perf_counter() - t0, computed=len(todo))
     if out_path is not None:
@@ -299,7 +328,7 @@ def shared_cluster(workers: int | None = None, scheduler: str | None = None):
         cluster.close()
 
 
-def _run_dask(config, seed, todo, finish, *, workers, scheduler, scheduler_timeout: float) -> None:
+def _run_dask(config, seed, todo, finish, refuse, *, workers, scheduler, scheduler_timeout: float) -> None:
     from dask.distributed import Client, as_completed
 
     if scheduler is not None:
@@ -311,20 +340,12 @@ def _run_dask(config, seed, todo, finish, *, workers, scheduler, scheduler_timeo
     try:
         futures = {client.submit(_run_in_worker, config, seed, i, key=f"walk-{study_key(config, seed)}-{i}",
                                  pure=False): i for i in todo}
-        taken = set()
         for fut in as_completed(futures):
             row = fut.result()
             if isinstance(row, _Refused):
-                # keep the runs that have finished meanwhile, stop the rest, then stop with the run's own error
-                for other, i in futures.items():
-                    if other not in taken and other.done() and other.status == "finished":
-                        done_row = other.result()
-                        if not isinstance(done_row, _Refused):
-                            finish(i, done_row)
-                client.cancel([f for f in futures if not f.done()])
-                raise row.error
-            finish(futures[fut], row)
-            taken.add(fut)
+                refuse(futures[fut], row.error)
+            else:
+                finish(futures[fut], row)
     finally:
         client.close()
         if cluster is not None:
