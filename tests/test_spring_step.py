@@ -35,14 +35,19 @@ RK4_REAL_LIMIT = 2.785293563405282
 RK4_IMAG_LIMIT = 2.0 * np.sqrt(2.0)
 
 
+def _light(tmp_path, preset: str, heavy: str, light: str, name: str):
+    """Preset ``preset`` with its gripping inertia's lines ``heavy`` replaced by ``light``, written as ``name``."""
+    text = (resources.files("reactionless") / "presets" / f"{preset}.toml").read_text()
+    assert text.count(heavy) == 1, heavy
+    path = tmp_path / name
+    path.write_text(text.replace(heavy, light))
+    return path
+
+
 def _light_robot(tmp_path):
     """The air-floating robot with its supporting gripper's own inertia as its gripping one."""
-    text = (resources.files("reactionless") / "presets" / "air-floating.toml").read_text()
-    text = text.replace("mass = 1000.0\ninertia = 1.0e9", "mass = 0.350\ninertia = 0.00085437")
-    assert "mass = 0.350\ninertia = 0.00085437\n\n[base]" in text
-    path = tmp_path / "light.toml"
-    path.write_text(text)
-    return path
+    return _light(tmp_path, "air-floating", "mass = 1000.0\ninertia = 1.0e9\n\n[base]",
+                  "mass = 0.350\ninertia = 0.00085437\n\n[base]", "light.toml")
 
 
 def _phase(robot="air-floating", **grip):
@@ -395,12 +400,8 @@ def test_the_crawl_checks_each_swings_plant(monkeypatch):
 
 def _light_walker(tmp_path):
     """planar-6dof with its gripper's own inertia as its gripping one (the walk's default grip is the spring)."""
-    text = (resources.files("reactionless") / "presets" / "planar-6dof.toml").read_text()
-    text = text.replace("[grip]\nmass = 1000.0\ninertia = 1.0e9", "[grip]\nmass = 0.35\ninertia = 0.00085437")
-    assert "[grip]\nmass = 0.35\n" in text
-    path = tmp_path / "light-walker.toml"
-    path.write_text(text)
-    return path
+    return _light(tmp_path, "planar-6dof", "[grip]\nmass = 1000.0\ninertia = 1.0e9\n",
+                  "[grip]\nmass = 0.35\ninertia = 0.00085437\n", "light-walker.toml")
 
 
 def test_a_study_on_workers_stops_at_the_refusal_in_one_line(tmp_path):

@@ -102,8 +102,8 @@ from .model.tree import RobotTree, limits_inside
 from .qp import QPProblem, grip_bounds, spring_force_gain
 from .reaction import GripLimits, SpringDamperGrip, grip_peaks
 from .records import Outcome, write_summary
-from .simulation import (RK4_DISC, SimSettings, failure_verdict, floor_digits, nonfinite_verdict, posture_verdict,
-                         rate_verdict, rk4_longest_step)
+from .simulation import (SimSettings, failure_verdict, first_order_system, floor_digits, nonfinite_verdict,
+                         posture_verdict, rate_verdict, rk4_longest_step)
 from .spatial_walk import PLACE_CLEARANCE_DEG, plan_step
 
 __all__ = ["CrawlConfig", "CrawlResult", "CrawlSeries", "CrawlPlant", "CrawlLaw", "crawl", "crawl_start",
@@ -269,11 +269,7 @@ class CrawlPlant:
             J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
             G += J.T @ J
         HiG = np.linalg.solve(H, G)
-        nv = model.nv
-        Z = np.zeros((2 * nv, 2 * nv))
-        Z[:nv, nv:] = np.eye(nv)
-        Z[nv:, :nv], Z[nv:, nv:] = -self.kp * HiG, -self.kc * HiG
-        return Z
+        return first_order_system(self.kp * HiG, self.kc * HiG)
 
     def mode_bound(self) -> float:
         """A bound [1/s] on every grip mode's ``|lambda|`` in every posture: ``k_c / m + sqrt(k_p / m)``.
@@ -290,15 +286,12 @@ class CrawlPlant:
 
         :meth:`mode_bound` inside RK4's half-disc settles it for every posture without the modes (the paper's
         1000 kg: ``|lambda| dt <= 0.005``)."""
-        if self.mode_bound() * dt <= RK4_DISC:
-            return
-        Z = self.spring_system(q)
-        lam = np.linalg.eigvals(Z)
-        longest = rk4_longest_step(lam, dt)
+        longest = rk4_longest_step(lambda: np.linalg.eigvals(self.spring_system(q)), dt, bound=self.mode_bound())
         if longest is None:
             return
+        fastest = np.abs(np.linalg.eigvals(self.spring_system(q))).max()  # for the message: a refusal's only cost
         raise ConfigError(
-            f"simulation.dt: the grips' fastest mode (|lambda| = {np.abs(lam).max():.3g} 1/s at "
+            f"simulation.dt: the grips' fastest mode (|lambda| = {fastest:.3g} 1/s at "
             f"t = {t:g} s, the grippers' virtual mass {self.virtual_mass:g} kg on k_p and k_c) makes RK4 unstable at "
             f"dt = {dt:g} s; it needs simulation.dt of at most {floor_digits(longest):.3g} s, or more virtual mass in "
             f"the grippers (the robot file's [grip] mass), or a softer grip.kc and grip.kp")

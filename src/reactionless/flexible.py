@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ConfigError
+from .simulation import first_order_system
 
 __all__ = ["FlexibleJoints", "joint_torque"]
 
@@ -155,9 +156,7 @@ class FlexibleJoints:
         """The largest ``|lambda|`` [1/s] over the eigenvalues of the damped twists' equation
         ``deltadd = -(H^-1 + B^-1) (K delta + D deltad)`` as a first-order system; see :meth:`steps`."""
         k, d, A = self._twist_terms(H)
-        n = len(k)
-        Z = np.block([[np.zeros((n, n)), np.eye(n)], [-A * k[None, :], -A * d[None, :]]])
-        return float(np.abs(np.linalg.eigvals(Z)).max())
+        return float(np.abs(np.linalg.eigvals(first_order_system(A * k[None, :], A * d[None, :]))).max())
 
 
 def joint_torque(k: np.ndarray, d: np.ndarray, twist, twist_rate) -> np.ndarray:

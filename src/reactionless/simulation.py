@@ -34,7 +34,7 @@ from .errors import ConfigError, SimulationError
 from .reaction import GripLimits, RigidGrip, SpringDamperGrip
 from .records import Outcome, PhaseResult, TimeSeries
 
-__all__ = ["Outcome", "SimSettings", "Reach", "TimeSeries", "PhaseResult", "simulate_phase", "rk4_step", "rk4_gain", "rk4_longest_step", "floor_digits", "failure_verdict", "rate_verdict",
+__all__ = ["Outcome", "SimSettings", "Reach", "TimeSeries", "PhaseResult", "simulate_phase", "rk4_step", "rk4_gain", "rk4_longest_step", "floor_digits", "first_order_system", "failure_verdict", "rate_verdict",
            "posture_verdict", "nonfinite_verdict", "check_phase_times"]
 
 
@@ -115,6 +115,16 @@ def rk4_gain(z) -> np.ndarray:
     """``|R(z)|``, classical RK4's amplification of the mode ``y' = lambda y`` over a step ``h`` (``z = lambda h``)."""
     z = np.asarray(z)
     return np.abs(1.0 + z * (1.0 + z * (0.5 + z * (1.0 / 6.0 + z / 24.0))))
+
+
+def first_order_system(stiffness: np.ndarray, damping: np.ndarray) -> np.ndarray:
+    """``[[0, I], [-K, -C]]`` (2n, 2n): ``xdd = -K x - C xd`` as a first-order system, whose eigenvalues are its
+    modes [1/s]."""
+    n = stiffness.shape[0]
+    Z = np.zeros((2 * n, 2 * n))
+    Z[:n, n:] = np.eye(n)
+    Z[n:, :n], Z[n:, n:] = -stiffness, -damping
+    return Z
 
 
 #: RK4's region holds the left half-disc of this radius: its boundary comes nearest the origin at 2.616, at an

@@ -57,13 +57,13 @@ class _Refused:
 
 
 def _run_in_worker(config: WalkConfig, seed: int, run: int):
-    """:func:`run_one` in a Dask worker, our own errors returned instead of raised.
+    """:func:`run_one` as a study runs it, serially or in a Dask worker: our own errors returned, not raised.
 
     A worker logs a task's exception ("Compute Failed", with its traceback) on the stderr the command line
     shares. Returned, the error reaches the client as a value (a spring grip that RK4 cannot integrate, found at
-    a walk's swing: ``sim.phase.check_spring_step``). The study runs the others to their end, as the serial loop
-    does, and then raises the first (:func:`run_study`): the cluster closes with its workers idle, and the
-    command line prints one line. Anything else (a bug) is raised in the worker, with Dask's log.
+    a walk's swing: ``sim.phase.check_spring_step``). The study runs the others to their end and then raises
+    the first (:func:`run_study`): the cluster closes with its workers idle, and the command line prints one
+    line. Anything else (a bug) is raised where it happens, in a worker with Dask's log.
     """
     try:
         return run_one(config, seed, run)
@@ -235,8 +235,12 @@ def run_study(
 
     refused: list[tuple[int, ReactionlessError]] = []
 
-    def refuse(i: int, error: ReactionlessError) -> None:
-        refused.append((i, error))
+    def take(i: int, row) -> None:
+        """A run's answer (:func:`_run_in_worker`): its row, kept, or its refusal, counted."""
+        if not isinstance(row, _Refused):
+            finish(i, row)
+            return
+        refused.append((i, row.error))
         if bar is not None:
             bar.update(1)
             bar.set_postfix_str("refused")
@@ -245,14 +249,9 @@ def run_study(
         if todo:
             if scheduler is None and workers == 0:
                 for i in todo:
-                    try:
-                        row = run_one(config, seed, i)
-                    except ReactionlessError as exc:
-                        refuse(i, exc)
-                    else:
-                        finish(i, row)
+                    take(i, _run_in_worker(config, seed, i))
             else:
-                _run_dask(config, seed, todo, finish, refuse, workers=workers, scheduler=scheduler,
+                _run_dask(config, seed, todo, take, workers=workers, scheduler=scheduler,
                           scheduler_timeout=scheduler_timeout)
     finally:
         if bar is not None:
@@ -328,7 +327,7 @@ def shared_cluster(workers: int | None = None, scheduler: str | None = None):
         cluster.close()
 
 
-def _run_dask(config, seed, todo, finish, refuse, *, workers, scheduler, scheduler_timeout: float) -> None:
+def _run_dask(config, seed, todo, take, *, workers, scheduler, scheduler_timeout: float) -> None:
     from dask.distributed import Client, as_completed
 
     if scheduler is not None:
@@ -341,11 +340,7 @@ def _run_dask(config, seed, todo, finish, refuse, *, workers, scheduler, schedul
         futures = {client.submit(_run_in_worker, config, seed, i, key=f"walk-{study_key(config, seed)}-{i}",
                                  pure=False): i for i in todo}
         for fut in as_completed(futures):
-            row = fut.result()
-            if isinstance(row, _Refused):
-                refuse(futures[fut], row.error)
-            else:
-                finish(futures[fut], row)
+            take(futures[fut], fut.result())
     finally:
         client.close()
         if cluster is not None:

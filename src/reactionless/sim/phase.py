@@ -44,8 +44,8 @@ from ..model import rooted as R
 from ..reaction import RigidGrip, SpringDamperGrip
 from ..records import Outcome, SpatialResult, SpatialSeries
 from ..qp import GripContext, GripQP, spring_force_gain, spring_step_peak
-from ..simulation import (SimSettings, check_phase_times, failure_verdict, floor_digits, nonfinite_verdict,
-                          posture_verdict, rate_verdict, rk4_longest_step, rk4_step)
+from ..simulation import (SimSettings, check_phase_times, failure_verdict, first_order_system, floor_digits,
+                          nonfinite_verdict, posture_verdict, rate_verdict, rk4_longest_step, rk4_step)
 
 __all__ = ["selection", "root_jacobian", "welded_model", "initial_state", "motor_state", "check_spring_step", "spring_modes", "flexible_rates", "spring_gains", "grip_constants", "SpatialPhase", "PoseReach", "SpatialSeries", "SpatialResult", "simulate_spatial_phase", "TASKS", "PlanarSwing",
            "planar_surface"]
@@ -318,10 +318,7 @@ def _spring_system(phase: SpatialPhase) -> np.ndarray:
     M = pin.crba(model.model, model.create_data(), model.to_pinocchio(q))
     A = np.linalg.inv(np.triu(M) + np.triu(M, 1).T)[:nx, :nx]
     kp, kc = spring_gains(phase.grip, nx)
-    Z = np.zeros((2 * nx, 2 * nx))
-    Z[:nx, nx:] = np.eye(nx)
-    Z[nx:, :nx], Z[nx:, nx:] = -A * kp[None, :], -A * kc[None, :]
-    return Z
+    return first_order_system(A * kp[None, :], A * kc[None, :])
 
 
 def spring_modes(phase: SpatialPhase) -> np.ndarray:
@@ -357,16 +354,10 @@ def check_spring_step(phase: SpatialPhase, substeps: int = 1) -> None:
     h = phase.settings.dt / substeps
     # a damped spring's modes lie in the closed left half-plane (its energy never grows): a bound on |lambda|, the
     # largest row sum of |Z|, inside RK4's half-disc settles most phases without them
-    lam = []  # the modes, computed once if the bound does not settle it
-
-    def modes():
-        lam.append(np.linalg.eigvals(Z))
-        return lam[0]
-
-    longest = rk4_longest_step(modes, h, bound=np.abs(Z).sum(axis=1).max())
+    longest = rk4_longest_step(lambda: np.linalg.eigvals(Z), h, bound=np.abs(Z).sum(axis=1).max())
     if longest is None:
         return
-    fastest = np.abs(lam[0]).max()
+    fastest = np.abs(np.linalg.eigvals(Z)).max()  # for the message: a refusal's only cost
     if substeps > 1:
         step, need = (f"its plant step dt / substeps = {phase.settings.dt:g} s / {substeps}",
                       f"a plant step of at most {floor_digits(longest):.3g} s (lower simulation.dt or raise "
